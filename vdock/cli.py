@@ -1,0 +1,96 @@
+"""The ``vdock`` command line: parsing, dispatch, and one-line errors.
+
+Every user-facing failure is a :class:`VdockError` (or an argparse error) and
+prints one line on stderr with a non-zero exit; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional, Sequence
+
+from vdock import __version__
+from vdock.errors import VdockError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def triple(text: str) -> tuple[float, float, float]:
+    """Parse ``X,Y,HEADING_DEG``."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,HEADING_DEG (cm, cm, deg), got {text!r}")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,HEADING_DEG, got {text!r}") from None
+    if not all(abs(v) < 1e6 for v in vals):
+        raise argparse.ArgumentTypeError(f"values out of range in {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _add_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="F", help="YAML file overriding the built-in config")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="vdock", description="Visual-servoing docking of a child robot (V marker, pan camera).")
+    ap.add_argument("--version", action="version", version=f"vdock {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("sim", help="run one simulated docking and write log, summary and plots")
+    p.add_argument("--scenario", default="sim1", help="sim1, sim2 or a scenario YAML file (default sim1)")
+    p.add_argument("--start", type=triple, metavar="X,Y,HEADING_DEG",
+                   help="start pose in cm, cm, deg (overrides the scenario's); write --start=-50,-100,30")
+    p.add_argument("--camera", choices=["analytic", "rendered"], default=None,
+                   help="feature source: the paper's virtual camera or renderer + detector (default rendered)")
+    p.add_argument("--out", default="runs/sim", metavar="DIR", help="output folder (default runs/sim)")
+    p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
+    p.add_argument("--record", metavar="DIR", help="record frames and the per-cycle log for `vdock replay`")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    _add_config(p)
+
+    p = sub.add_parser("view", help="what the virtual camera sees from a pose")
+    p.add_argument("--pose", type=triple, required=True, metavar="X,Y,HEADING_DEG")
+    p.add_argument("--servo", type=float, default=0.0, metavar="DEG", help="servo angle, > 0 looks left")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--render", metavar="F", help="also write the rendered camera view (PNG/JPEG)")
+    _add_config(p)
+
+    p = sub.add_parser("config", help="config tools")
+    csub = p.add_subparsers(dest="config_command", metavar="SUBCOMMAND", parser_class=_Parser)
+    csub.required = True
+    q = csub.add_parser("show", help="print the effective config as YAML")
+    _add_config(q)
+
+    from vdock.commands import register_extra
+
+    register_extra(sub, _add_config, triple)
+    return ap
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    from vdock import commands
+
+    try:
+        return int(commands.dispatch(args) or 0)
+    except VdockError as exc:
+        sys.stderr.write(f"vdock {args.command}: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("vdock: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

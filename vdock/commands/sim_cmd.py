@@ -1,0 +1,50 @@
+"""``vdock sim``: one simulated docking; prints the state timeline, writes log, summary, plots."""
+
+from __future__ import annotations
+
+import sys
+
+from vdock import config
+from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.sim import scenario as scen
+from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
+
+
+def print_timeline(res: SimResult, out=None) -> None:
+    out = out or sys.stdout
+    out.write(f"{'state':<10} {'t_start_s':>9} {'duration_s':>10}\n")
+    for i, (s, t) in enumerate(res.states):
+        end = res.states[i + 1][1] if i + 1 < len(res.states) else res.t_end_s
+        dur = "" if s == "Docked" else f"{end - t:10.1f}"
+        out.write(f"{s:<10} {t:9.1f} {dur}\n")
+    f = res.summary()["final_pose"]
+    verdict = f"docked at {res.t_end_s:.1f} s" if res.docked else f"NOT docked ({res.reason}) after {res.t_end_s:.1f} s"
+    out.write(f"{verdict}; final pose x={f['x_cm']:.2f} cm y={f['y_cm']:.2f} cm heading={f['heading_deg']:.2f} deg\n")
+
+
+def run(args) -> int:
+    cfg = config.load(args.config)
+    sc = scen.load(args.scenario)
+    if args.start is not None:
+        sc.start = tuple(args.start)
+    out = prepare_out_dir(args.out)
+    camera = args.camera or "analytic"
+    source = None
+    if camera == "rendered":
+        from vdock.sim.rendered_source import RenderedSource
+
+        source = RenderedSource(cfg, video_path=args.video, record_dir=args.record)
+    try:
+        res = simulate(cfg, sc, source, camera)
+    finally:
+        if source is not None:
+            source.close()
+    write_rows(out / "log.csv", res.rows, LOG_FIELDS)
+    write_json(out / "summary.json", res.summary())
+    print_timeline(res)
+    if not args.no_plots:
+        from vdock.plots import run_plots
+
+        paths = run_plots(res.rows, cfg, out, sc.name)
+        print("wrote " + ", ".join(str(p) for p in [out / "log.csv", out / "summary.json", *paths]))
+    return 0 if res.docked else 1

@@ -1,0 +1,297 @@
+"""One config schema: YAML in, typed and validated dataclasses out.
+
+The built-in defaults are the paper's Table 1 and Table 2 (plus the design
+choices of ``shared/design``).  A user file overrides any subset; unknown keys,
+wrong types and out-of-range values raise :class:`ConfigError` naming the key.
+
+Units are in the key names where they are not SI: ``_px``, ``_deg``, ``_cm``,
+``_cm_s`` (cm per second), ``_rad_s``, ``_s``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import yaml
+
+from vdock.errors import ConfigError
+
+
+def _rng(lo: float | None = None, hi: float | None = None, *, gt: float | None = None, length: int | None = None,
+         choices: tuple | None = None) -> dict:
+    """Metadata for a field: inclusive range, strict lower bound, list length, choices."""
+    return {"lo": lo, "hi": hi, "gt": gt, "length": length, "choices": choices}
+
+
+def _f(default: Any, **meta: Any) -> Any:
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=_rng(**meta))
+    return field(default=default, metadata=_rng(**meta))
+
+
+# --------------------------------------------------------------------------- camera
+@dataclass
+class CameraConfig:
+    """Table 1 camera: pinhole intrinsics, mounting height, optional distortion."""
+
+    width_px: int = _f(640, gt=0)
+    height_px: int = _f(480, gt=0)
+    u0_px: float = _f(320.0)
+    v0_px: float = _f(240.0)
+    kx_px: float = _f(692.8, gt=0)
+    ky_px: float = _f(692.8, gt=0)
+    height_cm: float = _f(8.0, lo=0)  # h_c: camera above the robot origin
+    # OpenCV order k1, k2, p1, p2, k3 (plumb-bob); zeros = pinhole.
+    distortion: list = _f([0.0, 0.0, 0.0, 0.0, 0.0], length=5)
+    # ROS camera_info YAML; when set, it overrides the intrinsics above.
+    calibration_file: Optional[str] = _f(None)
+    # Hardware capture: device index ("0"), video file, or GStreamer pipeline.
+    source: str = _f("0")
+    fps: float = _f(30.0, gt=0)
+
+    def matrix(self):
+        import numpy as np
+        return np.array([[self.kx_px, 0.0, self.u0_px], [0.0, self.ky_px, self.v0_px], [0.0, 0.0, 1.0]])
+
+    def has_distortion(self) -> bool:
+        return any(abs(c) > 0 for c in self.distortion)
+
+
+# --------------------------------------------------------------------------- benchmark
+@dataclass
+class ColoursConfig:
+    """sRGB colours of the printed marker (benchmark.md)."""
+
+    black: list = _f([20, 20, 20], length=3, lo=0, hi=255)
+    white: list = _f([240, 240, 240], length=3, lo=0, hi=255)
+    red: list = _f([220, 30, 30], length=3, lo=0, hi=255)
+    green: list = _f([30, 170, 60], length=3, lo=0, hi=255)
+    blue: list = _f([30, 60, 200], length=3, lo=0, hi=255)
+    yellow: list = _f([240, 200, 20], length=3, lo=0, hi=255)
+    back: list = _f([128, 128, 128], length=3, lo=0, hi=255)
+
+
+@dataclass
+class BenchmarkConfig:
+    """The V marker: vertices in the ground frame (x_g, y_g), heights, bands."""
+
+    vertex_b_cm: list = _f([0.0, 0.0], length=2)
+    vertex_l_cm: list = _f([-5.0, 5.0], length=2)
+    vertex_r_cm: list = _f([5.0, 5.0], length=2)
+    height_cm: float = _f(15.0, gt=0)  # h_f (the paper's h_v)
+    border_cm: float = _f(5.0, gt=0)  # l_B: colour band height = border line length
+    panel_length_cm: float = _f(12.0, gt=0)
+    top_band_cm: float = _f(4.0, gt=0)
+    bottom_band_cm: float = _f(4.0, gt=0)
+    colours: ColoursConfig = field(default_factory=ColoursConfig)
+
+
+# --------------------------------------------------------------------------- decision
+@dataclass
+class PidConfig:
+    kp: float = _f(0.0, lo=0)
+    ki: float = _f(0.0, lo=0)
+    kd: float = _f(0.0, lo=0)
+    # |output| limit; null = unlimited.  The integrator is clamped (anti-windup).
+    limit: Optional[float] = _f(None, gt=0)
+
+
+@dataclass
+class DecisionConfig:
+    """Table 2 plus the tolerances of C1-C5 and the servo adjustment S_AJ."""
+
+    w_self_rad_s: float = _f(1.0)
+    r_g_cm: float = _f(40.0, gt=0)
+    l_set_px: float = _f(86.0, gt=0)
+    v_set_cm_s: float = _f(5.0, gt=0)
+    pid_w: PidConfig = field(default_factory=lambda: PidConfig(0.005, 0.01, 0.0001, 1.5))
+    # The paper gives f_PID^v no limit; its first command would exceed 150 cm/s.
+    pid_v: PidConfig = field(default_factory=lambda: PidConfig(2.0, 0.1, 0.05, 30.0))
+    c1_px: float = _f(4.0, gt=0)  # C1: |u0 - u_B| below this
+    c2_deg: float = _f(1.0, gt=0)  # C2: |eps_s| below this
+    c3_px: float = _f(3.0, gt=0)  # C3: |u_L + u_R - 2 u_B| below this (eq. 1 dead band)
+    c4_px: float = _f(1.0, gt=0)  # C4: |dl - l_set| below this
+    c5_deg: float = _f(1.0, gt=0)  # C5: |eps_s + 90 V_side| below this
+    servo_step_deg: float = _f(3.0, gt=0)  # S_AJ: largest servo move per cycle
+    servo_hold_px: float = _f(40.0, gt=0)  # S_AJ: hold the servo while |u_B - u0| exceeds this
+    servo_limit_deg: float = _f(95.0, gt=0, hi=180)
+    reset_pid_on_state_change: bool = _f(True)
+
+
+# --------------------------------------------------------------------------- sim
+@dataclass
+class SimConfig:
+    """Pose refresher (eq. 8-10) and the simulated world."""
+
+    dt_s: float = _f(0.1, gt=0)  # the paper's Delta T
+    t_v_s: float = _f(0.1, gt=0)  # T_v
+    t_w_s: float = _f(0.1, gt=0)  # T_w
+    substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
+    t_max_s: float = _f(120.0, gt=0)
+    park_line_y_cm: float = _f(0.0)  # docked when the robot origin reaches this y_g
+
+
+@dataclass
+class Config:
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
+    decision: DecisionConfig = field(default_factory=DecisionConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+# --------------------------------------------------------------------------- loading
+def _is_optional(tp: Any) -> tuple[bool, Any]:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return True, args[0]
+    return False, tp
+
+
+def _check_range(key: str, value: float, meta: dict, src: str | None) -> None:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(key, f"must be finite, got {value}", src)
+    lo, hi, gt = meta.get("lo"), meta.get("hi"), meta.get("gt")
+    if lo is not None and value < lo:
+        raise ConfigError(key, f"must be >= {lo}, got {value}", src)
+    if gt is not None and value <= gt:
+        raise ConfigError(key, f"must be > {gt}, got {value}", src)
+    if hi is not None and value > hi:
+        raise ConfigError(key, f"must be <= {hi}, got {value}", src)
+
+
+def _coerce(key: str, tp: Any, value: Any, meta: dict, src: str | None) -> Any:
+    optional, tp = _is_optional(tp)
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(key, "must not be null", src)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(key, f"expected a mapping, got {type(value).__name__}", src)
+        return _build(tp, value, key, src, None)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"expected true or false, got {value!r}", src)
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"expected an integer, got {value!r}", src)
+        _check_range(key, value, meta, src)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"expected a number, got {value!r}", src)
+        value = float(value)
+        _check_range(key, value, meta, src)
+        return value
+    if tp is str:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = str(value)
+        if not isinstance(value, str):
+            raise ConfigError(key, f"expected a string, got {value!r}", src)
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise ConfigError(key, f"must be one of {', '.join(choices)}, got {value!r}", src)
+        return value
+    if tp is list:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(key, f"expected a list, got {value!r}", src)
+        n = meta.get("length")
+        if n is not None and len(value) != n:
+            raise ConfigError(key, f"expected {n} numbers, got {len(value)}", src)
+        out = []
+        for i, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise ConfigError(f"{key}[{i}]", f"expected a number, got {item!r}", src)
+            _check_range(f"{key}[{i}]", float(item), meta, src)
+            out.append(float(item))
+        return out
+    if tp is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(key, f"expected a mapping, got {value!r}", src)
+        return dict(value)
+    raise ConfigError(key, f"unsupported type {tp}", src)  # pragma: no cover - schema bug
+
+
+def _build(cls: type, data: dict, prefix: str, src: str | None, base: Any) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if k not in names:
+            key = f"{prefix}.{k}" if prefix else str(k)
+            raise ConfigError(key, f"unknown key (known: {', '.join(names)})", src)
+    obj = base if base is not None else cls()
+    for name, f in names.items():
+        if name not in data:
+            continue
+        key = f"{prefix}.{name}" if prefix else name
+        tp = hints[name]
+        current = getattr(obj, name)
+        if dataclasses.is_dataclass(current) and isinstance(data[name], dict):
+            _build(type(current), data[name], key, src, current)
+        else:
+            setattr(obj, name, _coerce(key, tp, data[name], dict(f.metadata), src))
+    check = getattr(obj, "validate", None)
+    if callable(check):
+        check(prefix, src)
+    return obj
+
+
+def from_dict(data: dict | None, base: Config | None = None, source: str | None = None) -> Config:
+    """Overlay ``data`` on ``base`` (default: the built-in config) and validate."""
+    cfg = base if base is not None else Config()
+    if data is None:
+        return cfg
+    if not isinstance(data, dict):
+        raise ConfigError("(top level)", f"expected a mapping, got {type(data).__name__}", source)
+    return _build(Config, data, "", source, cfg)
+
+
+def load(path: str | Path | None = None) -> Config:
+    """Load the built-in defaults, overlaid by the YAML file ``path`` if given."""
+    cfg = Config()
+    if path is None:
+        return cfg
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ConfigError("(file)", "no such file", str(p)) from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise ConfigError("(file)", f"cannot read: {exc.__class__.__name__}", str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else "somewhere"
+        raise ConfigError("(yaml)", f"not valid YAML at {where}", str(p)) from None
+    cfg = from_dict(data, cfg, str(p))
+    _apply_calibration_file(cfg, p.parent)
+    return cfg
+
+
+def _apply_calibration_file(cfg: Config, base_dir: Path) -> None:
+    if not cfg.camera.calibration_file:
+        return
+    from vdock.calibration.camera_info import read_camera_info
+
+    path = Path(cfg.camera.calibration_file)
+    if not path.is_absolute():
+        path = base_dir / path
+    read_camera_info(path).apply_to(cfg.camera)
+
+
+def to_dict(cfg: Any) -> Any:
+    return dataclasses.asdict(cfg)
+
+
+def dump_yaml(cfg: Config) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)

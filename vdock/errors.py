@@ -1,0 +1,36 @@
+"""Exceptions that the CLI turns into one-line messages and exit codes.
+
+Anything raised as a :class:`VdockError` is a user-facing problem (bad input,
+missing device, ...) and is reported without a traceback.
+"""
+
+from __future__ import annotations
+
+
+class VdockError(Exception):
+    """A user-facing error: printed as one line, exit code ``exit_code``."""
+
+    exit_code = 2
+
+
+class ConfigError(VdockError):
+    """A config value is unknown, of the wrong type or out of range.
+
+    ``key`` is the dotted path of the culprit (``decision.pid_v.kp``).
+    """
+
+    def __init__(self, key: str, message: str, source: str | None = None):
+        self.key = key
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"config {where}{key}: {message}")
+
+
+class InputError(VdockError):
+    """A file or argument given by the user cannot be used."""
+
+
+class HardwareError(VdockError):
+    """A device failed (lost camera, serial timeout, CAN silence...)."""
+
+    exit_code = 3

@@ -1,0 +1,150 @@
+"""Plots matching the paper's figures: trajectory (Fig. 7/10), states (Fig. 8/11),
+u_B and dl over time (Fig. 9/12).  Matplotlib with the Agg backend only."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from vdock.benchmark import Marker  # noqa: E402
+from vdock.config import Config  # noqa: E402
+
+STATE_COLOURS = {"Blind": "#7f7f7f", "Aiming": "#1f77b4", "Adistance": "#2ca02c", "Atangent": "#ff7f0e",
+                 "Around": "#9467bd", "Parking": "#d62728", "Docked": "#000000"}
+STATE_ORDER = ["Blind", "Aiming", "Adistance", "Atangent", "Around", "Parking"]
+
+
+def _col(rows: Sequence[dict], key: str) -> list:
+    return [r.get(key) for r in rows]
+
+
+def draw_marker(ax, cfg: Config, entrance_half_cm: float = 15.0) -> None:
+    m = Marker.of(cfg.benchmark)
+    for p in (m.left, m.right):
+        a, b = p.spine, p.point(p.length_cm)
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="k", lw=3, solid_capstyle="round", zorder=5)
+    for name, c in (("L", "tab:green"), ("B", "k"), ("R", "tab:blue")):
+        x, y, _ = m.vertex(name)
+        ax.plot(x, y, "o", color=c, ms=5, zorder=6)
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    bx = cfg.benchmark.vertex_b_cm[0]
+    ax.plot([bx - entrance_half_cm, bx + entrance_half_cm], [0, 0], color="tab:red", lw=1.5, ls="--",
+            label="entrance")
+
+
+def draw_areas(ax, extent_cm: float) -> None:
+    """Shade S1 (L hidden), S2 (R hidden) and S3 (all seen) in the approach zone."""
+    e = extent_cm
+    ax.fill([0, e, e], [0, -e, 0], color="tab:blue", alpha=0.06, lw=0)
+    ax.fill([0, -e, -e], [0, -e, 0], color="tab:green", alpha=0.06, lw=0)
+    ax.fill([0, e, -e], [0, -e, -e], color="tab:orange", alpha=0.06, lw=0)
+    for s, (x, y) in {"S1": (0.7 * e, -0.25 * e), "S2": (-0.7 * e, -0.25 * e), "S3": (0.0, -0.8 * e)}.items():
+        ax.text(x, y, s, fontsize=12, color="0.4", ha="center", va="center")
+
+
+def _plot_by_state(ax, xs: list, ys: list, st: list, lw: float) -> None:
+    """The path in one colour per state, segments joined end to end."""
+    start = 0
+    for i in range(1, len(xs) + 1):
+        if i == len(xs) or st[i] != st[start]:
+            seg = slice(start, min(i + 1, len(xs)))
+            ax.plot(xs[seg], ys[seg], color=STATE_COLOURS.get(st[start], "k"), lw=lw)
+            start = i
+
+
+def trajectory_plot(rows: Sequence[dict], cfg: Config, path: str | Path, title: str = "") -> None:
+    xs, ys, st = _col(rows, "x_cm"), _col(rows, "y_cm"), _col(rows, "state")
+    fig, ax = plt.subplots(figsize=(7, 6))
+    extent = max(60.0, max(max(abs(x) for x in xs), max(abs(y) for y in ys)) * 1.1)
+    draw_areas(ax, extent)
+    draw_marker(ax, cfg)
+    _plot_by_state(ax, xs, ys, st, 1.8)
+    for s in STATE_ORDER:
+        if s in st:
+            ax.plot([], [], color=STATE_COLOURS[s], lw=2, label=s)
+    ax.plot(xs[0], ys[0], "s", color="k", ms=7)
+    ax.annotate("Sc", (xs[0], ys[0]), textcoords="offset points", xytext=(6, -10))
+    ax.plot(xs[-1], ys[-1], "*", color="tab:red", ms=12)
+    ax.annotate("Ec", (xs[-1], ys[-1]), textcoords="offset points", xytext=(6, 4))
+    for r in rows:
+        if r.get("event"):
+            ax.plot(r["x_cm"], r["y_cm"], "x", color="tab:red", ms=9, mew=2)
+            ax.annotate(r["event"], (r["x_cm"], r["y_cm"]), textcoords="offset points", xytext=(6, 6),
+                        fontsize=7, color="tab:red")
+    # heading arrows every ~2 s
+    step = max(1, len(rows) // 20)
+    for r in rows[::step]:
+        h = math.radians(r["heading_deg"])
+        ax.arrow(r["x_cm"], r["y_cm"], 6 * math.cos(h), 6 * math.sin(h), head_width=2.5, color="0.3", lw=0.5,
+                 length_includes_head=True)
+    ax.set_xlim(-extent, extent)
+    ax.set_ylim(-extent, 0.35 * extent)
+    ax.set_aspect("equal")
+    if extent > 120:  # the last metre is what matters: zoom on it
+        ins = ax.inset_axes([0.60, 0.66, 0.38, 0.32])
+        draw_marker(ins, cfg)
+        _plot_by_state(ins, xs, ys, st, 1.5)
+        ins.set_xlim(-60, 60)
+        ins.set_ylim(-60, 15)
+        ins.set_aspect("equal")
+        ins.tick_params(labelsize=6)
+        ins.grid(alpha=0.3)
+    ax.set_xlabel("x_g (cm)")
+    ax.set_ylabel("y_g (cm)")
+    ax.set_title(title or "Docking trajectory (top view)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def states_plot(rows: Sequence[dict], path: str | Path, title: str = "") -> None:
+    t = _col(rows, "t_s")
+    idx = {s: i for i, s in enumerate(STATE_ORDER)}
+    y = [idx.get(s, len(STATE_ORDER)) for s in _col(rows, "state")]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.step(t, y, where="post", color="tab:blue")
+    ax.set_yticks(range(len(STATE_ORDER)))
+    ax.set_yticklabels([f"{i} {s}" for i, s in enumerate(STATE_ORDER)])
+    ax.set_xlabel("t (s)")
+    ax.set_title(title or "State over time")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def features_plot(rows: Sequence[dict], path: str | Path, u0: float, l_set: float, title: str = "") -> None:
+    t = _col(rows, "t_s")
+    nan = float("nan")
+    ub = [nan if v is None else v for v in _col(rows, "u_B")]
+    dl = [nan if v is None else v for v in _col(rows, "dl")]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    a1.plot(t, ub, color="tab:blue")
+    a1.axhline(u0, color="0.5", ls="--", lw=0.8)
+    a1.set_ylabel("u_B (px)")
+    a2.plot(t, dl, color="tab:green")
+    a2.axhline(l_set, color="0.5", ls="--", lw=0.8)
+    a2.set_ylabel("dl (px)")
+    a2.set_xlabel("t (s)")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    a1.set_title(title or "Image features")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_plots(rows: Sequence[dict], cfg: Config, out: Path, name: str) -> list[Path]:
+    paths = [out / "trajectory.png", out / "states.png", out / "features.png"]
+    trajectory_plot(rows, cfg, paths[0], f"{name}: trajectory")
+    states_plot(rows, paths[1], f"{name}: states")
+    features_plot(rows, paths[2], cfg.camera.u0_px, cfg.decision.l_set_px, f"{name}: u_B and dl")
+    return paths

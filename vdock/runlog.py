@@ -1,0 +1,87 @@
+"""Run outputs on disk: the per-cycle CSV log and summary.json.
+
+The CSV writer flushes every row, so a run that dies (a fault on the robot, a
+kill) keeps everything logged up to that point.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+from vdock.errors import InputError
+
+
+def prepare_out_dir(path: str | Path) -> Path:
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(f"--out {p}: exists and is not a directory") from None
+    except PermissionError:
+        raise InputError(f"--out {p}: permission denied") from None
+    return p
+
+
+class CsvLog:
+    """Append-only CSV with a fixed header, flushed per row."""
+
+    def __init__(self, path: str | Path, fields: Sequence[str]):
+        self.path = Path(path)
+        self.fields = list(fields)
+        self._fh = open(self.path, "w", newline="")
+        self._w = csv.DictWriter(self._fh, fieldnames=self.fields, extrasaction="ignore")
+        self._w.writeheader()
+        self._fh.flush()
+
+    def write(self, row: dict) -> None:
+        self._w.writerow({k: _fmt(row.get(k)) for k in self.fields})
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self) -> "CsvLog":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _fmt(v: object) -> object:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+def write_rows(path: str | Path, rows: Iterable[dict], fields: Sequence[str]) -> None:
+    with CsvLog(path, fields) as log:
+        for r in rows:
+            log.write(r)
+
+
+def read_rows(path: str | Path) -> list[dict]:
+    """Read a log back; numbers become floats, empty cells None."""
+    out = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            out.append({k: _parse(v) for k, v in r.items()})
+    return out
+
+
+def _parse(v: Optional[str]) -> object:
+    if v is None or v == "":
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def write_json(path: str | Path, obj: object) -> None:
+    Path(path).write_text(json.dumps(obj, indent=2) + "\n")

@@ -1,0 +1,129 @@
+"""Closed-loop docking simulation with explicit time: features -> decision -> pose refresher.
+
+The feature source is pluggable: the analytic virtual camera (the paper's
+image-infor virtual machine) or the rendered camera with the real detector.
+Time advances by ``sim.dt_s`` per cycle; no clock is read.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Protocol
+
+from vdock.config import Config
+from vdock.control.decision import DecisionMaker, State
+from vdock.features import Features
+from vdock.geometry import wrap_deg
+from vdock.sim.pose_refresher import RobotState, refresh
+from vdock.sim.scenario import Scenario
+from vdock.sim.virtual_camera import VirtualCamera
+
+
+class FeatureSource(Protocol):
+    """What the simulated robot 'sees' each cycle."""
+
+    def features(self, robot: RobotState, servo_deg: float, t_s: float, dt_s: float) -> Features: ...
+
+
+class AnalyticSource:
+    """The paper's virtual camera: exact features from the pose."""
+
+    def __init__(self, cfg: Config):
+        self.cam = VirtualCamera(cfg)
+
+    def features(self, robot: RobotState, servo_deg: float, t_s: float, dt_s: float) -> Features:
+        return self.cam.observe(robot.x_cm, robot.y_cm, robot.heading_rad, servo_deg)
+
+
+LOG_FIELDS = ("t_s", "x_cm", "y_cm", "heading_deg", "servo_deg", "state", "B_f", "u_L", "u_B", "u_R", "dl",
+              "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg", "v_cm_s", "w_rad_s", "event")
+
+
+@dataclass
+class SimResult:
+    scenario: str
+    camera: str
+    docked: bool
+    t_end_s: float
+    final: RobotState
+    rows: list[dict] = field(default_factory=list)
+    states: list[tuple[str, float]] = field(default_factory=list)  # (state label, t_start_s)
+    reason: Optional[str] = None
+
+    def summary(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "camera": self.camera,
+            "docked": self.docked,
+            "t_docked_s": round(self.t_end_s, 3) if self.docked else None,
+            "t_end_s": round(self.t_end_s, 3),
+            "reason": self.reason,
+            "final_pose": {"x_cm": round(self.final.x_cm, 3), "y_cm": round(self.final.y_cm, 3),
+                           "heading_deg": round(wrap_deg(math.degrees(self.final.heading_rad)), 3)},
+            "states": [{"state": s, "t_start_s": round(t, 3)} for s, t in self.states],
+            "cycles": len(self.rows),
+        }
+
+
+def _r(x: Optional[float], nd: int = 3) -> Optional[float]:
+    return None if x is None else round(float(x), nd)
+
+
+def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = None, camera_name: str = "analytic",
+             on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True) -> SimResult:
+    """Run one docking of ``scenario``; stop when docked or at ``sim.t_max_s``."""
+    sim = cfg.sim
+    source = source or AnalyticSource(cfg)
+    x, y, h = scenario.start
+    robot = RobotState(x, y, math.radians(h))
+    servo = scenario.servo_deg
+    dm = DecisionMaker(cfg, servo)
+    events = list(scenario.events)
+    rows: list[dict] = []
+    states: list[tuple[str, float]] = []
+    frozen_until = -1.0
+    last_f: Optional[Features] = None
+    dt = sim.dt_s
+    n_max = int(math.ceil(sim.t_max_s / dt))
+    docked = False
+    t = 0.0
+    for k in range(n_max + 1):
+        t = k * dt
+        note = []
+        while events and events[0].t_s <= t + 1e-9:
+            ev = events.pop(0)
+            note.append(ev.describe())
+            if ev.rotate_deg is not None:
+                robot.heading_rad += math.radians(ev.rotate_deg)
+            elif ev.drag_to is not None:
+                robot = RobotState(ev.drag_to[0], ev.drag_to[1], math.radians(ev.drag_to[2]))
+            elif ev.freeze_camera_s is not None:
+                frozen_until = t + ev.freeze_camera_s
+        if last_f is not None and t < frozen_until:
+            f = last_f
+        else:
+            f = source.features(robot, servo, t, dt)
+        last_f = f
+        cmd = dm.step(f, servo, dt)
+        if not states or states[-1][0] != dm.state.label:
+            states.append((dm.state.label, t))
+        row = {"t_s": round(t, 4), "x_cm": robot.x_cm, "y_cm": robot.y_cm,
+               "heading_deg": wrap_deg(math.degrees(robot.heading_rad)), "servo_deg": servo,
+               "state": dm.state.label, "B_f": int(f.B_f), "u_L": _r(f.u_L), "u_B": _r(f.u_B), "u_R": _r(f.u_R),
+               "dl": _r(f.dl), "v_cmd_cm_s": cmd.v_cm_s, "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
+               "v_cm_s": robot.v_cm_s, "w_rad_s": robot.w_rad_s, "event": "; ".join(note)}
+        if keep_rows:
+            rows.append(row)
+        if on_cycle is not None:
+            on_cycle(row, f)
+        robot = refresh(robot, cmd.v_cm_s, cmd.w_rad_s, dt, sim.t_v_s, sim.t_w_s, sim.substeps)
+        servo = cmd.servo_deg  # eq. (10): the servo reaches its command within the cycle
+        if dm.state == State.PARKING and robot.y_cm >= sim.park_line_y_cm:
+            dm.confirm_docked()
+            docked = True
+            t += dt
+            states.append((State.DOCKED.label, t))
+            break
+    return SimResult(scenario.name, camera_name, docked, t, robot, rows, states,
+                     None if docked else "timeout")
