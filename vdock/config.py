@@ -124,6 +124,47 @@ class DecisionConfig:
     reset_pid_on_state_change: bool = _f(True)
 
 
+# --------------------------------------------------------------------------- vision
+@dataclass
+class ColourClassConfig:
+    """One colour class in OpenCV HSV (H 0-180; a range with lo > hi wraps through 0)."""
+
+    hue_lo: float = _f(0.0, lo=0, hi=180)
+    hue_hi: float = _f(0.0, lo=0, hi=180)
+
+
+@dataclass
+class DetectorConfig:
+    """Colour classes and thresholds of the marker detector (vision/detector.py)."""
+
+    downsample: int = _f(2, lo=1, hi=4)  # coarse search runs at 1/downsample resolution
+    sat_min: float = _f(80.0, lo=0, hi=255)  # a colour pixel's HSV saturation at least
+    val_min: float = _f(35.0, lo=0, hi=255)  # ...and value at least
+    red: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(166.0, 12.0))
+    yellow: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(15.0, 36.0))
+    green: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(42.0, 92.0))
+    blue: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(98.0, 138.0))
+    black_ratio: float = _f(0.5, gt=0, hi=1)  # black band: value below this times the segment's
+    white_sat_max: float = _f(90.0, lo=0, hi=255)  # white band: saturation below this...
+    white_ratio: float = _f(0.7, gt=0, hi=2)  # ...and value above this times the segment's
+    min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
+    edge_halfwidth_px: int = _f(4, lo=2, hi=20)  # subpixel edge windows, full-res pixels
+    track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
+    adapt: bool = _f(True)  # follow slow hue drift of the segments (lighting)
+
+
+@dataclass
+class TrackerConfig:
+    """Kalman filter over the features (vision/tracker.py)."""
+
+    enabled: bool = _f(True)
+    max_missed: int = _f(3, lo=0)  # frames predicted through before B is declared lost
+    gate_sigma: float = _f(4.0, gt=0)  # Mahalanobis gate, in standard deviations
+    meas_sigma_px: float = _f(0.4, gt=0)  # measurement noise of u and dl
+    accel_sigma_px_s2: float = _f(400.0, gt=0)  # process noise: image acceleration
+    use_commanded_rate: bool = _f(True)  # predict the image shift of a body/servo turn
+
+
 # --------------------------------------------------------------------------- sim
 @dataclass
 class SimConfig:
@@ -142,6 +183,8 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
     decision: DecisionConfig = field(default_factory=DecisionConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
 

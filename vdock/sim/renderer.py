@@ -1,0 +1,240 @@
+"""Draws the camera's view of the V marker so the real detector runs in closed loop.
+
+- Geometry: the camera model of eq. (2)-(5) (:mod:`vdock.geometry`) plus the
+  config's lens distortion; each band edge is subdivided so distorted edges bend.
+- Hidden faces: a panel shows its printed face only from in front of it
+  (benchmark.md), its grey back otherwise; panels are painted far to near.
+- Anti-aliasing: the marker is drawn supersampled in its bounding box and
+  area-averaged.  Pixel centres follow OpenCV ((0, 0) is the centre of the
+  top-left pixel); ``cv2.fillPoly`` widens a polygon by half a pixel of the
+  grid it draws on, so every polygon is first inset by that half pixel.
+- Background: a seeded 360-degree panorama (wall, floor, clutter with marker
+  colours among it) that turns with the camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from vdock.benchmark import Marker, Panel
+from vdock.config import Config
+from vdock.geometry import CameraPose
+from vdock.sim.lens import project_camera_points
+from vdock.sim.nuisance import Nuisance
+
+_SHIFT = 6  # fillPoly fractional bits
+_NEAR_CM = 1.0
+_EDGE_SUBDIV = 6
+
+
+def _bgr(rgb: list[float]) -> tuple[float, float, float]:
+    return (float(rgb[2]), float(rgb[1]), float(rgb[0]))
+
+
+def _inset(poly: np.ndarray, d: float) -> np.ndarray:
+    """Offset a polygon's edges inward by ``d`` (miter join); orientation-agnostic."""
+    p = poly
+    area2 = float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+    e = np.roll(p, -1, axis=0) - p
+    ln = np.hypot(e[:, 0], e[:, 1])
+    keep = ln > 1e-9
+    if not keep.all():
+        p, e, ln = p[keep], e[keep], ln[keep]
+        if len(p) < 3:
+            return poly
+    t = e / ln[:, None]
+    sign = 1.0 if area2 > 0 else -1.0  # inward normal side depends on orientation
+    n = sign * np.stack([-t[:, 1], t[:, 0]], axis=1)
+    n_prev = np.roll(n, 1, axis=0)
+    denom = 1.0 + np.sum(n * n_prev, axis=1)
+    denom = np.where(denom < 0.2, 0.2, denom)  # cap very sharp miters
+    return p + d * (n + n_prev) / denom[:, None]
+
+
+def _clip_near(pc: np.ndarray, near: float) -> np.ndarray:
+    """Sutherland-Hodgman clip of a camera-frame polygon against z >= near."""
+    out = []
+    n = len(pc)
+    for i in range(n):
+        a, b = pc[i], pc[(i + 1) % n]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+@dataclass
+class Quad:
+    """A panel rectangle s in [s0, s1] along the panel, z in [z0, z1]; a colour (BGR)."""
+
+    panel: Panel
+    s0: float
+    s1: float
+    z0: float
+    z1: float
+    bgr: tuple[float, float, float]
+
+    def outline(self) -> np.ndarray:
+        """Ground-frame (x, y, z) outline, edges subdivided, counter-clockwise in (s, z)."""
+        k = _EDGE_SUBDIV
+        ss = np.linspace(self.s0, self.s1, k + 1)
+        zs = np.linspace(self.z0, self.z1, k + 1)
+        s = np.concatenate([ss[:-1], np.full(k, self.s1), ss[::-1][:-1], np.full(k, self.s0)])
+        z = np.concatenate([np.full(k, self.z0), zs[:-1], np.full(k, self.z1), zs[::-1][:-1]])
+        p = self.panel
+        return np.stack([p.spine[0] + s * p.direction[0], p.spine[1] + s * p.direction[1], z], axis=1)
+
+
+def panorama(cfg: Config, seed: int, clutter: int = 60, distractors: bool = True,
+             wall_bgr: Optional[tuple[int, int, int]] = None) -> np.ndarray:
+    """A seeded 360-degree background strip (H x round(2 pi kx) x 3, BGR)."""
+    cam = cfg.camera
+    rng = np.random.default_rng(seed)
+    h, w = cam.height_px, int(round(2 * math.pi * cam.kx_px))
+    img = np.empty((h, w, 3), np.uint8)
+    wall = np.array(wall_bgr if wall_bgr is not None else rng.integers(70, 200, 3), np.float32)
+    floor = np.array(rng.integers(40, 140, 3), np.float32)
+    horizon = int(cam.v0_px + rng.uniform(5, 40))
+    ramp = np.linspace(0.85, 1.1, h, dtype=np.float32)[:, None]
+    img[:horizon] = np.clip(wall[None, None, :] * ramp[:horizon, :, None], 0, 255).astype(np.uint8)
+    img[horizon:] = np.clip(floor[None, None, :] * ramp[horizon:, :, None], 0, 255).astype(np.uint8)
+    mc = cfg.benchmark.colours
+    marker_cols = [_bgr(mc.red), _bgr(mc.green), _bgr(mc.blue), _bgr(mc.yellow), _bgr(mc.black), _bgr(mc.white)]
+    for _ in range(clutter):
+        if distractors and rng.random() < 0.35:
+            col = tuple(float(np.clip(c * rng.uniform(0.8, 1.1), 0, 255)) for c in marker_cols[rng.integers(0, 6)])
+        else:
+            col = tuple(float(c) for c in rng.integers(0, 256, 3))
+        x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
+        kind = rng.integers(0, 4)
+        if kind == 0:
+            sx, sy = int(rng.integers(5, 120)), int(rng.integers(5, 120))
+            cv2.rectangle(img, (x, y), (x + sx, y + sy), col, -1, cv2.LINE_AA)
+        elif kind == 1:
+            cv2.circle(img, (x, y), int(rng.integers(3, 50)), col, -1, cv2.LINE_AA)
+        elif kind == 2:
+            cv2.line(img, (x, y), (x + int(rng.integers(-150, 150)), y + int(rng.integers(-150, 150))), col,
+                     int(rng.integers(1, 8)), cv2.LINE_AA)
+        else:
+            pts = np.array([[x + int(rng.integers(-60, 60)), y + int(rng.integers(-60, 60))] for _ in range(3)],
+                           np.int32)
+            cv2.fillPoly(img, [pts], col, cv2.LINE_AA)
+    return img
+
+
+class Renderer:
+    """Renders frames of the marker from a robot pose.  One instance per scene (seed)."""
+
+    def __init__(self, cfg: Config, seed: int = 0, background: Optional[np.ndarray] = None,
+                 clutter: int = 60, supersample: int = 8):
+        self.cfg = cfg
+        self.cam = cfg.camera
+        self.marker = Marker.of(cfg.benchmark)
+        self.ss = supersample
+        self.background = background if background is not None else panorama(cfg, seed, clutter)
+        b, c = cfg.benchmark, cfg.benchmark.colours
+        z_col0, z_col1 = b.height_cm - b.border_cm, b.height_cm
+        z_top, z_bot = b.height_cm + b.top_band_cm, z_col0 - b.bottom_band_cm
+        self._z = (z_bot, z_top)
+        self._front: dict[str, list[Quad]] = {}
+        self._back: dict[str, list[Quad]] = {}
+        inner = {"left": _bgr(c.red), "right": _bgr(c.blue)}
+        outer = {"left": _bgr(c.green), "right": _bgr(c.yellow)}
+        for p in (self.marker.left, self.marker.right):
+            L, sv = p.length_cm, p.vertex_offset_cm
+            self._front[p.name] = [
+                Quad(p, 0, L, z_col1, z_top, _bgr(c.black)),
+                Quad(p, 0, sv, z_col0, z_col1, inner[p.name]),
+                Quad(p, sv, L, z_col0, z_col1, outer[p.name]),
+                Quad(p, 0, L, z_bot, z_col0, _bgr(c.white)),
+            ]
+            self._back[p.name] = [Quad(p, 0, L, z_bot, z_top, _bgr(c.back))]
+
+    # ------------------------------------------------------------------ geometry
+    def _to_camera(self, pose: CameraPose, pts: np.ndarray) -> np.ndarray:
+        c, s = math.cos(pose.bearing_rad), math.sin(pose.bearing_rad)
+        dx, dy = pts[:, 0] - pose.x_cm, pts[:, 1] - pose.y_cm
+        return np.stack([dx * s - dy * c, pose.z_cm - pts[:, 2], dx * c + dy * s], axis=1)
+
+    def _polygons(self, pose: CameraPose) -> list[tuple[np.ndarray, tuple[float, float, float]]]:
+        """Projected (distorted) polygons of the visible panel sides, far to near."""
+        cam = self.cam
+        panels = []
+        for p in (self.marker.left, self.marker.right):
+            mid = p.point(p.length_cm / 2)
+            dist = math.hypot(mid[0] - pose.x_cm, mid[1] - pose.y_cm)
+            quads = self._front[p.name] if p.face_seen_from(pose.x_cm, pose.y_cm) else self._back[p.name]
+            panels.append((dist, quads))
+        panels.sort(key=lambda t: -t[0])
+        out = []
+        for _, quads in panels:
+            for q in quads:
+                pc = _clip_near(self._to_camera(pose, q.outline()), _NEAR_CM)
+                if len(pc) < 3:
+                    continue
+                uv = project_camera_points(pc, cam.kx_px, cam.ky_px, cam.u0_px, cam.v0_px, cam.distortion)
+                out.append((uv, q.bgr))
+        return out
+
+    # ------------------------------------------------------------------ drawing
+    def render_clean(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
+                     marker: bool = True) -> np.ndarray:
+        """The noiseless view: background plus anti-aliased marker (uint8 BGR)."""
+        cam = self.cam
+        pose = CameraPose.of(x_cm, y_cm, heading_rad, servo_deg, cam.height_cm)
+        img = self._background_view(pose.bearing_rad)
+        polys = self._polygons(pose) if marker else []
+        if not polys:
+            return img
+        allpts = np.concatenate([p for p, _ in polys])
+        x0 = max(0, int(math.floor(allpts[:, 0].min())) - 2)
+        y0 = max(0, int(math.floor(allpts[:, 1].min())) - 2)
+        x1 = min(cam.width_px, int(math.ceil(allpts[:, 0].max())) + 3)
+        y1 = min(cam.height_px, int(math.ceil(allpts[:, 1].max())) + 3)
+        if x1 <= x0 or y1 <= y0:
+            return img
+        s = self.ss
+        w, h = x1 - x0, y1 - y0
+        while s > 2 and w * h * s * s > 6_000_000:
+            s //= 2
+        canvas = np.zeros((h * s, w * s, 3), np.uint8)
+        mask = np.zeros((h * s, w * s), np.uint8)
+        scale = 1 << _SHIFT
+        lim = (2**31 - 1) / scale / 4
+        for uv, bgr in polys:
+            # final pixel u -> supersampled coordinate s*(u - x0) + (s - 1)/2
+            q = np.empty_like(uv)
+            q[:, 0] = s * (uv[:, 0] - x0) + (s - 1) / 2.0
+            q[:, 1] = s * (uv[:, 1] - y0) + (s - 1) / 2.0
+            q = _inset(q, 0.5)
+            q = np.clip(q, -lim, lim)
+            pts = np.round(q * scale).astype(np.int32)
+            cv2.fillPoly(canvas, [pts], bgr, cv2.LINE_8, shift=_SHIFT)
+            cv2.fillPoly(mask, [pts], 255, cv2.LINE_8, shift=_SHIFT)
+        col = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
+        a = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)[:, :, None] / 255.0
+        roi = img[y0:y1, x0:x1].astype(np.float32)
+        # canvas is premultiplied (black where empty), so composite = bg * (1 - a) + col
+        img[y0:y1, x0:x1] = np.clip(roi * (1.0 - a) + col + 0.5, 0, 255).astype(np.uint8)
+        return img
+
+    def _background_view(self, bearing_rad: float) -> np.ndarray:
+        bg = self.background
+        W = bg.shape[1]
+        # columns left-to-right look from bearing + half FOV to bearing - half FOV
+        start = int(round((-bearing_rad * self.cam.kx_px) - self.cam.u0_px)) % W
+        cols = (start + np.arange(self.cam.width_px)) % W
+        return bg[:, cols].copy()
+
+    def render(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
+               nuisance: Optional[Nuisance] = None, marker: bool = True) -> np.ndarray:
+        img = self.render_clean(x_cm, y_cm, heading_rad, servo_deg, marker)
+        return nuisance.apply(img) if nuisance is not None else img

@@ -1,0 +1,117 @@
+"""Subpixel step-edge location by the area (first-moment) method, and robust line fits.
+
+For a step between plateaus A and B sampled by area-averaging pixels (any
+symmetric blur), the number of 'B' pixels in a window equals the distance
+from the edge to the window's far end, so the edge position is exact without
+a model of the blur.  Pixel centres are integers (OpenCV convention).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+
+def step_positions(profiles: np.ndarray, start: float, a: Optional[float] = None,
+                   b: Optional[float] = None, plateau: int = 2) -> np.ndarray:
+    """Edge positions for each row of ``profiles`` (N, K), samples at start .. start+K-1.
+
+    ``a``/``b``: the plateau levels before/after the edge; estimated from the
+    first/last ``plateau`` samples (median over rows) when not given.  Rows
+    whose contrast is too small come back NaN.
+    """
+    p = profiles.astype(np.float32)
+    k = p.shape[1]
+    if a is None:
+        a = float(p[:, :plateau].mean())
+    if b is None:
+        b = float(p[:, -plateau:].mean())
+    d = b - a
+    if abs(d) < 1e-6:
+        return np.full(p.shape[0], np.nan)
+    f = np.clip((p - a) / d, 0.0, 1.0)
+    return (start + k - 0.5) - f.sum(axis=1)
+
+
+def step_positions_rowwise(profiles: np.ndarray, start: float, plateau: int = 2,
+                           min_contrast: float = 20.0) -> np.ndarray:
+    """As :func:`step_positions` with plateaus estimated per row (unknown background)."""
+    p = profiles.astype(np.float32)
+    k = p.shape[1]
+    a = p[:, :plateau].mean(axis=1, keepdims=True)
+    b = p[:, -plateau:].mean(axis=1, keepdims=True)
+    d = b - a
+    ok = np.abs(d[:, 0]) >= min_contrast
+    d = np.where(np.abs(d) < 1e-6, 1.0, d)
+    f = np.clip((p - a) / d, 0.0, 1.0)
+    out = (start + k - 0.5) - f.sum(axis=1)
+    out[~ok] = np.nan
+    return out
+
+
+def _lsq(t: np.ndarray, e: np.ndarray) -> tuple[float, float]:
+    tm, em = t.mean(), e.mean()
+    dt = t - tm
+    var = float(np.dot(dt, dt))
+    if var <= 1e-12:
+        return float(em), 0.0
+    c1 = float(np.dot(dt, e - em)) / var
+    return float(em - c1 * tm), c1
+
+
+def fit_line(t: np.ndarray, e: np.ndarray, k: float = 3.0) -> Optional[tuple[float, float, float]]:
+    """Least-squares e = c0 + c1 t, refitted once without points beyond k sigma; (c0, c1, rms) or None."""
+    ok = np.isfinite(e)
+    if not ok.all():
+        t, e = t[ok], e[ok]
+    n = len(t)
+    if n == 0:
+        return None
+    if n == 1:
+        return float(e[0]), 0.0, 0.0
+    c0, c1 = _lsq(t, e)
+    r = e - (c0 + c1 * t)
+    s = float(np.sqrt(np.dot(r, r) / n))
+    keep = np.abs(r) <= max(k * s, 0.15)
+    if 2 <= keep.sum() < n:
+        t, e = t[keep], e[keep]
+        c0, c1 = _lsq(t, e)
+        r = e - (c0 + c1 * t)
+    return c0, c1, float(np.sqrt(np.dot(r, r) / len(r)))
+
+
+def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int,
+                      k: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares lines e = c0 + c1 t for each group label in ``g``, one k-sigma refit.
+
+    Returns (c0, c1, count) per group; groups with no finite points have count 0.
+    """
+    ok = np.isfinite(e)
+
+    def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = np.bincount(g, w, n_groups)
+        st = np.bincount(g, w * t, n_groups)
+        se = np.bincount(g, w * e0, n_groups)
+        stt = np.bincount(g, w * t * t, n_groups)
+        ste = np.bincount(g, w * t * e0, n_groups)
+        nn = np.maximum(n, 1e-12)
+        var = stt - st * st / nn
+        c1 = np.where(var > 1e-9, (ste - st * se / nn) / np.where(var > 1e-9, var, 1.0), 0.0)
+        c0 = (se - c1 * st) / nn
+        return c0, c1, n
+
+    e0 = np.where(ok, e, 0.0)
+    w = ok.astype(np.float64)
+    c0, c1, n = solve(w)
+    r = np.where(ok, e0 - (c0[g] + c1[g] * t), 0.0)
+    s2 = np.bincount(g, w * r * r, n_groups) / np.maximum(n, 1)
+    lim = np.maximum(k * np.sqrt(s2), 0.15)[g]
+    w2 = w * (np.abs(r) <= lim)
+    n2 = np.bincount(g, w2, n_groups)
+    if np.any((n2 >= 2) & (n2 < n)):
+        c0b, c1b, _ = solve(w2)
+        use = n2 >= 2
+        c0, c1 = np.where(use, c0b, c0), np.where(use, c1b, c1)
+        n = np.where(use, n2, n)
+    return c0, c1, n
