@@ -138,9 +138,9 @@ class DetectorConfig:
     """Colour classes and thresholds of the marker detector (vision/detector.py)."""
 
     downsample: int = _f(2, lo=1, hi=4)  # coarse search runs at 1/downsample resolution
-    sat_min: float = _f(80.0, lo=0, hi=255)  # a colour pixel's HSV saturation at least
+    sat_min: float = _f(110.0, lo=0, hi=255)  # a colour pixel's HSV saturation at least
     val_min: float = _f(35.0, lo=0, hi=255)  # ...and value at least
-    red: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(166.0, 12.0))
+    red: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(170.0, 10.0))
     yellow: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(15.0, 36.0))
     green: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(42.0, 92.0))
     blue: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(98.0, 138.0))

@@ -101,6 +101,8 @@ class MarkerDetector:
         self._K = cfg.camera.matrix()
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
+        self._keep_rb = np.zeros(256, np.uint8)
+        self._keep_rb[[1, 4]] = [1, 4]
 
     # ------------------------------------------------------------------ public
     def detect(self, img: np.ndarray, window: Optional[tuple[int, int, int, int]] = None) -> Detection:
@@ -136,38 +138,68 @@ class MarkerDetector:
         cls = cv2.bitwise_and(cls, ok)
         segs: list[Segment] = []
         H, W = vch.shape
-        fr = np.array([0.2, 0.5, 0.8])
+        masks = self._banded_runs(cls, sch, vch)
         for cid, name in ((1, "red"), (4, "blue")):
-            mask = cv2.compare(cls, cid, cv2.CMP_EQ)
-            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            boxes = [cv2.boundingRect(c) for c in contours]
-            # a colour segment: at most ~1.4 times wider than tall face-on, inside the frame
-            boxes = [b for b in boxes if b[2] >= 2 and b[3] >= 2 and b[2] * b[3] >= d.min_area_px
-                     and b[2] <= 3 * b[3] + 2 and b[1] >= 2 and b[1] + b[3] + 2 <= H]
-            if not boxes:
+            mask = masks.get(cid)
+            if mask is None:
                 continue
-            # the marker's banding, tested in 3 columns per box at once: black just above
-            # the box, white (bright, grey) just below; 2 of 3 columns must pass
-            bx = np.array(boxes)
-            X, Y, BW, BH = bx[:, 0:1], bx[:, 1:2], bx[:, 2:3], bx[:, 3:4]
-            cx = X + np.round(fr[None, :] * (BW - 1)).astype(int)
-            k = np.where(BH >= 6, 1, 0)
-            ya, yb = Y - 1 - k, Y + BH + k
-            vc = vch[Y + BH // 2, cx].astype(np.float32)
-            black = vch[ya, cx] < d.black_ratio * 1.5 * vc
-            white = (sch[yb, cx] < d.white_sat_max) & (vch[yb, cx] > d.white_ratio * vc)
-            good = (black.sum(axis=1) >= 2) & (white.sum(axis=1) >= 2)
-            for i in np.flatnonzero(good):
-                x, y, bw, bh = boxes[i]
-                sub = mask[y:y + bh, x:x + bw]
-                seg = self._segment(name, sub, x, y, bw, bh, ds, ox, oy,
-                                    float(black[i].sum() + white[i].sum()) / 6.0)
+            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            for c in contours:
+                x, y, bw, bh = cv2.boundingRect(c)
+                # a colour segment: at most ~1.4 times wider than tall face-on
+                if bw < 2 or bh < 2 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
+                    continue
+                seg = self._segment(name, mask[y:y + bh, x:x + bw], x, y, bw, bh, ds, ox, oy)
                 if seg is not None:
                     segs.append(seg)
         return segs, cls
 
+    def _banded_runs(self, cls: np.ndarray, sch: np.ndarray, vch: np.ndarray) -> dict[int, np.ndarray]:
+        """Masks of the red (1) and blue (4) pixels whose vertical run has the marker's banding.
+
+        Per column, a run of one colour class survives when the pixel above it
+        is dark (the black band) and the pixel below is bright and grey (the
+        white band).  This separates a segment from a wall of the same hue
+        behind it: the wall's runs are not bounded by black and white.
+        """
+        d = self.d
+        H, W = cls.shape
+        cp = np.zeros((W, H + 2), np.uint8)
+        cp[:, 1:-1] = self._keep_rb[cls.T]
+        ch = cp[:, 1:] != cp[:, :-1]  # (W, H+1): value changes between rows r-1 and r
+        idx = np.flatnonzero(ch)
+        out: dict[int, np.ndarray] = {}
+        if len(idx) < 2:
+            return out
+        col, row = np.divmod(idx, H + 1)
+        val = cp[col, row + 1]
+        same = col[:-1] == col[1:]
+        sc, sr, er, v = col[:-1], row[:-1], row[1:], val[:-1]
+        ln = er - sr
+        k = (ln >= 6).astype(np.intp)
+        ra, rb = sr - 1 - k, er + k
+        ok = same & (v > 0) & (ln >= 2) & (ra >= 0) & (rb < H)
+        if not ok.any():
+            return out
+        sc, sr, er, ra, rb, ln, v = sc[ok], sr[ok], er[ok], ra[ok], rb[ok], ln[ok], v[ok]
+        vr = vch[(sr + er) // 2, sc].astype(np.float32)
+        good = ((vch[ra, sc] < 1.5 * d.black_ratio * vr) & (sch[rb, sc] < d.white_sat_max)
+                & (vch[rb, sc] > d.white_ratio * vr))
+        for cid in (1, 4):
+            g = good & (v == cid)
+            if not g.any():
+                continue
+            lens = ln[g]
+            starts = sr[g] * W + sc[g]  # flat index of each run's first pixel (row-major image)
+            offs = np.repeat(np.cumsum(lens) - lens, lens)
+            flat = np.repeat(starts, lens) + (np.arange(int(lens.sum())) - offs) * W
+            m = np.zeros(H * W, np.uint8)
+            m[flat] = 255
+            out[cid] = m.reshape(H, W)
+        return out
+
     @staticmethod
-    def _segment(name, sub, x, y, bw, bh, ds, ox, oy, band_score) -> Optional[Segment]:
+    def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:
         """A coarse box -> Segment with the band's top/bottom rows at its two end columns."""
         if cv2.countNonZero(sub) < 0.5 * bw * bh:
             return None
@@ -180,7 +212,7 @@ class MarkerDetector:
         return Segment(name, ox + x * ds, oy + y * ds, bw * ds, bh * ds,
                        oy + (y + l0) * ds + off, oy + (y + r0) * ds + off,
                        oy + (y + l1) * ds + off, oy + (y + r1) * ds + off,
-                       score=band_score + min(1.0, bw * bh / 50.0))
+                       score=min(1.0, bw * bh / 50.0))
 
     # ------------------------------------------------------------------ assembly
     def _neighbour(self, cls: np.ndarray, seg: Segment, side: str, cid: int, origin: tuple[int, int]) -> bool:
@@ -192,12 +224,14 @@ class MarkerDetector:
         t = int((min(seg.top_l, seg.top_r) - oy) // ds)
         b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
         yt, yb = t + (b - t) // 4, b - (b - t) // 4 + 1
+        # three columns: the one next to the segment is often a mixed colour (green+red
+        # anti-aliases to yellow)
         if side == "left":
-            xs = slice(max(0, x0 - 2), x0)
+            xs = slice(max(0, x0 - 3), x0)
         else:
-            xs = slice(x1, min(cls.shape[1], x1 + 2))
+            xs = slice(x1, min(cls.shape[1], x1 + 3))
         patch = cls[max(0, yt):max(0, yb), xs]
-        return patch.size > 0 and float(np.mean(patch == cid)) > 0.3
+        return patch.size > 0 and float(np.mean(patch == cid)) > 0.25
 
     def _assemble(self, img, segs: list[Segment], cls, origin) -> Detection:
         reds = [s for s in segs if s.colour == "red"]
@@ -212,11 +246,11 @@ class MarkerDetector:
         paired_r = {id(c[2]) for c in cands}
         paired_b = {id(c[3]) for c in cands}
         for b in blues:
-            if id(b) not in paired_b and not self._neighbour(cls, b, "left", 1, origin):
+            if id(b) not in paired_b:
                 bonus = 1.0 if self._neighbour(cls, b, "right", 2, origin) else 0.0
                 cands.append((b.score + bonus, "S1", None, b))
         for r in reds:
-            if id(r) not in paired_r and not self._neighbour(cls, r, "right", 4, origin):
+            if id(r) not in paired_r:
                 bonus = 1.0 if self._neighbour(cls, r, "left", 3, origin) else 0.0
                 cands.append((r.score + bonus, "S2", r, None))
         cands.sort(key=lambda c: -c[0])
