@@ -87,6 +87,7 @@ class DecisionMaker:
         self.v_side = 0  # latched side, +1 right of the entrance
         self.eps_ls = initial_servo_deg  # last servo command (Blind holds it)
         self.conditions = Conditions()
+        self._parking_blind = False
 
     # ------------------------------------------------------------------ conditions
     def _conditions(self, f: Features, servo_deg: float) -> Conditions:
@@ -172,7 +173,11 @@ class DecisionMaker:
             return Command(d.v_set_cm_s, self._w_pid(f, dt) - self.v_side * d.v_set_cm_s / d.r_g_cm,
                            -90.0 * self.v_side)
         if s == State.PARKING:
-            return Command(d.v_set_cm_s, self._w_pid(f, dt), 0.0)
+            # the last ~20 cm are blind (B is above the view); once lost, B does not come back,
+            # and anything 'seen' after that is not B: drive on straight
+            if not f.B_f:
+                self._parking_blind = True
+            return Command(d.v_set_cm_s, 0.0 if self._parking_blind else self._w_pid(f, dt), 0.0)
         return Command.stop(self.eps_ls)  # DOCKED
 
     def confirm_docked(self) -> None:

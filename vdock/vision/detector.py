@@ -203,7 +203,10 @@ class MarkerDetector:
         """A coarse box -> Segment with the band's top/bottom rows at its two end columns."""
         if cv2.countNonZero(sub) < 0.5 * bw * bh:
             return None
-        lc, rc = sub[:, 0], sub[:, bw - 1]
+        # band top/bottom near the two ends; one column in, since the end column is often
+        # a partly covered (anti-aliased) one
+        li, ri = (1, bw - 2) if bw >= 4 else (0, bw - 1)
+        lc, rc = sub[:, li], sub[:, ri]
         if not lc.any() or not rc.any():
             return None
         l0, l1 = int(lc.argmax()), bh - 1 - int(lc[::-1].argmax())
@@ -268,7 +271,7 @@ class MarkerDetector:
             fb = self._refine(img, None, b, ("bg", "blue"))
         else:
             fb = self._refine(img, r, None, ("red", "bg"))
-        if fb is None:
+        if fb is None or not self._bands_ok(img, fb, kind):
             return None
         fits["B"] = fb
         if r is not None and self._neighbour(cls, r, "left", 3, origin):
@@ -285,6 +288,28 @@ class MarkerDetector:
         return Detection(self._features(fits), fits, kind, bbox)
 
     # ------------------------------------------------------------------ fine
+    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+        """Full-resolution check of B's banding: a black band at least ~half as tall as the
+        border line above it, a white one below, black much darker than white."""
+        H, W = img.shape[:2]
+        dl = f.v_bottom - f.v
+        m = max(1, int(round(0.55 * dl)))
+        side = {"pair": 0, "S1": 2, "S2": -2}[kind]
+        c = int(round(f.u)) + side + (1 if side == 0 else 0)
+        t0, t1 = int(np.floor(f.v)) - 1 - m, int(np.floor(f.v)) - 1
+        b0, b1 = int(np.ceil(f.v_bottom)) + 2, int(np.ceil(f.v_bottom)) + 2 + m
+        # near the dock the black band leaves the top of the frame: check what is left of it
+        t0, b1 = max(0, t0), min(H, b1)
+        if not (0 <= c < W) or t1 - t0 < min(3, m) or b1 - b0 < min(3, m):
+            return False
+        above = img[t0:t1, c].astype(np.float32)
+        below = img[b0:b1, c].astype(np.float32)
+        va, vb = above.max(axis=1), below.max(axis=1)
+        sb = (vb - below.min(axis=1)) / np.maximum(vb, 1.0)
+        white = float(np.median(vb))
+        return (float(np.median(va)) < 0.3 * white and float(np.median(sb)) * 255 < self.d.white_sat_max
+                and white > self.d.val_min)
+
     def _refine(self, img, left: Optional[Segment], right: Optional[Segment], pair: tuple[str, str],
                 need_bottom: bool = True) -> Optional[VertexFit]:
         """Subpixel junction and border bottom of the vertical edge between ``left`` and ``right``.
@@ -307,11 +332,23 @@ class MarkerDetector:
         r_cfg = self.d.edge_halfwidth_px
         widths = [s.w for s in (left, right) if s is not None]
         r = int(max(2, min(r_cfg, min(widths) // 2 - 1)))
-        # 1) vertical border: rows in the middle of the band
+        # 1) vertical border: rows in the middle of the colour band; for a silhouette also rows
+        #    of the black and white bands (the spine is their edge too), which keep the edge
+        #    visible against a wall of the segment's own colour
         wts = np.array(_BORDER[pair], np.float32)
         nrow = min(12, max(2, int(0.4 * h)))  # spacing >= 1 px
         rows = np.round(np.linspace(top0 + 0.3 * h, bot0 - 0.3 * h, nrow)).astype(np.intp)
-        rows = rows[(rows >= 0) & (rows < H)]
+        sil = "bg" in pair
+        if sil:
+            nb = min(6, max(1, int(0.3 * h)))
+            extra = np.concatenate([np.linspace(top0 - 0.6 * h, top0 - 0.2 * h, nb),
+                                    np.linspace(bot0 + 0.2 * h, bot0 + 0.6 * h, nb)])
+            extra = np.round(extra).astype(np.intp)
+            rows = np.concatenate([rows, extra])
+            lum = np.ones(3, np.float32)
+            wsel = np.concatenate([np.tile(wts, (nrow, 1)), np.tile(lum, (2 * nb, 1))])
+        keep = (rows >= 0) & (rows < H)
+        rows = rows[keep]
         line = None
         uc = u0
         for _ in range(2):
@@ -319,11 +356,12 @@ class MarkerDetector:
             c1 = c0 + 2 * r + 1
             if c0 < 0 or c1 > W or len(rows) < 2:
                 return None
-            prof = img[rows, c0:c1].astype(np.float32) @ wts
-            if "bg" in pair:
+            px = img[rows, c0:c1].astype(np.float32)
+            if sil:
+                prof = np.einsum("nkc,nc->nk", px, wsel[keep])
                 e = step_positions_rowwise(prof, c0)
             else:
-                e = step_positions(prof, c0)
+                e = step_positions(px @ wts, c0)
             line = fit_line(rows.astype(np.float64), e)
             if line is None:
                 return None

@@ -1,0 +1,81 @@
+"""The rendered camera as a feature source for the closed-loop sim: renderer ->
+detector -> tracker.  Optionally writes the annotated view as a video."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from vdock.config import Config
+from vdock.errors import InputError
+from vdock.features import Features
+from vdock.sim.nuisance import Nuisance
+from vdock.sim.pose_refresher import RobotState
+from vdock.sim.renderer import Renderer
+from vdock.vision.annotate import annotate
+from vdock.vision.pipeline import VisionPipeline
+from vdock.vision.tracker import camera_rate
+
+
+class VideoOut:
+    """An mp4 (or avi) writer that refuses paths it cannot write."""
+
+    def __init__(self, path: str | Path, size: tuple[int, int], fps: float):
+        p = Path(path)
+        if p.parent and not p.parent.exists():
+            p.parent.mkdir(parents=True, exist_ok=True)
+        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if p.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"))
+        self.w = cv2.VideoWriter(str(p), fourcc, fps, size)
+        if not self.w.isOpened():
+            raise InputError(f"--video {p}: cannot open for writing (use .mp4 or .avi)")
+        self.path = p
+
+    def write(self, img: np.ndarray) -> None:
+        self.w.write(img)
+
+    def close(self) -> None:
+        self.w.release()
+
+
+class RenderedSource:
+    def __init__(self, cfg: Config, seed: int = 0, nuisance: float = 0.5, video_path: Optional[str] = None,
+                 record_dir: Optional[str] = None, clutter: int = 120):
+        self.cfg = cfg
+        self.renderer = Renderer(cfg, seed=seed, clutter=clutter)
+        self.pipeline = VisionPipeline(cfg)
+        self.rng = np.random.default_rng(seed + 1)
+        self.nuisance_strength = nuisance
+        self.base = Nuisance.random(np.random.default_rng(seed + 2), nuisance)  # fixed lighting for the run
+        self._servo_prev: Optional[float] = None
+        self.video = VideoOut(video_path, (cfg.camera.width_px, cfg.camera.height_px),
+                              1.0 / cfg.sim.dt_s) if video_path else None
+        self.last_frame: Optional[np.ndarray] = None
+        self.last_detection = None
+        self.state_label = ""
+
+    def frame(self, robot: RobotState, servo_deg: float, rate: float, dt: float) -> np.ndarray:
+        nz = Nuisance(**{**self.base.__dict__})
+        nz.seed = int(self.rng.integers(1 << 31))
+        # motion blur from the camera's turn over a ~10 ms exposure
+        nz.motion_blur_px = max(self.base.motion_blur_px, abs(rate) * self.cfg.camera.kx_px * 0.01)
+        nz.jpeg_quality = 0
+        return self.renderer.render(robot.x_cm, robot.y_cm, robot.heading_rad, servo_deg, nz)
+
+    def features(self, robot: RobotState, servo_deg: float, t_s: float, dt_s: float) -> Features:
+        prev = servo_deg if self._servo_prev is None else self._servo_prev
+        rate = camera_rate(robot.w_rad_s, servo_deg, prev, dt_s)
+        self._servo_prev = servo_deg
+        img = self.frame(robot, servo_deg, rate, dt_s)
+        feats, det = self.pipeline.process(img, dt_s, rate)
+        self.last_frame, self.last_detection = img, det
+        if self.video is not None:
+            self.video.write(annotate(img, det, feats, (f"t={t_s:.1f}s",)))
+        return feats
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.close()
