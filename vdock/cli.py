@@ -52,7 +52,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="feature source: the paper's virtual camera or renderer + detector (default rendered)")
     p.add_argument("--out", default="runs/sim", metavar="DIR", help="output folder (default runs/sim)")
     p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
-    p.add_argument("--record", metavar="DIR", help="record frames and the per-cycle log for `vdock replay`")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     _add_config(p)
 

@@ -161,7 +161,7 @@ class TrackerConfig:
     max_missed: int = _f(3, lo=0)  # frames predicted through before B is declared lost
     gate_sigma: float = _f(4.0, gt=0)  # Mahalanobis gate, in standard deviations
     meas_sigma_px: float = _f(0.4, gt=0)  # measurement noise of u and dl
-    accel_sigma_px_s2: float = _f(400.0, gt=0)  # process noise: image acceleration
+    accel_sigma_px_s2: float = _f(150.0, gt=0)  # process noise: image acceleration
     use_commanded_rate: bool = _f(True)  # predict the image shift of a body/servo turn
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from vdock import config
+from vdock.errors import InputError
 from vdock.runlog import prepare_out_dir, write_json, write_rows
 from vdock.sim import scenario as scen
 from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
@@ -28,12 +29,14 @@ def run(args) -> int:
     if args.start is not None:
         sc.start = tuple(args.start)
     out = prepare_out_dir(args.out)
-    camera = args.camera or "analytic"
+    camera = args.camera or "rendered"
+    if args.video and camera != "rendered":
+        raise InputError("--video needs --camera rendered")
     source = None
     if camera == "rendered":
         from vdock.sim.rendered_source import RenderedSource
 
-        source = RenderedSource(cfg, video_path=args.video, record_dir=args.record)
+        source = RenderedSource(cfg, video_path=args.video)
     try:
         res = simulate(cfg, sc, source, camera)
     finally:

@@ -43,7 +43,7 @@ class VideoOut:
 
 class RenderedSource:
     def __init__(self, cfg: Config, seed: int = 0, nuisance: float = 0.5, video_path: Optional[str] = None,
-                 record_dir: Optional[str] = None, clutter: int = 120):
+                 clutter: int = 120):
         self.cfg = cfg
         self.renderer = Renderer(cfg, seed=seed, clutter=clutter)
         self.pipeline = VisionPipeline(cfg)

@@ -176,7 +176,7 @@ class MarkerDetector:
         same = col[:-1] == col[1:]
         sc, sr, er, v = col[:-1], row[:-1], row[1:], val[:-1]
         ln = er - sr
-        k = (ln >= 6).astype(np.intp)
+        k = (ln >= 3).astype(np.intp)  # skip the anti-aliased row next to the run
         ra, rb = sr - 1 - k, er + k
         ok = same & (v > 0) & (ln >= 2) & (ra >= 0) & (rb < H)
         if not ok.any():
@@ -421,10 +421,17 @@ class MarkerDetector:
         r0 = np.concatenate(all_r0)
         g = np.concatenate(groups)
         wts = np.array(wsel, np.float32)[g]
-        rows = r0[:, None] + np.arange(K)[None, :]
-        px = img[rows, cols[:, None]].astype(np.float32)  # (N, K, 3)
-        prof = np.einsum("nkc,nc->nk", px, wts)
-        e = step_positions_rowwise(prof, 0.0, min_contrast=8.0) + r0
+        for _ in range(2):  # the second pass re-centres each window on the first estimate
+            rows = r0[:, None] + np.arange(K)[None, :]
+            px = img[rows, cols[:, None]].astype(np.float32)  # (N, K, 3)
+            prof = np.einsum("nkc,nc->nk", px, wts)
+            e = step_positions_rowwise(prof, 0.0, min_contrast=8.0) + r0
+            ok = np.isfinite(e)
+            r1 = np.where(ok, np.round(np.where(ok, e, 0)).astype(int) - rv, r0)
+            r1 = np.clip(r1, 0, H - K)
+            if np.array_equal(r1, r0):
+                break
+            r0 = r1
         c0, c1, cnt = fit_lines_grouped(cols.astype(np.float64), e, g, len(at_u))
         tops, bots = [], []
         for j, (gi, ub) in enumerate(at_u):

@@ -1,0 +1,62 @@
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from vdock.sim.renderer import Renderer, _inset
+from vdock.sim.virtual_camera import VirtualCamera
+from vdock.vision.edges import step_positions
+
+
+def test_inset_undoes_half_pixel_widening():
+    img = np.zeros((40, 40), np.uint8)
+    sq = np.array([[10.0, 10.0], [30.0, 10.0], [30.0, 30.0], [10.0, 30.0]])
+    cv2.fillPoly(img, [np.round(_inset(sq, 0.5) * 64).astype(np.int32)], 1, cv2.LINE_8, shift=6)
+    assert int(img.sum()) == 20 * 20  # pixel centres 10.5..29.5 would be 20 per side; widening makes 21
+
+
+def test_spine_edge_lands_on_the_camera_model(cfg):
+    """The red/blue boundary of the clean render sits where eq. (5) puts B (subpixel)."""
+    r = Renderer(cfg, seed=3)
+    for x, y in ((0.0, -40.0), (7.3, -90.0), (-12.0, -150.0)):
+        h = math.atan2(-y, -x) + 0.05
+        img = r.render_clean(x, y, h, 0.0)
+        t = VirtualCamera(cfg).observe(x, y, h, 0.0)
+        row = int(round(t.vertices["B"].v + 0.5 * t.dl))
+        c0 = int(round(t.u_B)) - 4
+        prof = img[row, c0:c0 + 9].astype(np.float32) @ np.array([-1.0, 0.0, 1.0], np.float32)  # R - B
+        e = step_positions(prof[None, :], c0)[0]
+        assert e == pytest.approx(t.u_B, abs=0.1)
+
+
+def test_hidden_faces(cfg):
+    """From S1 the left panel's face (red, green) is hidden; from S2 the right one (blue, yellow)."""
+    r = Renderer(cfg, seed=0, clutter=0)
+
+    def has(img, bgr):
+        return bool(np.any(np.all(np.abs(img.astype(int) - np.array(bgr)) < 12, axis=2)))
+
+    red, blue = (30, 30, 220), (200, 60, 30)
+    img1 = r.render_clean(150, -60, math.atan2(60, -150), 0)
+    assert has(img1, blue) and not has(img1, red)
+    img2 = r.render_clean(-150, -60, math.atan2(60, 150), 0)
+    assert has(img2, red) and not has(img2, blue)
+
+
+def test_distortion_moves_points_and_nuisances_are_seeded(cfg):
+    from vdock.sim.nuisance import Nuisance
+    a = Renderer(cfg, seed=1).render(60, -120, math.atan2(120, -60) + 0.3, 0, Nuisance(noise_sigma=3, seed=5))
+    b = Renderer(cfg, seed=1).render(60, -120, math.atan2(120, -60) + 0.3, 0, Nuisance(noise_sigma=3, seed=5))
+    assert np.array_equal(a, b)
+    cfg.camera.distortion = [-0.3, 0.1, 0.0, 0.0, 0.0]
+    c = Renderer(cfg, seed=1).render(60, -120, math.atan2(120, -60) + 0.3, 0, Nuisance(noise_sigma=3, seed=5))
+    assert not np.array_equal(a, c)
+
+
+def test_writes_png_and_jpeg(cfg, tmp_path):
+    img = Renderer(cfg).render(0, -60, math.pi / 2, 0)
+    for ext in ("png", "jpg"):
+        p = tmp_path / f"v.{ext}"
+        assert cv2.imwrite(str(p), img)
+        assert cv2.imread(str(p)).shape == (480, 640, 3)
