@@ -26,7 +26,8 @@ def test_simulation_1(cfg):
     assert states[0] == "Blind"
     blind = res.states[1][1] - res.states[0][1]
     assert blind == pytest.approx(3.7, abs=0.3)
-    seq = [s for s in states if s != "Docked"]
+    seq = [s for s in states if s not in ("Docked", "Gate")]  # the paper's six states
+    assert "Gate" in states and states.index("Gate") == states.index("Parking") - 1  # the near-dock gate
     assert seq[:6] == ["Blind", "Aiming", "Adistance", "Atangent", "Around", "Aiming"]
     assert seq[-1] == "Parking" and (len(seq) == 7 or seq[6] == "Adistance") and len(seq) <= 8
     # dl rises to about l_set in Adistance and stays steady in Around
@@ -69,6 +70,7 @@ def test_gives_up_at_t_max(cfg):
     cfg.sim.t_max_s = 5
     res = simulate(cfg, builtin("sim1"))
     assert not res.docked and res.reason == "timeout" and res.t_end_s == pytest.approx(5.0)
+    assert res.exit_code == 12
 
 
 def test_freeze_event_repeats_features(cfg):

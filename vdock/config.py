@@ -124,6 +124,30 @@ class DecisionConfig:
     reset_pid_on_state_change: bool = _f(True)
 
 
+@dataclass
+class FailureConfig:
+    """Failure handling around Algorithm 1 (control/supervisor.py); the paper has none."""
+
+    enabled: bool = _f(True)
+    total_timeout_s: float = _f(240.0, gt=0)
+    blind_timeout_s: float = _f(30.0, gt=0)  # searching before B was ever seen: dock not found
+    lost_timeout_s: float = _f(20.0, gt=0)  # searching after B was seen: lost during approach
+    aiming_timeout_s: float = _f(20.0, gt=0)
+    adistance_timeout_s: float = _f(60.0, gt=0)
+    atangent_timeout_s: float = _f(20.0, gt=0)
+    around_timeout_s: float = _f(60.0, gt=0)
+    parking_timeout_s: float = _f(20.0, gt=0)  # no contact within this: no contact
+    max_retries: int = _f(2, lo=0)
+    gate_enabled: bool = _f(True)
+    gate_lateral_cm: float = _f(2.5, gt=0)  # near-dock gate (Fetch uses 2.5 cm and 5 deg)
+    gate_heading_deg: float = _f(5.0, gt=0)
+    gate_dwell_cycles: int = _f(5, lo=1)  # features averaged, standing still, before the gate decides
+    backout_speed_cm_s: float = _f(8.0, gt=0)
+    backout_max_cm: float = _f(80.0, gt=0)  # give up backing out (blind) after this far
+    search_sweep: bool = _f(False)  # Blind: sweep the pan servo before turning the body
+    sweep_rate_deg_s: float = _f(60.0, gt=0)
+
+
 # --------------------------------------------------------------------------- vision
 @dataclass
 class ColourClassConfig:
@@ -175,7 +199,8 @@ class SimConfig:
     t_w_s: float = _f(0.1, gt=0)  # T_w
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
     t_max_s: float = _f(120.0, gt=0)
-    park_line_y_cm: float = _f(0.0)  # docked when the robot origin reaches this y_g
+    park_line_y_cm: float = _f(0.0)  # contact (docked) when the robot origin reaches this y_g
+    entrance_half_width_cm: float = _f(15.0, gt=0)
 
 
 @dataclass
@@ -183,6 +208,7 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
     decision: DecisionConfig = field(default_factory=DecisionConfig)
+    failure: FailureConfig = field(default_factory=FailureConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     sim: SimConfig = field(default_factory=SimConfig)

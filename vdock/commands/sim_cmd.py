@@ -19,7 +19,14 @@ def print_timeline(res: SimResult, out=None) -> None:
         dur = "" if s == "Docked" else f"{end - t:10.1f}"
         out.write(f"{s:<10} {t:9.1f} {dur}\n")
     f = res.summary()["final_pose"]
-    verdict = f"docked at {res.t_end_s:.1f} s" if res.docked else f"NOT docked ({res.reason}) after {res.t_end_s:.1f} s"
+    if res.docked:
+        verdict = f"docked at {res.t_end_s:.1f} s"
+    elif res.undocked:
+        verdict = f"undocked at {res.t_end_s:.1f} s"
+    else:
+        verdict = f"NOT docked: {res.reason} ({res.detail}) after {res.t_end_s:.1f} s"
+    if res.retries:
+        verdict += f", {res.retries} retr{'y' if res.retries == 1 else 'ies'}"
     out.write(f"{verdict}; final pose x={f['x_cm']:.2f} cm y={f['y_cm']:.2f} cm heading={f['heading_deg']:.2f} deg\n")
 
 
@@ -50,4 +57,4 @@ def run(args) -> int:
 
         paths = run_plots(res.rows, cfg, out, sc.name)
         print("wrote " + ", ".join(str(p) for p in [out / "log.csv", out / "summary.json", *paths]))
-    return 0 if res.docked else 1
+    return res.exit_code

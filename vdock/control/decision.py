@@ -88,6 +88,7 @@ class DecisionMaker:
         self.eps_ls = initial_servo_deg  # last servo command (Blind holds it)
         self.conditions = Conditions()
         self._parking_blind = False
+        self._sweep_phase = 0  # Blind search: 0 sweep left, 1 sweep right, 2 turn the body
 
     # ------------------------------------------------------------------ conditions
     def _conditions(self, f: Features, servo_deg: float) -> Conditions:
@@ -138,6 +139,7 @@ class DecisionMaker:
         c = self._conditions(f, servo_deg)
         new = self._transition(f, c)
         if new != self.state:
+            self._sweep_phase = 0
             if self.d.reset_pid_on_state_change:
                 self.pid_w.reset()
                 self.pid_v.reset()
@@ -158,6 +160,17 @@ class DecisionMaker:
         d, u0 = self.d, self.cfg.camera.u0_px
         s = self.state
         if s == State.BLIND:
+            fc = self.cfg.failure
+            if fc.search_sweep and self._sweep_phase < 2:
+                # sweep the pan servo to both limits before turning the body
+                lim = min(90.0, d.servo_limit_deg)
+                target = lim if self._sweep_phase == 0 else -lim
+                step = fc.sweep_rate_deg_s * dt
+                delta = target - self.eps_ls
+                if abs(delta) <= step:
+                    self._sweep_phase += 1
+                    return Command(0.0, 0.0, target)
+                return Command(0.0, 0.0, self.eps_ls + (step if delta > 0 else -step))
             return Command(0.0, d.w_self_rad_s, self.eps_ls)
         if s == State.AIMING:
             return Command(0.0, self._w_pid(f, dt),
@@ -179,6 +192,16 @@ class DecisionMaker:
                 self._parking_blind = True
             return Command(d.v_set_cm_s, 0.0 if self._parking_blind else self._w_pid(f, dt), 0.0)
         return Command.stop(self.eps_ls)  # DOCKED
+
+    def restart(self, state: State) -> None:
+        """Jump to ``state`` with fresh controllers (used by the supervisor's retries and gate)."""
+        self.state = state
+        self.pid_w.reset()
+        self.pid_v.reset()
+        self._parking_blind = False
+        self._sweep_phase = 0
+        if state not in (State.ATANGENT, State.AROUND):
+            self.v_side = 0
 
     def confirm_docked(self) -> None:
         """Docking confirmed (contact signal on hardware, the park line in sim)."""

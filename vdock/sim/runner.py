@@ -12,9 +12,13 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional, Protocol
 
 from vdock.config import Config
-from vdock.control.decision import DecisionMaker, State
+import numpy as np
+
+from vdock.control.decision import State
+from vdock.control.supervisor import DockingSupervisor, Failure
 from vdock.features import Features
 from vdock.geometry import wrap_deg
+from vdock.sim.disturbance import Disturbance, DisturbedSource, SimServo
 from vdock.sim.pose_refresher import RobotState, refresh
 from vdock.sim.scenario import Scenario
 from vdock.sim.virtual_camera import VirtualCamera
@@ -50,6 +54,17 @@ class SimResult:
     rows: list[dict] = field(default_factory=list)
     states: list[tuple[str, float]] = field(default_factory=list)  # (state label, t_start_s)
     reason: Optional[str] = None
+    detail: str = ""
+    retries: int = 0
+    events: list = field(default_factory=list)  # (t_s, text) from the supervisor
+    undocked: bool = False
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def exit_code(self) -> int:
+        if self.docked or self.undocked:
+            return 0
+        return Failure(self.reason).exit_code if self.reason else 1
 
     def summary(self) -> dict:
         return {
@@ -59,9 +74,14 @@ class SimResult:
             "t_docked_s": round(self.t_end_s, 3) if self.docked else None,
             "t_end_s": round(self.t_end_s, 3),
             "reason": self.reason,
+            "detail": self.detail,
+            "retries": self.retries,
+            "undocked": self.undocked,
+            "start_pose": {"x_cm": self.start[0], "y_cm": self.start[1], "heading_deg": self.start[2]},
             "final_pose": {"x_cm": round(self.final.x_cm, 3), "y_cm": round(self.final.y_cm, 3),
                            "heading_deg": round(wrap_deg(math.degrees(self.final.heading_rad)), 3)},
             "states": [{"state": s, "t_start_s": round(t, 3)} for s, t in self.states],
+            "events": [{"t_s": round(t, 3), "event": e} for t, e in self.events],
             "cycles": len(self.rows),
         }
 
@@ -70,15 +90,30 @@ def _r(x: Optional[float], nd: int = 3) -> Optional[float]:
     return None if x is None else round(float(x), nd)
 
 
+def is_docked_pose(cfg: Config, x_cm: float, y_cm: float) -> bool:
+    """In the station: past the park line, within the entrance."""
+    bx = cfg.benchmark.vertex_b_cm[0]
+    return y_cm >= cfg.sim.park_line_y_cm and abs(x_cm - bx) <= cfg.sim.entrance_half_width_cm
+
+
 def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = None, camera_name: str = "analytic",
-             on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True) -> SimResult:
-    """Run one docking of ``scenario``; stop when docked or at ``sim.t_max_s``."""
+             on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True,
+             disturbance: Optional[Disturbance] = None, undock: bool = False) -> SimResult:
+    """Run one docking (or undocking) of ``scenario``; stop when the supervisor is done
+    or at ``sim.t_max_s``."""
     sim = cfg.sim
+    dist = disturbance or Disturbance()
     source = source or AnalyticSource(cfg)
+    if dist != Disturbance(seed=dist.seed):
+        source = DisturbedSource(source, dist)
+    rng = np.random.default_rng(dist.seed + 7919)
     x, y, h = scenario.start
     robot = RobotState(x, y, math.radians(h))
+    servo_model = SimServo(scenario.servo_deg, dist)
     servo = scenario.servo_deg
-    dm = DecisionMaker(cfg, servo)
+    sup = DockingSupervisor(cfg, servo)
+    if undock:
+        sup.start_undock()
     events = list(scenario.events)
     rows: list[dict] = []
     states: list[tuple[str, float]] = []
@@ -86,8 +121,8 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
     last_f: Optional[Features] = None
     dt = sim.dt_s
     n_max = int(math.ceil(sim.t_max_s / dt))
-    docked = False
     t = 0.0
+    contact = False
     for k in range(n_max + 1):
         t = k * dt
         note = []
@@ -100,30 +135,42 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
                 robot = RobotState(ev.drag_to[0], ev.drag_to[1], math.radians(ev.drag_to[2]))
             elif ev.freeze_camera_s is not None:
                 frozen_until = t + ev.freeze_camera_s
+            elif ev.fault is not None:
+                sup.fault(ev.fault)
         if last_f is not None and t < frozen_until:
             f = last_f
         else:
             f = source.features(robot, servo, t, dt)
         last_f = f
-        cmd = dm.step(f, servo, dt)
-        if not states or states[-1][0] != dm.state.label:
-            states.append((dm.state.label, t))
+        cmd = sup.step(f, servo, dt, contact)
+        label = sup.label
+        if not states or states[-1][0] != label:
+            states.append((label, t))
         row = {"t_s": round(t, 4), "x_cm": robot.x_cm, "y_cm": robot.y_cm,
                "heading_deg": wrap_deg(math.degrees(robot.heading_rad)), "servo_deg": servo,
-               "state": dm.state.label, "B_f": int(f.B_f), "u_L": _r(f.u_L), "u_B": _r(f.u_B), "u_R": _r(f.u_R),
+               "state": label, "B_f": int(f.B_f), "u_L": _r(f.u_L), "u_B": _r(f.u_B), "u_R": _r(f.u_R),
                "dl": _r(f.dl), "v_cmd_cm_s": cmd.v_cm_s, "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
                "v_cm_s": robot.v_cm_s, "w_rad_s": robot.w_rad_s, "event": "; ".join(note)}
         if keep_rows:
             rows.append(row)
         if on_cycle is not None:
             on_cycle(row, f)
-        robot = refresh(robot, cmd.v_cm_s, cmd.w_rad_s, dt, sim.t_v_s, sim.t_w_s, sim.substeps)
-        servo = cmd.servo_deg  # eq. (10): the servo reaches its command within the cycle
-        if dm.state == State.PARKING and robot.y_cm >= sim.park_line_y_cm:
-            dm.confirm_docked()
-            docked = True
-            t += dt
-            states.append((State.DOCKED.label, t))
+        if sup.done:
             break
-    return SimResult(scenario.name, camera_name, docked, t, robot, rows, states,
-                     None if docked else "timeout")
+        v, w = cmd.v_cm_s, cmd.w_rad_s
+        if dist.slip > 0:
+            k_slip = 1.0 - rng.uniform(0.0, dist.slip)
+            v, w = v * k_slip, w * k_slip
+        robot = refresh(robot, v, w, dt, sim.t_v_s, sim.t_w_s, sim.substeps)
+        servo = servo_model.step(cmd.servo_deg, dt)
+        contact = sup.dm.state == State.PARKING and robot.y_cm >= sim.park_line_y_cm
+    out = sup.outcome
+    if out is None:
+        reason, detail = Failure.TIMEOUT.value, f"simulation ended at t_max = {sim.t_max_s:.0f} s"
+        docked = undocked = False
+        retries = sup.retries
+    else:
+        reason = out.reason.value if out.reason else None
+        detail, docked, undocked, retries = out.detail, out.docked, out.undocked, out.retries
+    return SimResult(scenario.name, camera_name, docked, t, robot, rows, states, reason, detail, retries,
+                     list(sup.events), undocked, tuple(scenario.start))

@@ -9,6 +9,7 @@ Built in: ``sim1`` and ``sim2`` of the paper's Section 4.  A scenario YAML file:
       - {t_s: 9.4, rotate_deg: -15}              # kick the heading (clockwise < 0)
       - {t_s: 21.9, drag_to: [120, -160, 0]}     # move the robot to a pose
       - {t_s: 5.0, freeze_camera_s: 1.0}         # camera repeats its last view
+      - {t_s: 8.0, fault: "servo overload"}      # a driver fault
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ class Event:
     rotate_deg: Optional[float] = None
     drag_to: Optional[tuple[float, float, float]] = None
     freeze_camera_s: Optional[float] = None
+    fault: Optional[str] = None  # a driver fault, reported to the supervisor
 
     def describe(self) -> str:
+        if self.fault is not None:
+            return f"fault: {self.fault}"
         if self.rotate_deg is not None:
             return f"rotate {self.rotate_deg:+.1f} deg"
         if self.drag_to is not None:
@@ -90,12 +94,15 @@ def from_dict(data: object, src: str) -> Scenario:
         if not isinstance(e, dict) or "t_s" not in e:
             raise InputError(f"scenario {src}: {key}: expected a mapping with t_s")
         kinds = [k for k in e if k != "t_s"]
-        if len(kinds) != 1 or kinds[0] not in ("rotate_deg", "drag_to", "freeze_camera_s"):
-            raise InputError(f"scenario {src}: {key}: needs exactly one of rotate_deg, drag_to, freeze_camera_s")
+        if len(kinds) != 1 or kinds[0] not in ("rotate_deg", "drag_to", "freeze_camera_s", "fault"):
+            raise InputError(f"scenario {src}: {key}: needs exactly one of rotate_deg, drag_to, freeze_camera_s, "
+                             f"fault")
         ev = Event(_num(e["t_s"], f"{key}.t_s", src))
         k = kinds[0]
         if k == "drag_to":
             ev.drag_to = _triple(e[k], f"{key}.drag_to", src)
+        elif k == "fault":
+            ev.fault = str(e[k])
         else:
             setattr(ev, k, _num(e[k], f"{key}.{k}", src))
         sc.events.append(ev)

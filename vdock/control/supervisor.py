@@ -1,0 +1,241 @@
+"""Failure handling around Algorithm 1: timeouts, retries, the near-dock gate,
+contact confirmation, typed failure reasons, undocking.
+
+The paper's state machine (:class:`DecisionMaker`) stays as it is; the
+supervisor watches it and steps in:
+
+- a timeout per state and for the whole docking;
+- on a retryable failure (a state timeout, a failed gate, no contact) it backs
+  out to R_g (reversing, B kept centred; blind while B is above the view) and
+  restarts from Aiming, up to ``max_retries`` times;
+- the near-dock gate: before Parking it stands still for a few cycles,
+  estimates the lateral offset and heading error from the averaged features
+  and retries when either is beyond tolerance;
+- docking is confirmed by the contact signal (park line in sim, a mapped CAN
+  signal on hardware) within ``parking_timeout_s``;
+- undocking backs out of the station to R_g.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from vdock.config import Config
+from vdock.control.decision import Command, DecisionMaker, State
+from vdock.control.pose_estimate import EntrancePoseEstimator, PoseEstimate
+from vdock.features import Features
+
+
+class Failure(str, enum.Enum):
+    """Why a docking failed; the value is what logs and summary.json say."""
+
+    DOCK_NOT_FOUND = "dock_not_found"
+    LOST = "lost_during_approach"
+    TIMEOUT = "timeout"
+    GATE_FAILED = "gate_failed"
+    NO_CONTACT = "no_contact"
+    DRIVER_FAULT = "driver_fault"
+
+    @property
+    def exit_code(self) -> int:
+        return {"dock_not_found": 10, "lost_during_approach": 11, "timeout": 12, "gate_failed": 13,
+                "no_contact": 14, "driver_fault": 15}[self.value]
+
+
+class Mode(enum.Enum):
+    RUN = "run"  # Algorithm 1 drives
+    GATE = "Gate"
+    BACKOUT = "Backout"
+    DONE = "done"
+
+
+@dataclass
+class Outcome:
+    docked: bool = False
+    undocked: bool = False
+    reason: Optional[Failure] = None
+    detail: str = ""
+    retries: int = 0
+    events: list = field(default_factory=list)  # (t_s, text)
+
+
+class DockingSupervisor:
+    def __init__(self, cfg: Config, initial_servo_deg: float = 0.0):
+        self.cfg = cfg
+        self.f = cfg.failure
+        self.dm = DecisionMaker(cfg, initial_servo_deg)
+        self.mode = Mode.RUN
+        self.t = 0.0
+        self.t_state = 0.0  # time in the current dm state (or mode)
+        self._last_key: object = None
+        self.seen_b = False
+        self.retries = 0
+        self.gate_passed = False
+        self._gate: list[Features] = []
+        self.gate_estimate: Optional[PoseEstimate] = None
+        self._backout_cm = 0.0
+        self._undock = False
+        self.outcome: Optional[Outcome] = None
+        self.events: list[tuple[float, str]] = []
+        self._estimator = EntrancePoseEstimator(cfg)
+
+    # ------------------------------------------------------------------ status
+    @property
+    def label(self) -> str:
+        if self.mode in (Mode.GATE, Mode.BACKOUT):
+            return self.mode.value
+        if self.outcome is not None and not self.outcome.docked:
+            return "Undocked" if self.outcome.undocked else "Failed"
+        return self.dm.state.label
+
+    @property
+    def done(self) -> bool:
+        return self.outcome is not None
+
+    def _finish(self, docked: bool = False, reason: Optional[Failure] = None, detail: str = "",
+                undocked: bool = False) -> None:
+        self.mode = Mode.DONE
+        self.outcome = Outcome(docked, undocked, reason, detail, self.retries, list(self.events))
+        self.events.append((self.t, "docked" if docked else ("undocked" if undocked else f"failed: {reason.value}")))
+
+    def fault(self, detail: str) -> None:
+        """A driver reported a fault: stop, fail with ``driver_fault``."""
+        if not self.done:
+            self._finish(reason=Failure.DRIVER_FAULT, detail=detail)
+
+    def start_undock(self) -> None:
+        """From docked: back out to R_g, then stop."""
+        self._undock = True
+        self.outcome = None
+        self._enter_backout("undock")
+
+    # ------------------------------------------------------------------ retries
+    def _retry(self, reason: Failure, detail: str) -> None:
+        if not self.f.enabled or self.retries >= self.f.max_retries:
+            self._finish(reason=reason, detail=detail)
+            return
+        self.retries += 1
+        self.events.append((self.t, f"retry {self.retries}/{self.f.max_retries} after {reason.value}: {detail}"))
+        self._enter_backout(reason.value)
+
+    def _enter_backout(self, why: str) -> None:
+        self.mode = Mode.BACKOUT
+        self._backout_cm = 0.0
+        self.gate_passed = False
+        self.t_state = 0.0
+
+    def _backout(self, f: Features, dt: float) -> Command:
+        d = self.cfg.decision
+        at_rg = f.B_f and f.dl is not None and f.dl <= d.l_set_px + d.c4_px
+        if at_rg or (self._undock and self._backout_cm > 0 and f.B_f and f.dl is not None and f.dl <= d.l_set_px):
+            if self._undock:
+                self._finish(undocked=True)
+                return Command.stop(0.0)
+            self.mode = Mode.RUN
+            self.dm.restart(State.AIMING)
+            self.t_state = 0.0
+            return Command.stop(0.0)
+        if self._backout_cm > self.f.backout_max_cm:
+            self._finish(reason=Failure.LOST, detail=f"B not back in view after backing out {self._backout_cm:.0f} cm")
+            return Command.stop(0.0)
+        v = -self.f.backout_speed_cm_s
+        self._backout_cm += abs(v) * dt
+        w = 0.0
+        if f.B_f and f.u_B is not None:
+            w = self.dm.pid_w(self.cfg.camera.u0_px - f.u_B, dt)
+        return Command(v, w, 0.0)
+
+    # ------------------------------------------------------------------ gate
+    def _gate_step(self, f: Features) -> Command:
+        if not f.B_f:
+            self._retry(Failure.GATE_FAILED, "B lost during the gate")
+            return Command.stop(0.0)
+        self._gate.append(f)
+        if len(self._gate) < self.f.gate_dwell_cycles:
+            return Command.stop(0.0)
+        avg = _mean_features(self._gate)
+        self._gate = []
+        est = self._estimator.estimate(avg)
+        self.gate_estimate = est
+        if est is None:
+            self._retry(Failure.GATE_FAILED, "no pose estimate")
+            return Command.stop(0.0)
+        ok = abs(est.lateral_cm) <= self.f.gate_lateral_cm and abs(est.heading_error_deg) <= self.f.gate_heading_deg
+        self.events.append((self.t, f"gate: lateral {est.lateral_cm:+.2f} cm, heading {est.heading_error_deg:+.2f} deg "
+                                    f"-> {'pass' if ok else 'fail'}"))
+        if not ok:
+            self._retry(Failure.GATE_FAILED, f"lateral {est.lateral_cm:+.2f} cm, heading {est.heading_error_deg:+.2f} deg")
+            return Command.stop(0.0)
+        self.gate_passed = True
+        self.mode = Mode.RUN
+        self.dm.restart(State.PARKING)
+        self.t_state = 0.0
+        return Command(self.cfg.decision.v_set_cm_s, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ step
+    def _timeout_for(self, s: State) -> Optional[float]:
+        f = self.f
+        return {State.AIMING: f.aiming_timeout_s, State.ADISTANCE: f.adistance_timeout_s,
+                State.ATANGENT: f.atangent_timeout_s, State.AROUND: f.around_timeout_s,
+                State.PARKING: f.parking_timeout_s}.get(s)
+
+    def step(self, feats: Features, servo_deg: float, dt: float, contact: bool = False) -> Command:
+        """One cycle: features and servo read back in, the command out.  ``contact`` is the
+        docking-confirmed signal (park line in sim, charging contact on hardware)."""
+        self.t += dt
+        if self.done:
+            return Command.stop(servo_deg)
+        if feats.B_f:
+            self.seen_b = True
+        if self.f.enabled and self.t > self.f.total_timeout_s:
+            self._finish(reason=Failure.TIMEOUT, detail=f"no docking within {self.f.total_timeout_s:.0f} s")
+            return Command.stop(servo_deg)
+        key = self.mode if self.mode != Mode.RUN else self.dm.state
+        if key != self._last_key:
+            self.t_state = 0.0
+            self._last_key = key
+        self.t_state += dt
+        if self.mode == Mode.BACKOUT:
+            return self._backout(feats, dt)
+        if self.mode == Mode.GATE:
+            return self._gate_step(feats)
+        if self.dm.state == State.PARKING and contact:
+            self.dm.confirm_docked()
+            self._finish(docked=True)
+            return Command.stop(0.0)
+        prev = self.dm.state
+        cmd = self.dm.step(feats, servo_deg, dt)
+        s = self.dm.state
+        if s == State.PARKING and prev != State.PARKING and self.f.enabled and self.f.gate_enabled \
+                and not self.gate_passed:
+            self.dm.restart(prev)
+            self.mode = Mode.GATE
+            self._gate = [feats]
+            return Command.stop(0.0)
+        if not self.f.enabled:
+            return cmd
+        if s == State.BLIND:
+            if not self.seen_b and self.t_state > self.f.blind_timeout_s:
+                self._finish(reason=Failure.DOCK_NOT_FOUND, detail=f"nothing seen in {self.t_state:.0f} s")
+                return Command.stop(servo_deg)
+            if self.seen_b and self.t_state > self.f.lost_timeout_s:
+                self._finish(reason=Failure.LOST, detail=f"B lost for {self.t_state:.0f} s")
+                return Command.stop(servo_deg)
+        limit = self._timeout_for(s)
+        if limit is not None and self.t_state > limit:
+            reason = Failure.NO_CONTACT if s == State.PARKING else Failure.TIMEOUT
+            self._retry(reason, f"{s.label} over {limit:.0f} s")
+            return Command.stop(0.0)
+        return cmd
+
+
+def _mean_features(fs: list[Features]) -> Features:
+    def m(name: str) -> Optional[float]:
+        vals = [getattr(f, name) for f in fs if getattr(f, name) is not None]
+        return float(np.mean(vals)) if len(vals) * 2 > len(fs) else None
+
+    return Features(True, m("u_L"), m("u_B"), m("u_R"), m("dl"))
