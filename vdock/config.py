@@ -130,8 +130,8 @@ class FailureConfig:
 
     enabled: bool = _f(True)
     total_timeout_s: float = _f(240.0, gt=0)
-    blind_timeout_s: float = _f(30.0, gt=0)  # searching before B was ever seen: dock not found
-    lost_timeout_s: float = _f(20.0, gt=0)  # searching after B was seen: lost during approach
+    blind_timeout_s: float = _f(40.0, gt=0)  # searching before B was ever seen: dock not found
+    lost_timeout_s: float = _f(40.0, gt=0)  # searching after B was seen: lost during approach
     aiming_timeout_s: float = _f(20.0, gt=0)
     adistance_timeout_s: float = _f(60.0, gt=0)
     atangent_timeout_s: float = _f(20.0, gt=0)
@@ -144,6 +144,7 @@ class FailureConfig:
     gate_dwell_cycles: int = _f(5, lo=1)  # features averaged, standing still, before the gate decides
     backout_speed_cm_s: float = _f(8.0, gt=0)
     backout_max_cm: float = _f(80.0, gt=0)  # give up backing out (blind) after this far
+    reposition_cm: float = _f(40.0, lo=0)  # after a fruitless search turn, back off this far (0: never)
     search_sweep: bool = _f(False)  # Blind: sweep the pan servo before turning the body
     sweep_rate_deg_s: float = _f(60.0, gt=0)
 
@@ -200,7 +201,9 @@ class SimConfig:
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
     t_max_s: float = _f(120.0, gt=0)
     park_line_y_cm: float = _f(0.0)  # contact (docked) when the robot origin reaches this y_g
-    entrance_half_width_cm: float = _f(15.0, gt=0)
+    entrance_half_width_cm: float = _f(15.0, gt=0)  # outside it, y_g = park line is the mother's hull
+    contact_lateral_cm: float = _f(3.0, gt=0)  # the charging contact closes only this well aligned
+    contact_heading_deg: float = _f(10.0, gt=0)
 
 
 @dataclass

@@ -148,3 +148,52 @@ def run_plots(rows: Sequence[dict], cfg: Config, out: Path, name: str) -> list[P
     states_plot(rows, paths[1], f"{name}: states")
     features_plot(rows, paths[2], cfg.camera.u0_px, cfg.decision.l_set_px, f"{name}: u_B and dl")
     return paths
+
+
+_FAIL_COLOURS = {"dock_not_found": "#7f7f7f", "lost_during_approach": "#ff7f0e", "timeout": "#d62728",
+                 "gate_failed": "#9467bd", "no_contact": "#8c564b", "driver_fault": "#e377c2"}
+
+
+def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
+    """A map of the start positions coloured by outcome, and the error distributions."""
+    import numpy as np
+
+    p1, p2 = out / "eval_map.png", out / "eval_errors.png"
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ext = max(100.0, max(max(abs(r.start[0]), abs(r.start[1])) for r in results) * 1.05)
+    draw_areas(ax, ext)
+    draw_marker(ax, cfg)
+    ok = [r for r in results if r.docked]
+    ax.scatter([r.start[0] for r in ok], [r.start[1] for r in ok], s=6, c="tab:green", label=f"docked ({len(ok)})")
+    for reason, col in _FAIL_COLOURS.items():
+        bad = [r for r in results if not r.docked and r.reason == reason]
+        if bad:
+            ax.scatter([r.start[0] for r in bad], [r.start[1] for r in bad], s=28, c=col, marker="x",
+                       label=f"{reason} ({len(bad)})")
+    ax.set_xlim(-ext, ext)
+    ax.set_ylim(-ext, 0.2 * ext)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x_g (cm)")
+    ax.set_ylabel("y_g (cm)")
+    ax.set_title(f"Start positions by outcome ({len(results)} runs)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+    fig, axs = plt.subplots(1, 3, figsize=(11, 3.2))
+    data = [(np.abs([r.x_cm for r in ok]), "|lateral offset| (cm)"),
+            (np.abs([r.heading_err_deg for r in ok]), "|heading error| (deg)"),
+            (np.array([r.t_s for r in ok]), "time to dock (s)")]
+    for a, (d, label) in zip(axs, data):
+        if len(d):
+            a.hist(d, bins=30, color="tab:blue", alpha=0.8)
+            a.axvline(np.percentile(d, 95), color="tab:red", ls="--", lw=1, label="p95")
+            a.legend(fontsize=8)
+        a.set_xlabel(label)
+        a.grid(alpha=0.3)
+    axs[0].set_ylabel("runs")
+    fig.tight_layout()
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    return [p1, p2]

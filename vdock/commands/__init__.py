@@ -15,7 +15,8 @@ def register_extra(sub, add_config, triple) -> None:
         importlib.import_module(f"vdock.commands.{mod}").add_parser(sub, add_config, triple)
 
 
-_EXTRA: dict[str, str] = {"detect": "detect_cmd", "marker": "marker_cmd"}
+_EXTRA: dict[str, str] = {"detect": "detect_cmd", "marker": "marker_cmd", "undock": "undock_cmd",
+                          "eval": "eval_cmd"}
 
 
 def dispatch(args: argparse.Namespace) -> int:

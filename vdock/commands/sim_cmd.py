@@ -35,6 +35,9 @@ def run(args) -> int:
     sc = scen.load(args.scenario)
     if args.start is not None:
         sc.start = tuple(args.start)
+    from vdock.sim.runner import is_docked_pose
+    if is_docked_pose(cfg, sc.start[0], sc.start[1]):
+        raise InputError(f"refused: already docked at ({sc.start[0]:g}, {sc.start[1]:g}); run `vdock undock` first")
     out = prepare_out_dir(args.out)
     camera = args.camera or "rendered"
     if args.video and camera != "rendered":

@@ -19,6 +19,7 @@ supervisor watches it and steps in:
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -50,6 +51,7 @@ class Mode(enum.Enum):
     RUN = "run"  # Algorithm 1 drives
     GATE = "Gate"
     BACKOUT = "Backout"
+    REPOSITION = "Reposition"  # a full search turn saw nothing: move, then search again
     DONE = "done"
 
 
@@ -79,6 +81,8 @@ class DockingSupervisor:
         self.gate_estimate: Optional[PoseEstimate] = None
         self._backout_cm = 0.0
         self._undock = False
+        self._search_turn = 0.0  # body rotation commanded in the current Blind search, rad
+        self._repo_cm = 0.0
         self.outcome: Optional[Outcome] = None
         self.events: list[tuple[float, str]] = []
         self._estimator = EntrancePoseEstimator(cfg)
@@ -86,7 +90,7 @@ class DockingSupervisor:
     # ------------------------------------------------------------------ status
     @property
     def label(self) -> str:
-        if self.mode in (Mode.GATE, Mode.BACKOUT):
+        if self.mode in (Mode.GATE, Mode.BACKOUT, Mode.REPOSITION):
             return self.mode.value
         if self.outcome is not None and not self.outcome.docked:
             return "Undocked" if self.outcome.undocked else "Failed"
@@ -140,7 +144,14 @@ class DockingSupervisor:
             self.t_state = 0.0
             return Command.stop(0.0)
         if self._backout_cm > self.f.backout_max_cm:
-            self._finish(reason=Failure.LOST, detail=f"B not back in view after backing out {self._backout_cm:.0f} cm")
+            if self._undock:
+                self._finish(reason=Failure.LOST, detail=f"B not in view after backing out {self._backout_cm:.0f} cm")
+                return Command.stop(0.0)
+            # backed out blind and still nothing in view: search for it
+            self.events.append((self.t, f"backed out {self._backout_cm:.0f} cm without seeing B: searching"))
+            self.mode = Mode.RUN
+            self.dm.restart(State.BLIND)
+            self.t_state = 0.0
             return Command.stop(0.0)
         v = -self.f.backout_speed_cm_s
         self._backout_cm += abs(v) * dt
@@ -152,7 +163,9 @@ class DockingSupervisor:
     # ------------------------------------------------------------------ gate
     def _gate_step(self, f: Features) -> Command:
         if not f.B_f:
-            self._retry(Failure.GATE_FAILED, "B lost during the gate")
+            self._gate_missed += 1
+            if self._gate_missed > self.f.gate_dwell_cycles:
+                self._retry(Failure.GATE_FAILED, "B lost during the gate")
             return Command.stop(0.0)
         self._gate.append(f)
         if len(self._gate) < self.f.gate_dwell_cycles:
@@ -196,13 +209,24 @@ class DockingSupervisor:
             return Command.stop(servo_deg)
         key = self.mode if self.mode != Mode.RUN else self.dm.state
         if key != self._last_key:
-            self.t_state = 0.0
+            if not (key == State.BLIND and self._last_key == Mode.REPOSITION):
+                self.t_state = 0.0  # a search interrupted by repositioning goes on counting
+            if key != State.BLIND:
+                self._search_turn = 0.0
             self._last_key = key
         self.t_state += dt
         if self.mode == Mode.BACKOUT:
             return self._backout(feats, dt)
         if self.mode == Mode.GATE:
             return self._gate_step(feats)
+        if self.mode == Mode.REPOSITION:
+            if feats.B_f or self._repo_cm >= self.f.reposition_cm:
+                self.mode = Mode.RUN
+                self.dm.restart(State.BLIND)
+                self._search_turn = 0.0
+            else:
+                self._repo_cm += self.f.backout_speed_cm_s * dt
+                return Command(-self.f.backout_speed_cm_s, 0.0, servo_deg)
         if self.dm.state == State.PARKING and contact:
             self.dm.confirm_docked()
             self._finish(docked=True)
@@ -215,10 +239,19 @@ class DockingSupervisor:
             self.dm.restart(prev)
             self.mode = Mode.GATE
             self._gate = [feats]
+            self._gate_missed = 0
             return Command.stop(0.0)
         if not self.f.enabled:
             return cmd
         if s == State.BLIND:
+            self._search_turn += abs(cmd.w_rad_s) * dt
+            if self.f.reposition_cm > 0 and self._search_turn > 2 * math.pi + 0.5:
+                # a whole turn and nothing: B may be right above us (< 20 cm); back off and look again
+                self.events.append((self.t, f"search turn found nothing: backing off {self.f.reposition_cm:.0f} cm"))
+                self.mode = Mode.REPOSITION
+                self._repo_cm = 0.0
+                self._search_turn = 0.0
+                return Command.stop(servo_deg)
             if not self.seen_b and self.t_state > self.f.blind_timeout_s:
                 self._finish(reason=Failure.DOCK_NOT_FOUND, detail=f"nothing seen in {self.t_state:.0f} s")
                 return Command.stop(servo_deg)

@@ -26,14 +26,27 @@ class Disturbance:
 
 
 class DisturbedSource:
-    """Wraps a feature source with noise, drops and latency."""
+    """Wraps a feature source with noise, drops and latency, then (given a tracker) the
+    Kalman tracker, as on the robot where detections always pass through it."""
 
-    def __init__(self, source, d: Disturbance):
+    def __init__(self, source, d: Disturbance, tracker=None):
         self.source, self.d = source, d
         self.rng = np.random.default_rng(d.seed)
         self.queue: deque = deque()
+        self.tracker = tracker
+        self._servo_prev: Optional[float] = None
 
     def features(self, robot: RobotState, servo_deg: float, t_s: float, dt_s: float) -> Features:
+        f = self._disturbed(robot, servo_deg, t_s, dt_s)
+        if self.tracker is None:
+            return f
+        from vdock.vision.tracker import camera_rate
+
+        prev = servo_deg if self._servo_prev is None else self._servo_prev
+        self._servo_prev = servo_deg
+        return self.tracker.update(f, dt_s, camera_rate(robot.w_rad_s, servo_deg, prev, dt_s))
+
+    def _disturbed(self, robot: RobotState, servo_deg: float, t_s: float, dt_s: float) -> Features:
         f = self.source.features(robot, servo_deg, t_s, dt_s)
         d = self.d
         if f.B_f and d.feature_noise_px > 0:

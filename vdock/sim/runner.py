@@ -96,16 +96,35 @@ def is_docked_pose(cfg: Config, x_cm: float, y_cm: float) -> bool:
     return y_cm >= cfg.sim.park_line_y_cm and abs(x_cm - bx) <= cfg.sim.entrance_half_width_cm
 
 
+def _hull(cfg: Config, r: RobotState) -> RobotState:
+    """The mother robot's hull: outside the entrance the robot cannot pass the park line."""
+    if r.y_cm > cfg.sim.park_line_y_cm and abs(r.x_cm - cfg.benchmark.vertex_b_cm[0]) > cfg.sim.entrance_half_width_cm:
+        return RobotState(r.x_cm, cfg.sim.park_line_y_cm, r.heading_rad, 0.0, r.w_rad_s)
+    return r
+
+
+def _contact(cfg: Config, r: RobotState) -> bool:
+    """The charging contact: past the park line, in the entrance and well aligned."""
+    s = cfg.sim
+    return (r.y_cm >= s.park_line_y_cm and abs(r.x_cm - cfg.benchmark.vertex_b_cm[0]) <= s.contact_lateral_cm
+            and abs(wrap_deg(math.degrees(r.heading_rad) - 90.0)) <= s.contact_heading_deg)
+
+
 def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = None, camera_name: str = "analytic",
              on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True,
-             disturbance: Optional[Disturbance] = None, undock: bool = False) -> SimResult:
+             disturbance: Optional[Disturbance] = None, undock: bool = False,
+             drag_clamp: Optional[Callable[[float, float], tuple[float, float]]] = None) -> SimResult:
     """Run one docking (or undocking) of ``scenario``; stop when the supervisor is done
     or at ``sim.t_max_s``."""
     sim = cfg.sim
     dist = disturbance or Disturbance()
     source = source or AnalyticSource(cfg)
     if dist != Disturbance(seed=dist.seed):
-        source = DisturbedSource(source, dist)
+        tracker = None
+        if isinstance(source, AnalyticSource) and cfg.tracker.enabled:
+            from vdock.vision.tracker import FeatureTracker
+            tracker = FeatureTracker(cfg)  # the rendered source has its own
+        source = DisturbedSource(source, dist, tracker)
     rng = np.random.default_rng(dist.seed + 7919)
     x, y, h = scenario.start
     robot = RobotState(x, y, math.radians(h))
@@ -122,7 +141,6 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
     dt = sim.dt_s
     n_max = int(math.ceil(sim.t_max_s / dt))
     t = 0.0
-    contact = False
     for k in range(n_max + 1):
         t = k * dt
         note = []
@@ -133,6 +151,11 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
                 robot.heading_rad += math.radians(ev.rotate_deg)
             elif ev.drag_to is not None:
                 robot = RobotState(ev.drag_to[0], ev.drag_to[1], math.radians(ev.drag_to[2]))
+            elif ev.drag_by is not None:
+                nx, ny = robot.x_cm + ev.drag_by[0], robot.y_cm + ev.drag_by[1]
+                if drag_clamp is not None:
+                    nx, ny = drag_clamp(nx, ny)
+                robot = RobotState(nx, ny, robot.heading_rad)
             elif ev.freeze_camera_s is not None:
                 frozen_until = t + ev.freeze_camera_s
             elif ev.fault is not None:
@@ -142,6 +165,7 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
         else:
             f = source.features(robot, servo, t, dt)
         last_f = f
+        contact = sup.dm.state == State.PARKING and _contact(cfg, robot)
         cmd = sup.step(f, servo, dt, contact)
         label = sup.label
         if not states or states[-1][0] != label:
@@ -163,7 +187,7 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
             v, w = v * k_slip, w * k_slip
         robot = refresh(robot, v, w, dt, sim.t_v_s, sim.t_w_s, sim.substeps)
         servo = servo_model.step(cmd.servo_deg, dt)
-        contact = sup.dm.state == State.PARKING and robot.y_cm >= sim.park_line_y_cm
+        robot = _hull(cfg, robot)
     out = sup.outcome
     if out is None:
         reason, detail = Failure.TIMEOUT.value, f"simulation ended at t_max = {sim.t_max_s:.0f} s"

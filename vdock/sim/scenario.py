@@ -30,10 +30,13 @@ class Event:
     drag_to: Optional[tuple[float, float, float]] = None
     freeze_camera_s: Optional[float] = None
     fault: Optional[str] = None  # a driver fault, reported to the supervisor
+    drag_by: Optional[tuple[float, float]] = None  # displace the robot by (dx_cm, dy_cm)
 
     def describe(self) -> str:
         if self.fault is not None:
             return f"fault: {self.fault}"
+        if self.drag_by is not None:
+            return "drag by ({:.0f}, {:.0f})".format(*self.drag_by)
         if self.rotate_deg is not None:
             return f"rotate {self.rotate_deg:+.1f} deg"
         if self.drag_to is not None:

@@ -1,0 +1,37 @@
+"""``vdock undock``: back out of the station to R_g (simulated robot)."""
+
+from __future__ import annotations
+
+from vdock import config
+from vdock.errors import InputError
+from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.sim.runner import LOG_FIELDS, is_docked_pose, simulate
+from vdock.sim.scenario import Scenario
+
+
+def add_parser(sub, add_config, triple) -> None:
+    p = sub.add_parser("undock", help="back out of the station to R_g; refused when not docked")
+    p.add_argument("--start", type=triple, default=(0.0, 0.5, 90.0), metavar="X,Y,HEADING_DEG",
+                   help="the docked pose (default 0,0.5,90)")
+    p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
+    p.add_argument("--out", default="runs/undock", metavar="DIR")
+    add_config(p)
+
+
+def run(args) -> int:
+    cfg = config.load(args.config)
+    x, y, h = args.start
+    if not is_docked_pose(cfg, x, y):
+        raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y >= {cfg.sim.park_line_y_cm:g} cm "
+                         f"and |x| <= {cfg.sim.entrance_half_width_cm:g} cm)")
+    out = prepare_out_dir(args.out)
+    source = None
+    if args.camera == "rendered":
+        from vdock.sim.rendered_source import RenderedSource
+        source = RenderedSource(cfg)
+    res = simulate(cfg, Scenario("undock", (x, y, h)), source, args.camera, undock=True)
+    write_rows(out / "log.csv", res.rows, LOG_FIELDS)
+    write_json(out / "summary.json", res.summary())
+    from vdock.commands.sim_cmd import print_timeline
+    print_timeline(res)
+    return res.exit_code

@@ -1,0 +1,153 @@
+"""Monte-Carlo evaluation: many dockings from random starts with disturbances.
+
+Run i draws everything from ``numpy.random.default_rng([seed, i])``, so the
+results for a seed are the same whatever the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Iterable, Optional
+
+import numpy as np
+
+from vdock.config import Config, from_dict, to_dict
+from vdock.geometry import wrap_deg
+from vdock.sim.disturbance import Disturbance
+from vdock.sim.scenario import Event, Scenario
+
+
+@dataclass
+class EvalSettings:
+    """The approach zone and the disturbances of an evaluation."""
+
+    camera: str = "analytic"
+    dist_min_cm: float = 60.0
+    dist_max_cm: float = 400.0
+    bearing_max_deg: float = 80.0  # from the entrance normal
+    feature_noise_px: float = 1.0
+    drop_prob: float = 0.05
+    latency_cycles: int = 0
+    servo_backlash_deg: float = 0.0
+    servo_lag_s: float = 0.0
+    slip: float = 0.0
+    kick_prob: float = 0.0  # chance that a run gets a heading kick at a random time
+    kick_max_deg: float = 90.0
+    drag_prob: float = 0.0  # chance that a run gets dragged at a random time
+    drag_max_cm: float = 100.0
+    events_t_max_s: float = 40.0
+
+
+@dataclass
+class RunResult:
+    index: int
+    start: tuple[float, float, float]
+    docked: bool
+    reason: Optional[str]
+    t_s: float
+    x_cm: float
+    heading_err_deg: float
+    retries: int
+    events: list = field(default_factory=list)
+
+
+def _in_zone(x: float, y: float, s: EvalSettings) -> tuple[float, float]:
+    """Clamp a point into the approach zone (in front of the V, within the bearing range)."""
+    d = min(max(math.hypot(x, y), 45.0), s.dist_max_cm)
+    phi = math.degrees(math.atan2(x, -y))
+    phi = max(-s.bearing_max_deg, min(s.bearing_max_deg, phi))
+    return d * math.sin(math.radians(phi)), -d * math.cos(math.radians(phi))
+
+
+def plan_run(i: int, seed: int, s: EvalSettings) -> tuple[Scenario, Disturbance]:
+    rng = np.random.default_rng([seed, i])
+    d = rng.uniform(s.dist_min_cm, s.dist_max_cm)
+    phi = math.radians(rng.uniform(-s.bearing_max_deg, s.bearing_max_deg))
+    x, y = d * math.sin(phi), -d * math.cos(phi)
+    h = rng.uniform(-180.0, 180.0)
+    events = []
+    if rng.random() < s.kick_prob:
+        events.append(Event(float(rng.uniform(2.0, s.events_t_max_s)),
+                            rotate_deg=float(rng.uniform(-s.kick_max_deg, s.kick_max_deg))))
+    if rng.random() < s.drag_prob:
+        t = float(rng.uniform(2.0, s.events_t_max_s))
+        ang = rng.uniform(0, 2 * math.pi)
+        r = rng.uniform(0.2, 1.0) * s.drag_max_cm
+        events.append(Event(t, drag_by=(r * math.cos(ang), r * math.sin(ang))))
+    dist = Disturbance(s.feature_noise_px, s.drop_prob, s.latency_cycles, s.servo_backlash_deg, s.servo_lag_s,
+                       s.slip, int(rng.integers(1 << 31)))
+    return Scenario(f"run{i}", (x, y, h), 0.0, sorted(events, key=lambda e: e.t_s)), dist
+
+
+def run_one(args: tuple[int, int, dict, dict]) -> RunResult:
+    """One evaluation run (a top-level function so worker processes can call it)."""
+    from vdock.sim.runner import simulate
+
+    i, seed, cfg_d, set_d = args
+    cfg = from_dict(cfg_d)
+    s = EvalSettings(**set_d)
+    sc, dist = plan_run(i, seed, s)
+    # a tracker tuned to the camera: its measurement noise is the feature noise
+    cfg.tracker.meas_sigma_px = max(cfg.tracker.meas_sigma_px, s.feature_noise_px)
+    source = None
+    if s.camera == "rendered":
+        from vdock.sim.rendered_source import RenderedSource
+        source = RenderedSource(cfg, seed=dist.seed % 100000)
+    res = simulate(cfg, sc, source, s.camera, keep_rows=False, disturbance=dist,
+                   drag_clamp=lambda x, y: _in_zone(x, y, s))
+    if source is not None:
+        source.close()
+    f = res.summary()["final_pose"]
+    return RunResult(i, sc.start, res.docked, res.reason, res.t_end_s, f["x_cm"],
+                     wrap_deg(f["heading_deg"] - 90.0), res.retries, [e["event"] for e in res.summary()["events"]])
+
+
+def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
+             progress: Optional[Callable[[Iterable], Iterable]] = None) -> list[RunResult]:
+    cfg_d, set_d = to_dict(cfg), asdict(settings)
+    work = [(i, seed, cfg_d, set_d) for i in range(runs)]
+    wrap = progress or (lambda it: it)
+    if jobs <= 1:
+        return [r for r in wrap(map(run_one, work))]
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork") if hasattr(mp, "get_context") else mp
+    with ctx.Pool(jobs) as pool:
+        out = list(wrap(pool.imap(run_one, work, chunksize=max(1, min(16, runs // (8 * jobs) or 1)))))
+    return out
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return (0.0, 0.0)
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def report(results: list[RunResult]) -> dict:
+    n = len(results)
+    ok = [r for r in results if r.docked]
+    lat = np.abs([r.x_cm for r in ok]) if ok else np.array([])
+    hd = np.abs([r.heading_err_deg for r in ok]) if ok else np.array([])
+    ts = np.array([r.t_s for r in ok]) if ok else np.array([])
+
+    def stats(a: np.ndarray, keys=("median", "p95", "max")) -> dict:
+        if len(a) == 0:
+            return {k: None for k in keys}
+        f = {"median": lambda: float(np.median(a)), "p95": lambda: float(np.percentile(a, 95)),
+             "max": lambda: float(np.max(a))}
+        return {k: round(f[k](), 4) for k in keys}
+
+    failures: dict[str, int] = {}
+    for r in results:
+        if not r.docked:
+            failures[r.reason or "unknown"] = failures.get(r.reason or "unknown", 0) + 1
+    lo, hi = wilson(len(ok), n)
+    return {"runs": n, "docked": len(ok), "success_rate": round(len(ok) / n, 5) if n else None,
+            "success_rate_ci95": [round(lo, 5), round(hi, 5)],
+            "lateral_cm": stats(lat), "heading_deg": stats(hd), "time_s": stats(ts, ("median", "p95")),
+            "failures": failures}
