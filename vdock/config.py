@@ -199,7 +199,7 @@ class SimConfig:
     t_v_s: float = _f(0.1, gt=0)  # T_v
     t_w_s: float = _f(0.1, gt=0)  # T_w
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
-    t_max_s: float = _f(120.0, gt=0)
+    t_max_s: float = _f(300.0, gt=0)
     park_line_y_cm: float = _f(0.0)  # contact (docked) when the robot origin reaches this y_g
     entrance_half_width_cm: float = _f(15.0, gt=0)  # outside it, y_g = park line is the mother's hull
     contact_lateral_cm: float = _f(3.0, gt=0)  # the charging contact closes only this well aligned

@@ -1,0 +1,56 @@
+"""Monte-Carlo evaluation (issue: docking you can trust)."""
+
+import json
+import subprocess
+import sys
+
+from vdock.sim.evaluation import EvalSettings, report, run_many, wilson
+
+
+def test_1000_noisy_analytic_runs(cfg):
+    """1 px feature noise and 5 % dropped frames: >= 99.5 % docked, tight final errors."""
+    res = run_many(cfg, EvalSettings(feature_noise_px=1.0, drop_prob=0.05), 1000, seed=0, jobs=2)
+    r = report(res)
+    assert r["runs"] == 1000 and r["success_rate"] >= 0.995, r
+    assert r["lateral_cm"]["p95"] <= 1.0 and r["heading_deg"]["p95"] <= 2.0, r
+
+
+def test_kicks_and_drags_all_recover(cfg):
+    s = EvalSettings(kick_prob=1.0, kick_max_deg=90.0, drag_prob=1.0, drag_max_cm=100.0)
+    res = run_many(cfg, s, 150, seed=1, jobs=2)
+    r = report(res)
+    assert r["docked"] == 150, [(x.index, x.reason) for x in res if not x.docked]
+
+
+def test_same_results_whatever_the_jobs(cfg):
+    s = EvalSettings(feature_noise_px=1.0, drop_prob=0.05, kick_prob=0.5, drag_prob=0.5)
+    a = run_many(cfg, s, 24, seed=5, jobs=1)
+    b = run_many(cfg, s, 24, seed=5, jobs=2)
+    assert [(r.docked, r.t_s, r.x_cm) for r in a] == [(r.docked, r.t_s, r.x_cm) for r in b]
+    c = run_many(cfg, s, 24, seed=6, jobs=1)
+    assert [r.start for r in a] != [r.start for r in c]
+
+
+def test_wilson_interval():
+    lo, hi = wilson(995, 1000)
+    assert 0.988 < lo < 0.995 < hi < 0.999
+    assert wilson(0, 0) == (0.0, 0.0)
+
+
+def test_rendered_eval_docks(cfg):
+    res = run_many(cfg, EvalSettings(camera="rendered", feature_noise_px=0.0, drop_prob=0.0), 4, seed=2, jobs=2)
+    assert all(r.docked for r in res), [(r.index, r.reason) for r in res]
+
+
+def test_cli_json_report_and_plots(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "12", "--jobs", "2", "--seed", "3",
+                        "--json", "--out", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert set(rep) >= {"runs", "docked", "success_rate", "lateral_cm", "heading_deg", "time_s", "failures"}
+    assert set(rep["lateral_cm"]) == {"median", "p95", "max"} and set(rep["time_s"]) == {"median", "p95"}
+    assert rep["runs"] == 12
+    for p in ("eval_map.png", "eval_errors.png", "runs.csv", "report.json"):
+        assert (tmp_path / p).exists()
+    bad = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "0"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
