@@ -190,6 +190,65 @@ class TrackerConfig:
     use_commanded_rate: bool = _f(True)  # predict the image shift of a body/servo turn
 
 
+# --------------------------------------------------------------------------- hardware
+@dataclass
+class ServoConfig:
+    """The pan servo (drivers/servo): protocol by name, serial port, mapping to eps_s."""
+
+    protocol: str = _f("sim", choices=("sim", "dynamixel2", "maestro"))
+    port: str = _f("/dev/ttyUSB0")
+    baudrate: int = _f(57600, gt=0)
+    id: int = _f(1, lo=0, hi=252)  # Dynamixel ID, or Maestro channel
+    zero_offset_deg: float = _f(180.0, lo=-360, hi=360)  # device angle at eps_s = 0 (Dynamixel 2048 = 180)
+    direction: int = _f(1, choices=None)  # +1: the device's positive turn is eps_s > 0 (left)
+    min_deg: float = _f(-95.0, lo=-180, hi=180)  # limits in eps_s
+    max_deg: float = _f(95.0, lo=-180, hi=180)
+    speed_deg_s: float = _f(180.0, gt=0)
+    timeout_s: float = _f(0.05, gt=0)
+    retries: int = _f(2, lo=0, hi=10)
+    maestro_center_us: float = _f(1500.0, gt=0)  # pulse at eps_s = 0
+    maestro_us_per_deg: float = _f(10.0, gt=0)
+
+    def validate(self, prefix: str, src) -> None:
+        if self.direction not in (-1, 1):
+            raise ConfigError(f"{prefix}.direction", f"must be 1 or -1, got {self.direction}", src)
+        if self.min_deg >= self.max_deg:
+            raise ConfigError(f"{prefix}.min_deg", f"must be below max_deg ({self.max_deg})", src)
+
+
+@dataclass
+class BaseConfig:
+    """The mobile base over CAN (drivers/base): protocol by name, python-can bus."""
+
+    protocol: str = _f("sim", choices=("sim", "agilex", "dbc"))
+    interface: str = _f("socketcan")  # python-can interface name ("virtual" in tests)
+    channel: str = _f("can0")
+    bitrate: int = _f(500000, gt=0)
+    command_period_s: float = _f(0.02, gt=0)  # AgileX expects 0x111 at 50 Hz
+    dbc_file: Optional[str] = _f(None)  # protocol dbc: the user's DBC file
+    # protocol dbc: which message/signal carries what ("Message.Signal"), and scales to cm/s, rad/s
+    cmd_v_signal: str = _f("")
+    cmd_w_signal: str = _f("")
+    fb_v_signal: str = _f("")
+    fb_w_signal: str = _f("")
+    estop_signal: str = _f("")
+    contact_signal: str = _f("")  # docking contact / charging; on AgileX too, when mapped
+    v_scale_cm_s: float = _f(100.0, gt=0)  # signal value (physical, after the DBC's scaling) -> cm/s
+    w_scale_rad_s: float = _f(1.0, gt=0)
+
+
+@dataclass
+class RuntimeConfig:
+    """The real-time loop (vdock run) and its watchdogs."""
+
+    rate_hz: float = _f(10.0, gt=0, hi=200)  # the paper's dT = 0.1 s
+    frame_timeout_s: float = _f(0.3, gt=0)  # no fresh frame for this long: stop
+    feedback_timeout_s: float = _f(0.3, gt=0)  # base feedback silent this long: stop
+    on_fault: str = _f("wait", choices=("wait", "exit"))  # resume when healthy, or exit
+    resume_after_s: float = _f(0.5, gt=0)  # healthy this long before resuming
+    fault_exit_s: float = _f(10.0, gt=0)  # with on_fault wait: give up after this long unhealthy
+
+
 # --------------------------------------------------------------------------- sim
 @dataclass
 class SimConfig:
@@ -214,6 +273,9 @@ class Config:
     failure: FailureConfig = field(default_factory=FailureConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    base: BaseConfig = field(default_factory=BaseConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
 

@@ -1,0 +1,98 @@
+"""Camera capture with OpenCV: a device index, a video file or a GStreamer pipeline.
+
+A capture thread keeps only the newest frame, so latency does not pile up;
+each frame carries its capture time and a sequence number, and the source
+says when frames stop coming (missing) or stop changing (frozen).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from vdock.config import CameraConfig
+from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
+
+
+def _open(source: str, cfg: CameraConfig) -> cv2.VideoCapture:
+    if source.isdigit():
+        cap = cv2.VideoCapture(int(source))
+    elif "!" in source:  # a GStreamer pipeline
+        cap = cv2.VideoCapture(source, cv2.CAP_GSTREAMER)
+    else:
+        cap = cv2.VideoCapture(source)
+    if not cap.isOpened():
+        raise DeviceError(f"camera {source}", "cannot open")
+    cap.set(cv2.CAP_PROP_FRAME_WIDTH, cfg.width_px)
+    cap.set(cv2.CAP_PROP_FRAME_HEIGHT, cfg.height_px)
+    cap.set(cv2.CAP_PROP_FPS, cfg.fps)
+    return cap
+
+
+class OpenCVCamera(CameraSource):
+    def __init__(self, cfg: CameraConfig, source: Optional[str] = None, realtime_file: bool = True):
+        self.cfg = cfg
+        self.source = source if source is not None else cfg.source
+        self.name = f"camera {self.source}"
+        self.cap = _open(self.source, cfg)
+        self.is_file = not self.source.isdigit() and "!" not in self.source
+        self._pace = 1.0 / (self.cap.get(cv2.CAP_PROP_FPS) or cfg.fps) if (self.is_file and realtime_file) else 0.0
+        self._lock = threading.Lock()
+        self._frame: Optional[StampedFrame] = None
+        self._seq = 0
+        self.ended = False
+        self.frozen_count = 0  # consecutive identical frames
+        self._prev_sig: Optional[bytes] = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="vdock-camera", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            ok, img = self.cap.read()
+            if not ok or img is None:
+                self.ended = True
+                return
+            sig = img[::16, ::16].tobytes()
+            with self._lock:
+                self.frozen_count = self.frozen_count + 1 if sig == self._prev_sig else 0
+                self._prev_sig = sig
+                self._seq += 1
+                self._frame = StampedFrame(img, time.monotonic(), self._seq)
+            if self._pace:
+                time.sleep(max(0.0, self._pace - (time.monotonic() - t0)))
+
+    def latest(self) -> Optional[StampedFrame]:
+        with self._lock:
+            return self._frame
+
+    def wait_first(self, timeout_s: float = 2.0) -> StampedFrame:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            f = self.latest()
+            if f is not None:
+                return f
+            if self.ended:
+                break
+            time.sleep(0.005)
+        raise DeviceError(self.name, "no frame")
+
+    def describe(self) -> str:
+        f = self.latest()
+        size = f"{f.image.shape[1]}x{f.image.shape[0]}" if f is not None else "no frame yet"
+        fps = self.cap.get(cv2.CAP_PROP_FPS)
+        return f"{self.name}: {size}, {fps:.0f} fps"
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.cap.release()
+
+
+def frame_signature(img: np.ndarray) -> bytes:
+    return img[::16, ::16].tobytes()
