@@ -204,7 +204,7 @@ class ServoConfig:
     min_deg: float = _f(-95.0, lo=-180, hi=180)  # limits in eps_s
     max_deg: float = _f(95.0, lo=-180, hi=180)
     speed_deg_s: float = _f(180.0, gt=0)
-    timeout_s: float = _f(0.05, gt=0)
+    timeout_s: float = _f(0.03, gt=0)  # per attempt; a dead servo is known after (retries + 1) x this
     retries: int = _f(2, lo=0, hi=10)
     maestro_center_us: float = _f(1500.0, gt=0)  # pulse at eps_s = 0
     maestro_us_per_deg: float = _f(10.0, gt=0)
@@ -242,8 +242,8 @@ class RuntimeConfig:
     """The real-time loop (vdock run) and its watchdogs."""
 
     rate_hz: float = _f(10.0, gt=0, hi=200)  # the paper's dT = 0.1 s
-    frame_timeout_s: float = _f(0.3, gt=0)  # no fresh frame for this long: stop
-    feedback_timeout_s: float = _f(0.3, gt=0)  # base feedback silent this long: stop
+    frame_timeout_s: float = _f(0.12, gt=0)  # no fresh frame for this long: stop
+    feedback_timeout_s: float = _f(0.12, gt=0)  # base feedback silent this long: stop
     on_fault: str = _f("wait", choices=("wait", "exit"))  # resume when healthy, or exit
     resume_after_s: float = _f(0.5, gt=0)  # healthy this long before resuming
     fault_exit_s: float = _f(10.0, gt=0)  # with on_fault wait: give up after this long unhealthy

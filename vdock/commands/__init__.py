@@ -11,12 +11,12 @@ _MODULES = {"sim": "sim_cmd", "view": "view_cmd", "config": "config_cmd"}
 
 def register_extra(sub, add_config, triple) -> None:
     """Hook for subcommands defined next to their implementation."""
-    for name, mod in _EXTRA.items():
+    for mod in dict.fromkeys(_EXTRA.values()):
         importlib.import_module(f"vdock.commands.{mod}").add_parser(sub, add_config, triple)
 
 
 _EXTRA: dict[str, str] = {"detect": "detect_cmd", "marker": "marker_cmd", "undock": "undock_cmd",
-                          "eval": "eval_cmd"}
+                          "eval": "eval_cmd", "run": "run_cmd", "hw": "run_cmd"}
 
 
 def dispatch(args: argparse.Namespace) -> int:

@@ -1,0 +1,64 @@
+"""``vdock hw check``: probe each device, one line each; exit 0 only when all pass."""
+
+from __future__ import annotations
+
+import time
+
+from vdock import config
+from vdock.drivers.interfaces import DeviceError
+
+
+def _servo(cfg) -> str:
+    from vdock.drivers import make_servo
+    s = make_servo(cfg)
+    try:
+        s.read_angle_deg()
+        return s.describe()
+    finally:
+        s.close()
+
+
+def _base(cfg) -> str:
+    from vdock.drivers import make_base
+    b = make_base(cfg)
+    try:
+        f0 = b.feedback().seq
+        time.sleep(0.5)
+        f = b.feedback()
+        n = f.seq - f0
+        if n == 0:
+            raise DeviceError(b.name if hasattr(b, "name") else "base", "no feedback in 0.5 s")
+        state = "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")
+        return f"{b.describe()}; state {state}; feedback {n / 0.5:.0f} msg/s"
+    finally:
+        b.close()
+
+
+def _camera(cfg) -> str:
+    from vdock.drivers import make_camera
+    c = make_camera(cfg)
+    try:
+        f0 = c.wait_first(2.0)
+        time.sleep(0.5)
+        f1 = c.latest()
+        fps = (f1.seq - f0.seq) / max(1e-6, f1.stamp_s - f0.stamp_s) if f1 is not None and f1.seq > f0.seq else 0.0
+        return f"camera {cfg.camera.source}: {f0.image.shape[1]}x{f0.image.shape[0]}, {fps:.1f} fps measured"
+    finally:
+        c.close()
+
+
+def run_check(args) -> int:
+    cfg = config.load(args.config)
+    ok = True
+    for name, probe in (("servo", _servo), ("base", _base), ("camera", _camera)):
+        if getattr(cfg, name if name != "camera" else "camera").__dict__.get("protocol", None) == "sim" or \
+                (name == "camera" and cfg.camera.source == "sim"):
+            print(f"{name:6s} FAIL: protocol sim is the simulated robot, not a device")
+            ok = False
+            continue
+        try:
+            print(f"{name:6s} OK   {probe(cfg)}", flush=True)
+        except DeviceError as exc:
+            print(f"{name:6s} FAIL {exc}", flush=True)
+            ok = False
+    return 0 if ok else 3

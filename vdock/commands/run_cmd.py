@@ -1,0 +1,121 @@
+"""``vdock run``: dock through the real-time loop, on the robot or on the simulated robot."""
+
+from __future__ import annotations
+
+import statistics
+import sys
+
+from vdock import config
+from vdock.drivers.interfaces import DeviceError
+from vdock.errors import HardwareError
+from vdock.runlog import prepare_out_dir, write_json
+
+
+def add_parser(sub, add_config, triple) -> None:
+    p = sub.add_parser("run", help="dock through the real-time loop (hardware or the simulated robot)")
+    p.add_argument("--backend", choices=["hardware", "sim", "hil"], default="hardware",
+                   help="hardware; sim (the simulated robot); hil (the real drivers talking to emulated "
+                        "devices that move the simulated robot)")
+    p.add_argument("--scenario", default="sim1", help="with --backend sim/hil: sim1, sim2 or a scenario file")
+    p.add_argument("--out", default="runs/run", metavar="DIR")
+    p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
+    p.add_argument("--max-time", type=float, default=600.0, metavar="S", help="give up after S seconds")
+    add_config(p)
+    q = sub.add_parser("hw", help="hardware tools")
+    hs = q.add_subparsers(dest="hw_command", metavar="SUBCOMMAND")
+    hs.required = True
+    c = hs.add_parser("check", help="probe servo, base and camera; one line per device")
+    add_config(c)
+
+
+def open_devices(cfg, world=None):
+    from vdock.drivers import make_base, make_camera, make_servo
+
+    opened = []
+    try:
+        servo = make_servo(cfg, world)
+        opened.append(servo)
+        base = make_base(cfg, world)
+        opened.append(base)
+        camera = make_camera(cfg, world)
+        opened.append(camera)
+    except DeviceError as exc:
+        for d in opened:
+            d.close()
+        raise HardwareError(str(exc)) from None
+    return camera, servo, base
+
+
+def start_emulators(cfg, world) -> list:
+    """Emulated devices for the configured protocols, moving ``world``; points the config at them."""
+    from vdock.sim.emulators import AgileXEmulator, DynamixelEmulator, MaestroEmulator
+
+    emus: list = []
+    sv = cfg.servo
+    if sv.protocol == "dynamixel2":
+        emus.append(DynamixelEmulator(sv.id, world, sv.zero_offset_deg, sv.direction))
+    elif sv.protocol == "maestro":
+        emus.append(MaestroEmulator(sv.id, world, sv.maestro_center_us, sv.maestro_us_per_deg, sv.direction))
+    else:
+        sv.protocol = "sim"
+    if emus:
+        sv.port = emus[-1].port
+    if cfg.base.protocol == "agilex":
+        import uuid
+        cfg.base.interface, cfg.base.channel = "virtual", f"vdock-hil-{uuid.uuid4().hex[:8]}"
+        emus.append(AgileXEmulator("virtual", cfg.base.channel, world))
+    else:
+        cfg.base.protocol = "sim"
+    return emus
+
+
+def run(args) -> int:
+    if args.command == "hw":
+        from vdock.commands.hw_check import run_check
+        return run_check(args)
+    from vdock.runtime import RealClock, RuntimeLoop, SteppedClock
+
+    cfg = config.load(args.config)
+    out = prepare_out_dir(args.out)
+    world, emulators = None, []
+    if args.backend in ("sim", "hil"):
+        from vdock.sim import scenario as scen
+        from vdock.sim.world import World
+
+        world = World(cfg, scen.load(args.scenario))
+        cfg.camera.source = "sim"
+        if args.backend == "sim":
+            cfg.servo.protocol, cfg.base.protocol = "sim", "sim"
+        else:
+            emulators = start_emulators(cfg, world)
+    try:
+        camera, servo, base = open_devices(cfg, world)
+    except HardwareError:
+        for e in emulators:
+            e.close()
+        raise
+    clock = SteppedClock() if (args.fast and world is not None) else RealClock()
+    odo = cfg.base.protocol == "dbc" and not cfg.base.contact_signal
+    loop = RuntimeLoop(cfg, camera, servo, base, clock, out / "log.csv", world.advance if world else None,
+                       odometry_contact=odo)
+    loop.install_signal_handlers()
+    print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
+          f"camera {camera.describe()}", file=sys.stderr)
+    try:
+        rep = loop.run(args.max_time)
+    finally:
+        for d in (camera, servo, base, *emulators):
+            d.close()
+    lat = sorted(rep.latency_ms)
+    summ = {"docked": rep.docked, "reason": rep.reason, "detail": rep.detail, "cycles": rep.cycles,
+            "faults": [{"t_s": t, "cause": c} for t, c in rep.faults], "deadline_misses": rep.deadline_misses,
+            "latency_ms": {"p50": round(statistics.median(lat), 3) if lat else None,
+                           "p99": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))], 3) if lat else None},
+            "states": [{"state": s, "t_start_s": t} for s, t in rep.states], "interrupted": rep.interrupted}
+    write_json(out / "summary.json", summ)
+    for t, c in rep.faults:
+        print(f"fault at {t:.2f} s: {c}", file=sys.stderr)
+    verdict = "docked" if rep.docked else f"NOT docked: {rep.reason} ({rep.detail})"
+    print(f"{verdict}; {rep.cycles} cycles, latency p50 {summ['latency_ms']['p50']} ms, "
+          f"p99 {summ['latency_ms']['p99']} ms, {rep.deadline_misses} deadline misses; wrote {out}")
+    return rep.exit_code
