@@ -135,11 +135,14 @@ class RuntimeLoop:
         last_fb_seq, last_fb = -1, w0
         fault, fault_since, healthy_since = "", 0.0, None
         servo_prev: Optional[float] = None
+        prev_now = t0
         k = 0
         try:
             while not self.stop_event.is_set():
-                t_cycle = t0 + k * period
                 now = self.clock.now()
+                if k:
+                    rep.period_ms.append(1e3 * (now - prev_now))
+                prev_now = now
                 if now - t0 > max_time_s:
                     rep.reason, rep.detail = Failure.TIMEOUT.value, f"run longer than {max_time_s:.0f} s"
                     break
@@ -240,9 +243,7 @@ class RuntimeLoop:
     def _next(self, k: int, t0: float, period: float) -> None:
         if self.tick is not None:
             self.tick(period)
-        before = self.clock.now()
         self.clock.sleep_until(t0 + (k + 1) * period)
-        self.report.period_ms.append(1e3 * (self.clock.now() - before))
 
     @staticmethod
     def _feature_cols(f: Features) -> dict:
