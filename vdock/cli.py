@@ -7,7 +7,12 @@ prints one line on stderr with a non-zero exit; no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# FFmpeg and OpenCV write their own complaints to stderr; vdock reports one line itself
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 from typing import Optional, Sequence
 
 from vdock import __version__
@@ -52,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="feature source: the paper's virtual camera or renderer + detector (default rendered)")
     p.add_argument("--out", default="runs/sim", metavar="DIR", help="output folder (default runs/sim)")
     p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
+    p.add_argument("--record", metavar="DIR", help="with --camera rendered: record frames and cycles for replay")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     _add_config(p)
 

@@ -28,8 +28,9 @@ def prepare_out_dir(path: str | Path) -> Path:
 class CsvLog:
     """Append-only CSV with a fixed header, flushed per row."""
 
-    def __init__(self, path: str | Path, fields: Sequence[str]):
+    def __init__(self, path: str | Path, fields: Sequence[str], digits: int = 6):
         self.path = Path(path)
+        self.digits = digits
         self.fields = list(fields)
         self._fh = open(self.path, "w", newline="")
         self._w = csv.DictWriter(self._fh, fieldnames=self.fields, extrasaction="ignore")
@@ -37,7 +38,7 @@ class CsvLog:
         self._fh.flush()
 
     def write(self, row: dict) -> None:
-        self._w.writerow({k: _fmt(row.get(k)) for k in self.fields})
+        self._w.writerow({k: _fmt(row.get(k), self.digits) for k in self.fields})
         self._fh.flush()
 
     def close(self) -> None:
@@ -51,11 +52,11 @@ class CsvLog:
         self.close()
 
 
-def _fmt(v: object) -> object:
+def _fmt(v: object, digits: int = 6) -> object:
     if v is None:
         return ""
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return f"{v:.{digits}g}"
     return v
 
 

@@ -79,7 +79,7 @@ class RunReport:
 class RuntimeLoop:
     def __init__(self, cfg: Config, camera: CameraSource, servo: PanServo, base: Base, clock=None,
                  log_path: Optional[str | Path] = None, tick: Optional[Callable[[float], None]] = None,
-                 odometry_contact: bool = False):
+                 odometry_contact: bool = False, recorder=None):
         self.cfg = cfg
         self.camera, self.servo, self.base = camera, servo, base
         self.clock = clock or RealClock()
@@ -93,6 +93,8 @@ class RuntimeLoop:
         self.report = RunReport()
         self.odometry_contact = odometry_contact
         self._parking_cm = 0.0
+        self.recorder = recorder
+        self._reset_next = False
 
     # ------------------------------------------------------------------ health
     def _health(self, frame, last_seq: int, last_fresh: float, fb, last_fb_seq: int, last_fb: float,
@@ -196,6 +198,7 @@ class RuntimeLoop:
                             continue
                         fault = ""
                         self.pipeline.tracker.reset()
+                        self._reset_next = True
                     prev = servo_prev if servo_prev is not None else servo_deg
                     rate = camera_rate(fb.w_rad_s, servo_deg, prev, period)
                     servo_prev = servo_deg
@@ -220,6 +223,10 @@ class RuntimeLoop:
                     row.update({"state": self.sup.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
                                 "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
                                 "latency_ms": round(lat, 3), "deadline_miss": int(miss)})
+                    if self.recorder is not None:
+                        self.recorder.add(frame.image, now - t0, period, servo_deg, rate, contact, self.sup.label,
+                                          feats, cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg, self._reset_next)
+                        self._reset_next = False
                     if not rep.states or rep.states[-1][0] != self.sup.label:
                         rep.states.append((self.sup.label, round(now - t0, 3)))
                     self._write(row)
@@ -238,6 +245,8 @@ class RuntimeLoop:
             rep.cycles = k
             if self.log:
                 self.log.close()
+            if self.recorder is not None:
+                self.recorder.close()
         return rep
 
     def _next(self, k: int, t0: float, period: float) -> None:

@@ -20,6 +20,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--out", default="runs/run", metavar="DIR")
     p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
     p.add_argument("--max-time", type=float, default=600.0, metavar="S", help="give up after S seconds")
+    p.add_argument("--record", metavar="DIR", help="record frames and cycles for `vdock replay`")
     add_config(p)
     q = sub.add_parser("hw", help="hardware tools")
     hs = q.add_subparsers(dest="hw_command", metavar="SUBCOMMAND")
@@ -96,8 +97,12 @@ def run(args) -> int:
         raise
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
     odo = cfg.base.protocol == "dbc" and not cfg.base.contact_signal
+    recorder = None
+    if args.record:
+        from vdock.recording import Recorder
+        recorder = Recorder(args.record, cfg)
     loop = RuntimeLoop(cfg, camera, servo, base, clock, out / "log.csv", world.advance if world else None,
-                       odometry_contact=odo)
+                       odometry_contact=odo, recorder=recorder)
     loop.install_signal_handlers()
     print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
           f"camera {camera.describe()}", file=sys.stderr)

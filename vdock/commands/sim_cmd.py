@@ -42,16 +42,25 @@ def run(args) -> int:
     camera = args.camera or "rendered"
     if args.video and camera != "rendered":
         raise InputError("--video needs --camera rendered")
-    source = None
+    if args.record and camera != "rendered":
+        raise InputError("--record needs --camera rendered")
+    source = recorder = None
     if camera == "rendered":
         from vdock.sim.rendered_source import RenderedSource
 
         source = RenderedSource(cfg, video_path=args.video)
+    if args.record:
+        from vdock.recording import Recorder
+
+        cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
+        recorder = Recorder(args.record, cfg)
     try:
-        res = simulate(cfg, sc, source, camera)
+        res = simulate(cfg, sc, source, camera, recorder=recorder)
     finally:
         if source is not None:
             source.close()
+        if recorder is not None:
+            recorder.close()
     write_rows(out / "log.csv", res.rows, LOG_FIELDS)
     write_json(out / "summary.json", res.summary())
     print_timeline(res)

@@ -55,7 +55,7 @@ class RenderedSource:
                               1.0 / cfg.sim.dt_s) if video_path else None
         self.last_frame: Optional[np.ndarray] = None
         self.last_detection = None
-        self.state_label = ""
+        self.last_rate = 0.0
 
     def frame(self, robot: RobotState, servo_deg: float, rate: float, dt: float) -> np.ndarray:
         nz = Nuisance(**{**self.base.__dict__})
@@ -71,7 +71,7 @@ class RenderedSource:
         self._servo_prev = servo_deg
         img = self.frame(robot, servo_deg, rate, dt_s)
         feats, det = self.pipeline.process(img, dt_s, rate)
-        self.last_frame, self.last_detection = img, det
+        self.last_frame, self.last_detection, self.last_rate = img, det, rate
         if self.video is not None:
             self.video.write(annotate(img, det, feats, (f"t={t_s:.1f}s",)))
         return feats

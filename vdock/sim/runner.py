@@ -113,7 +113,8 @@ def _contact(cfg: Config, r: RobotState) -> bool:
 def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = None, camera_name: str = "analytic",
              on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True,
              disturbance: Optional[Disturbance] = None, undock: bool = False,
-             drag_clamp: Optional[Callable[[float, float], tuple[float, float]]] = None) -> SimResult:
+             drag_clamp: Optional[Callable[[float, float], tuple[float, float]]] = None,
+             recorder=None) -> SimResult:
     """Run one docking (or undocking) of ``scenario``; stop when the supervisor is done
     or at ``sim.t_max_s``."""
     sim = cfg.sim
@@ -179,6 +180,9 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
             rows.append(row)
         if on_cycle is not None:
             on_cycle(row, f)
+        if recorder is not None and getattr(source, "last_frame", None) is not None:
+            recorder.add(source.last_frame, t, dt, servo, source.last_rate, contact, label, f, cmd.v_cm_s,
+                         cmd.w_rad_s, cmd.servo_deg)
         if sup.done:
             break
         v, w = cmd.v_cm_s, cmd.w_rad_s

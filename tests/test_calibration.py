@@ -1,0 +1,109 @@
+"""Camera intrinsics and l_set calibration (rendered boards and videos with known truth)."""
+
+import math
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from vdock import config
+from vdock.calibration.camera_info import read_camera_info
+from vdock.calibration.intrinsics import Board, calibrate
+from vdock.cli import main
+from vdock.sim.board_renderer import BoardRenderer
+from vdock.sim.nuisance import Nuisance
+from vdock.sim.renderer import Renderer
+from vdock.sim.rendered_source import VideoOut
+
+K = np.array([[610.0, 0, 318.0], [0, 605.0, 244.0], [0, 0, 1]])
+DIST = np.array([-0.28, 0.09, 0.001, -0.0008, 0.0])
+
+
+def _check_k(k):
+    for got, want in ((k[0, 0], 610), (k[1, 1], 605), (k[0, 2], 318), (k[1, 2], 244)):
+        assert got == pytest.approx(want, rel=0.01)
+
+
+def test_chessboard_through_the_cli(tmp_path, capsys):
+    b = Board("chessboard", 7, 10, 25.0)
+    d = tmp_path / "views"
+    d.mkdir()
+    views = list(BoardRenderer(K, DIST, (640, 480), b).random_views(16, seed=1))
+    for name, img in views:
+        cv2.imwrite(str(d / f"{name}.png"), img)
+    cv2.imwrite(str(d / "zz_blurred.png"), cv2.GaussianBlur(views[3][1], (0, 0), 6))
+    cv2.imwrite(str(d / "zz_dup.png"), views[4][1])
+    out = tmp_path / "cam.yaml"
+    rc = main(["calibrate", "intrinsics", "--images", str(d), "--board", "chessboard", "--rows", "7", "--cols", "10",
+               "--square-mm", "25", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "zz_blurred" in text and "rejected: blurred" in text.split("zz_blurred")[1].splitlines()[0]
+    assert "near-duplicate" in text.split("zz_dup")[1].splitlines()[0]
+    assert "RMS" in text and "coverage" in text
+    info = read_camera_info(out)
+    _check_k(info.K)
+    raw = out.read_text()
+    for key in ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                "distortion_coefficients", "rectification_matrix", "projection_matrix"):
+        assert key + ":" in raw
+    # vdock's config reads it
+    conf = tmp_path / "vdock.yaml"
+    conf.write_text(f"camera: {{calibration_file: {out.name}}}\n")
+    c = config.load(conf)
+    assert c.camera.kx_px == pytest.approx(610, rel=0.01) and c.camera.distortion[0] < -0.1
+
+
+def test_charuco():
+    b = Board("charuco", 7, 10, 25.0)
+    cal = calibrate(BoardRenderer(K, DIST, (640, 480), b).random_views(16, seed=2), b)
+    assert cal.info is not None and cal.rms_px < 1.0
+    _check_k(cal.info.K)
+    assert all(v.error_px is not None for v in cal.views if v.used)
+
+
+def _video(path, cfg, d_cm=40.0, n=40, seed=3):
+    r = Renderer(cfg, seed=seed)
+    rng = np.random.default_rng(seed)
+    v = VideoOut(path, (640, 480), 30)
+    for k in range(n):
+        v.write(r.render(0, -d_cm, math.pi / 2 + math.radians(rng.uniform(-2, 2)), 0, Nuisance(noise_sigma=2, seed=k)))
+    v.close()
+
+
+def test_lset_from_a_rendered_video(cfg, tmp_path, capsys):
+    vid = tmp_path / "at40.avi"
+    _video(vid, cfg)
+    conf = tmp_path / "robot.yaml"
+    conf.write_text("# my robot\ndecision:\n  v_set_cm_s: 5   # slow on purpose\n  l_set_px: 80\n")
+    assert main(["calibrate", "lset", "--distance-cm", "40", "--video", str(vid), "--write", str(conf)]) == 0
+    text = capsys.readouterr().out
+    val = float(text.split("l_set = ")[1].split(" px")[0])
+    assert abs(val - 692.8 * 5 / 40) <= 0.5 and "warning" not in text
+    written = conf.read_text()
+    assert "# my robot" in written and "# slow on purpose" in written and "v_set_cm_s: 5" in written
+    assert config.load(conf).decision.l_set_px == pytest.approx(val, abs=0.01)
+    assert main(["calibrate", "lset", "--distance-cm", "30", "--video", str(vid)]) == 0  # wrong distance
+    assert "warning" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["calibrate", "lset", "--distance-cm", "40", "--video", "/no/such.mp4"], "no such file"),
+    (["calibrate", "intrinsics", "--images", "/no/such/dir", "--out", "x.yaml"], "not a folder"),
+    (["calibrate", "lset", "--distance-cm", "-3", "--images", "."], "--distance-cm"),
+])
+def test_bad_inputs(args, needle, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_lset_without_the_marker(tmp_path):
+    v = VideoOut(tmp_path / "empty.avi", (640, 480), 30)
+    for _ in range(10):
+        v.write(np.full((480, 640, 3), 90, np.uint8))
+    v.close()
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "lset", "--distance-cm", "40", "--video",
+                        str(tmp_path / "empty.avi")], capture_output=True, text=True)
+    assert r.returncode == 2 and "B found" in r.stderr and r.stderr.count("\n") == 1

@@ -1,0 +1,155 @@
+"""``vdock calibrate intrinsics|lset``: camera intrinsics and l_set."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from vdock import config
+from vdock.errors import InputError
+
+
+def add_parser(sub, add_config, triple) -> None:
+    p = sub.add_parser("calibrate", help="camera intrinsics, and l_set")
+    cs = p.add_subparsers(dest="cal_command", metavar="SUBCOMMAND")
+    cs.required = True
+    a = cs.add_parser("intrinsics", help="OpenCV calibration from board views; writes ROS camera_info YAML")
+    _sources(a)
+    a.add_argument("--board", choices=["chessboard", "charuco"], default="chessboard")
+    a.add_argument("--rows", type=int, default=7, help="squares down (default 7)")
+    a.add_argument("--cols", type=int, default=10, help="squares across (default 10)")
+    a.add_argument("--square-mm", type=float, default=25.0)
+    a.add_argument("--out", required=True, metavar="F.yaml")
+    add_config(a)
+    b = cs.add_parser("lset", help="l_set from dl samples with the robot D in front of the entrance")
+    b.add_argument("--distance-cm", type=float, required=True, metavar="D")
+    _sources(b)
+    b.add_argument("--write", metavar="CONFIG", help="set decision.l_set_px in this config file")
+    add_config(b)
+
+
+def _sources(p) -> None:
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--images", metavar="DIR")
+    g.add_argument("--video", metavar="F")
+    g.add_argument("--camera", metavar="N", help="a camera device index")
+    p.add_argument("--frames", type=int, default=60, help="frames to take from a video or camera (default 60)")
+
+
+def frames(args, cfg) -> Iterator[tuple[str, np.ndarray]]:
+    if args.images:
+        from vdock.commands.detect_cmd import expand
+        d = Path(args.images)
+        if not d.is_dir():
+            raise InputError(f"--images {d}: not a folder")
+        files = expand([str(d)])
+        if not files:
+            raise InputError(f"--images {d}: no images in it")
+        for f in files:
+            img = cv2.imread(str(f), cv2.IMREAD_COLOR)
+            if img is None:
+                sys.stderr.write(f"vdock calibrate: {f}: not a readable image, skipped\n")
+                continue
+            yield f.name, img
+        return
+    if args.video:
+        from vdock.commands.video_cmd import open_video
+        cap = open_video(Path(args.video))
+        total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        step = max(1, total // args.frames) if total else 1
+        k = n = 0
+        while n < args.frames:
+            ok, img = cap.read()
+            if not ok:
+                break
+            if k % step == 0:
+                yield f"frame{k:05d}", img
+                n += 1
+            k += 1
+        cap.release()
+        if n == 0:
+            raise InputError(f"--video {args.video}: no frame could be decoded")
+        return
+    from vdock.drivers.camera.opencv_camera import OpenCVCamera
+    from vdock.drivers.interfaces import DeviceError
+    try:
+        cam = OpenCVCamera(cfg.camera, str(args.camera))
+        last = -1
+        n = 0
+        t_end = time.monotonic() + 60
+        while n < args.frames and time.monotonic() < t_end:
+            f = cam.latest()
+            if f is not None and f.seq != last:
+                last = f.seq
+                yield f"cam{f.seq:05d}", f.image
+                n += 1
+                time.sleep(0.3)  # move the board between views
+            time.sleep(0.01)
+        cam.close()
+    except DeviceError as exc:
+        raise InputError(str(exc)) from None
+
+
+def run(args) -> int:
+    cfg = config.load(args.config)
+    if args.cal_command == "intrinsics":
+        return _intrinsics(args, cfg)
+    return _lset(args, cfg)
+
+
+def _intrinsics(args, cfg) -> int:
+    from vdock.calibration.camera_info import write_camera_info
+    from vdock.calibration.intrinsics import Board, calibrate
+
+    if args.rows < 3 or args.cols < 3 or args.square_mm <= 0:
+        raise InputError("the board needs --rows and --cols of at least 3 and a positive --square-mm")
+    board = Board(args.board, args.rows, args.cols, args.square_mm)
+    cal = calibrate(frames(args, cfg), board)
+    for v in cal.views:
+        tail = f"error {v.error_px:.3f} px" if v.used else f"rejected: {v.why}"
+        print(f"  {v.name:16s} {tail}")
+    if cal.info is None:
+        raise InputError(f"only {cal.used} usable views of the {args.board} (need 5): check --rows/--cols "
+                         f"(squares) and the views")
+    write_camera_info(cal.info, args.out)
+    K = cal.info.K
+    print(f"{cal.used} views used of {len(cal.views)}; RMS {cal.rms_px:.3f} px; coverage {100 * cal.coverage:.0f} % "
+          f"of the image; fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f}; "
+          f"dist {np.round(cal.info.dist, 4).tolist()}; wrote {args.out}")
+    if cal.coverage < 0.5:
+        print("warning: the corners covered less than half of the image: add views near the edges and corners")
+    return 0
+
+
+def _lset(args, cfg) -> int:
+    from vdock.calibration.lset import estimate, write_lset
+    from vdock.vision.detector import MarkerDetector
+
+    if args.distance_cm <= 0:
+        raise InputError(f"--distance-cm must be positive, got {args.distance_cm}")
+    det = MarkerDetector(cfg)
+    samples = []
+    n = 0
+    for _, img in frames(args, cfg):
+        n += 1
+        f = det.detect(img).features
+        if f.B_f:
+            samples.append(f.dl)
+    est = estimate(samples, cfg.camera.ky_px, cfg.benchmark.border_cm, args.distance_cm)
+    lo, hi = est.ci95_px
+    print(f"l_set = {est.l_set_px:.2f} px (spread {est.spread_px:.2f} px, 95 % interval {lo:.2f}-{hi:.2f} px) "
+          f"from {est.samples} of {n} frames ({est.rejected} outliers dropped)")
+    print(f"k_y l_B / D = {cfg.camera.ky_px:.1f} x {cfg.benchmark.border_cm:g} / {args.distance_cm:g} = "
+          f"{est.expected_px:.2f} px: {100 * est.deviation:+.2f} %")
+    if est.warn:
+        print(f"warning: l_set differs from the intrinsics' prediction by {100 * est.deviation:+.1f} % (> 3 %): "
+              f"check the distance, the intrinsics or the marker's l_B")
+    if args.write:
+        write_lset(args.write, est.l_set_px)
+        print(f"wrote decision.l_set_px = {est.l_set_px:.2f} to {args.write}")
+    return 0
