@@ -360,6 +360,14 @@ class MarkerDetector:
             if sil:
                 prof = np.einsum("nkc,nc->nk", px, wsel[keep])
                 e = step_positions_rowwise(prof, c0)
+                colour_rows = np.arange(len(rows)) < int(keep[:nrow].sum())
+                if np.isfinite(e[colour_rows]).sum() >= 2 and np.isfinite(e[~colour_rows]).any():
+                    # the band rows may see another panel's edge (a near edge-on left panel in
+                    # S3): they count only when they agree with the colour band's edge
+                    ec, eb = e[colour_rows], e[~colour_rows]
+                    mc, mb = np.nanmedian(ec), np.nanmedian(eb)
+                    if abs(mc - mb) > 0.5:
+                        e = np.where(colour_rows, e, np.nan)
             else:
                 e = step_positions(px @ wts, c0)
             line = fit_line(rows.astype(np.float64), e)
