@@ -18,10 +18,9 @@ def report():
 def test_accuracy_on_300_seeded_views(report):
     """Scored against the camera model's ground truth; figures are in the issue notes.
 
-    u_B median, dl median, no swap and no false B meet the issue's targets.  The
-    detection rates and the u_B p95 are floors at today's measured values (the
-    targets of 98 % / 95 % / 0.6 px are not met yet: same-colour walls behind a
-    silhouette and near-edge-on thin segments at 3-4 m are the misses).
+    Rates, u_B median, dl median, no swap and no false B are the issue's targets.
+    The u_B p95 is a floor at today's measured 0.66 px: the target of 0.6 px is not
+    met (silhouettes against clutter with motion blur and JPEG at 2-3 m are the tail).
     """
     r = report
     assert r["views"] == 300 and r["empty"] >= 30 and r["B_visible"] >= 200
@@ -29,9 +28,9 @@ def test_accuracy_on_300_seeded_views(report):
     assert r["dl_rel_err_median"] <= 0.01
     assert r["swaps"] == 0
     assert r["false_B_rate"] <= 0.01
-    assert r["B_rate"] >= 0.96
-    assert r["L_rate"] >= 0.92 and r["R_rate"] >= 0.95
-    assert r["u_B_err_p95_px"] <= 0.9
+    assert r["B_rate"] >= 0.98
+    assert r["L_rate"] >= 0.95 and r["R_rate"] >= 0.95
+    assert r["u_B_err_p95_px"] <= 0.7
 
 
 def test_L_and_R_come_from_their_colour_pairs(cfg):

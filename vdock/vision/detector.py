@@ -147,7 +147,8 @@ class MarkerDetector:
             for c in contours:
                 x, y, bw, bh = cv2.boundingRect(c)
                 # a colour segment: at most ~1.4 times wider than tall face-on
-                if bw < 2 or bh < 2 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
+                # (one coarse column is enough: a panel seen near edge-on is a thin strip)
+                if bh < 3 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
                     continue
                 seg = self._segment(name, mask[y:y + bh, x:x + bw], x, y, bw, bh, ds, ox, oy)
                 if seg is not None:
