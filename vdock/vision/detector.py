@@ -165,8 +165,8 @@ class MarkerDetector:
         """
         d = self.d
         H, W = cls.shape
-        cp = np.zeros((W, H + 2), np.uint8)
-        cp[:, 1:-1] = self._keep_rb[cls.T]
+        # one row per image column, padded with a zero at both ends (OpenCV does this fast)
+        cp = cv2.copyMakeBorder(cv2.transpose(cv2.LUT(cls, self._keep_rb)), 0, 0, 1, 1, cv2.BORDER_CONSTANT, value=0)
         ch = cp[:, 1:] != cp[:, :-1]  # (W, H+1): value changes between rows r-1 and r
         idx = np.flatnonzero(ch)
         out: dict[int, np.ndarray] = {}
@@ -338,7 +338,8 @@ class MarkerDetector:
         #    visible against a wall of the segment's own colour
         wts = np.array(_BORDER[pair], np.float32)
         nrow = min(12, max(2, int(0.4 * h)))  # spacing >= 1 px
-        rows = np.round(np.linspace(top0 + 0.3 * h, bot0 - 0.3 * h, nrow)).astype(np.intp)
+        step = (0.4 * h) / (nrow - 1)
+        rows = np.round(top0 + 0.3 * h + step * np.arange(nrow)).astype(np.intp)
         sil = "bg" in pair
         if sil:
             nb = min(6, max(1, int(0.3 * h)))
