@@ -36,7 +36,7 @@ def annotate(img: np.ndarray, det: Optional[Detection], feats: Optional[Features
         fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
         text.insert(0, f"B_f={int(f.B_f)} uL={fmt(f.u_L)} uB={fmt(f.u_B)} uR={fmt(f.u_R)} dl={fmt(f.dl)}")
     for i, t in enumerate(text):
-        y = 16 + 16 * i
-        cv2.putText(out, t, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        y = 18 + 18 * i
+        cv2.rectangle(out, (2, y - 13), (10 + 8 * len(t), y + 4), (0, 0, 0), -1)
         cv2.putText(out, t, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return out
