@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import serial
 
-from vdock.drivers.interfaces import DeviceError
+from vdock.drivers.interfaces import DeviceError, PanServo
 
 
 def open_port(device: str, port: str, baudrate: int, timeout_s: float) -> serial.Serial:
@@ -12,3 +14,26 @@ def open_port(device: str, port: str, baudrate: int, timeout_s: float) -> serial
         return serial.serial_for_url(port, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
     except (serial.SerialException, ValueError, OSError) as exc:
         raise DeviceError(device, f"cannot open {port}: {exc}") from None
+
+
+class SerialServo(PanServo):
+    """What serial pan servos share: hold at the last angle read, close the port quietly."""
+
+    port: serial.Serial
+    last_angle: Optional[float] = None
+
+    def hold(self) -> None:
+        try:
+            if self.last_angle is not None:
+                self.set_angle_deg(self.last_angle)
+        except DeviceError:
+            pass
+
+    def _at(self) -> str:
+        return f", at {self.last_angle:+.1f} deg" if self.last_angle is not None else ""
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001 - closing a vanished port
+            pass

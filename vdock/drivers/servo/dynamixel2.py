@@ -15,8 +15,8 @@ import termios
 import serial
 
 from vdock.config import ServoConfig
-from vdock.drivers.interfaces import DeviceError, PanServo
-from vdock.drivers.serial_port import open_port
+from vdock.drivers.interfaces import DeviceError
+from vdock.drivers.serial_port import SerialServo, open_port
 from vdock.drivers.servo import protocol2 as p2
 
 TORQUE_ENABLE, HW_ERROR, OPERATING_MODE, PROFILE_VELOCITY = 64, 70, 11, 112
@@ -27,7 +27,7 @@ HW_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder", 4: "e
 MODELS = {1060: "XL430-W250", 1020: "XM430-W350", 1030: "XM430-W210", 1120: "XM540-W270", 1000: "XH430-W350"}
 
 
-class Dynamixel2Servo(PanServo):
+class Dynamixel2Servo(SerialServo):
     def __init__(self, cfg: ServoConfig):
         self.cfg = cfg
         self.name = f"servo dynamixel2 id {cfg.id} on {cfg.port}"
@@ -131,19 +131,5 @@ class Dynamixel2Servo(PanServo):
         self.last_angle = self._to_eps(p2.s32(self._read(PRESENT_POSITION, 4)))
         return self.last_angle
 
-    def hold(self) -> None:
-        try:
-            if self.last_angle is not None:
-                self.set_angle_deg(self.last_angle)
-        except DeviceError:
-            pass
-
     def describe(self) -> str:
-        a = f", at {self.last_angle:+.1f} deg" if self.last_angle is not None else ""
-        return f"{self.model or 'Dynamixel'} id {self.cfg.id} on {self.cfg.port}{a}"
-
-    def close(self) -> None:
-        try:
-            self.port.close()
-        except Exception:  # noqa: BLE001 - closing a vanished port
-            pass
+        return f"{self.model or 'Dynamixel'} id {self.cfg.id} on {self.cfg.port}{self._at()}"

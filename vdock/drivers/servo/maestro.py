@@ -14,8 +14,8 @@ import termios
 import serial
 
 from vdock.config import ServoConfig
-from vdock.drivers.interfaces import DeviceError, PanServo
-from vdock.drivers.serial_port import open_port
+from vdock.drivers.interfaces import DeviceError
+from vdock.drivers.serial_port import SerialServo, open_port
 
 SET_TARGET, SET_SPEED, GET_POSITION, GET_ERRORS = 0x84, 0x87, 0x90, 0xA1
 ERROR_BITS = {0: "serial signal error", 1: "serial overrun", 2: "RX buffer full", 3: "serial CRC error",
@@ -27,7 +27,7 @@ def _v14(v: int) -> bytes:
     return bytes([v & 0x7F, (v >> 7) & 0x7F])
 
 
-class MaestroServo(PanServo):
+class MaestroServo(SerialServo):
     def __init__(self, cfg: ServoConfig):
         self.cfg = cfg
         self.ch = cfg.id
@@ -87,19 +87,5 @@ class MaestroServo(PanServo):
         self.last_angle = (us - c.maestro_center_us) / c.maestro_us_per_deg * c.direction
         return self.last_angle
 
-    def hold(self) -> None:
-        try:
-            if self.last_angle is not None:
-                self.set_angle_deg(self.last_angle)
-        except DeviceError:
-            pass
-
     def describe(self) -> str:
-        a = f", at {self.last_angle:+.1f} deg" if self.last_angle is not None else ""
-        return f"Maestro channel {self.ch} on {self.cfg.port}{a}"
-
-    def close(self) -> None:
-        try:
-            self.port.close()
-        except Exception:  # noqa: BLE001
-            pass
+        return f"Maestro channel {self.ch} on {self.cfg.port}{self._at()}"
