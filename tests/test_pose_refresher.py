@@ -6,12 +6,11 @@ from vdock.sim.pose_refresher import RobotState, refresh
 
 
 def _euler(s, v_m, w_m, dt, tv, tw, n=200000):
-    x, y, e, v, w = s.x_cm, s.y_cm, s.heading_rad, s.v_cm_s, s.w_rad_s
+    x, y = s.x_cm, s.y_cm
     h = dt / n
     for k in range(n):
         t = (k + 0.5) * h
         vt = v_m + (s.v_cm_s - v_m) * math.exp(-t / tv)
-        wt = w_m + (s.w_rad_s - w_m) * math.exp(-t / tw)
         et = s.heading_rad + w_m * t + (s.w_rad_s - w_m) * tw * (1 - math.exp(-t / tw))
         x += h * vt * math.cos(et)
         y += h * vt * math.sin(et)

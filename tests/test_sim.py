@@ -1,9 +1,6 @@
-import math
 
 import pytest
 
-from vdock.control.decision import State
-from vdock.geometry import wrap_deg
 from vdock.sim.runner import simulate
 from vdock.sim.scenario import Scenario, builtin
 

@@ -6,7 +6,6 @@ import sys
 
 import cv2
 import numpy as np
-import pytest
 
 from vdock.cli import main
 from vdock.runlog import read_rows

@@ -175,7 +175,6 @@ class DetectorConfig:
     min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
     edge_halfwidth_px: int = _f(4, lo=2, hi=20)  # subpixel edge windows, full-res pixels
     track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
-    adapt: bool = _f(True)  # follow slow hue drift of the segments (lighting)
 
 
 @dataclass

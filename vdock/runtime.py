@@ -10,7 +10,6 @@ Every cycle is logged (flushed), with its latency and deadline misses.
 
 from __future__ import annotations
 
-import math
 import signal
 import threading
 import time

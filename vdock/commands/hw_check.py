@@ -51,8 +51,8 @@ def run_check(args) -> int:
     cfg = config.load(args.config)
     ok = True
     for name, probe in (("servo", _servo), ("base", _base), ("camera", _camera)):
-        if getattr(cfg, name if name != "camera" else "camera").__dict__.get("protocol", None) == "sim" or \
-                (name == "camera" and cfg.camera.source == "sim"):
+        simulated = cfg.camera.source == "sim" if name == "camera" else getattr(cfg, name).protocol == "sim"
+        if simulated:
             print(f"{name:6s} FAIL: protocol sim is the simulated robot, not a device")
             ok = False
             continue

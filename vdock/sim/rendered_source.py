@@ -3,7 +3,6 @@ detector -> tracker.  Optionally writes the annotated view as a video."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Optional
 
