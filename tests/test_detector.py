@@ -19,7 +19,7 @@ def test_accuracy_on_300_seeded_views(report):
     """Scored against the camera model's ground truth; figures are in the issue notes.
 
     Rates, u_B median, dl median, no swap and no false B are the issue's targets.
-    The u_B p95 is a floor at today's measured 0.66 px: the target of 0.6 px is not
+    The u_B p95 is a floor at today's measured 0.63 px: the target of 0.6 px is not
     met (silhouettes against clutter with motion blur and JPEG at 2-3 m are the tail).
     """
     r = report
@@ -30,7 +30,7 @@ def test_accuracy_on_300_seeded_views(report):
     assert r["false_B_rate"] <= 0.01
     assert r["B_rate"] >= 0.98
     assert r["L_rate"] >= 0.95 and r["R_rate"] >= 0.95
-    assert r["u_B_err_p95_px"] <= 0.7
+    assert r["u_B_err_p95_px"] <= 0.65
 
 
 def test_L_and_R_come_from_their_colour_pairs(cfg):

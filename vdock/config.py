@@ -173,7 +173,8 @@ class DetectorConfig:
     white_sat_max: float = _f(90.0, lo=0, hi=255)  # white band: saturation below this...
     white_ratio: float = _f(0.7, gt=0, hi=2)  # ...and value above this times the segment's
     min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
-    edge_halfwidth_px: int = _f(4, lo=2, hi=20)  # subpixel edge windows, full-res pixels
+    min_dl_px: float = _f(7.0, gt=0)  # shortest border line accepted (B at 4 m: 8.7 px)
+    edge_halfwidth_px: int = _f(5, lo=2, hi=20)  # subpixel edge windows, full-res pixels
     track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
 
 

@@ -272,7 +272,7 @@ class MarkerDetector:
             fb = self._refine(img, None, b, ("bg", "blue"))
         else:
             fb = self._refine(img, r, None, ("red", "bg"))
-        if fb is None or not self._bands_ok(img, fb, kind):
+        if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
             return None
         fits["B"] = fb
         if r is not None and self._neighbour(cls, r, "left", 3, origin):
