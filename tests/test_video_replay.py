@@ -75,7 +75,10 @@ def test_record_then_replay(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
     assert r.returncode == 0 and "no differences" in r.stdout, r.stdout + r.stderr
     alt = tmp_path / "alt.yaml"
-    alt.write_text((rec / "config.yaml").read_text().replace("edge_halfwidth_px: 4", "edge_halfwidth_px: 3"))
+    import re
+    text = (rec / "config.yaml").read_text()
+    alt.write_text(re.sub(r"edge_halfwidth_px: \d+", "edge_halfwidth_px: 3", text))
+    assert alt.read_text() != text
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec), "--config", str(alt)],
                        capture_output=True, text=True)
     assert r.returncode == 1 and "features differ in" in r.stdout and "cycle " in r.stdout
