@@ -71,10 +71,6 @@ class Marker:
         xy = {"L": self.cfg.vertex_l_cm, "B": self.cfg.vertex_b_cm, "R": self.cfg.vertex_r_cm}[name]
         return (xy[0], xy[1], self.cfg.height_cm)
 
-    def border_bottom(self, name: str) -> tuple[float, float, float]:
-        x, y, z = self.vertex(name)
-        return (x, y, z - self.cfg.border_cm)
-
     def faces_seen(self, x_cm: float, y_cm: float) -> tuple[bool, bool]:
         return self.left.face_seen_from(x_cm, y_cm), self.right.face_seen_from(x_cm, y_cm)
 

@@ -94,6 +94,3 @@ def wrap_deg(a: float) -> float:
         a += 360.0
     return a - 180.0
 
-
-def wrap_rad(a: float) -> float:
-    return math.radians(wrap_deg(math.degrees(a)))

@@ -10,7 +10,6 @@ test made from field data.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -134,7 +133,3 @@ def replay(folder: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) 
             rep.examples.append(f"cycle {k} (t={float(row['t_s']):.2f} s): " + "; ".join(fd + dd))
     cap.release()
     return rep
-
-
-def camera_rate_from(prev_servo: Optional[float], servo: float, w_body: float, dt: float) -> float:
-    return w_body + (0.0 if prev_servo is None else math.radians(servo - prev_servo) / dt)

@@ -44,14 +44,6 @@ class State(enum.IntEnum):
         return {0: "Blind", 1: "Aiming", 2: "Adistance", 3: "Atangent", 4: "Around", 5: "Parking",
                 6: "Docked"}[int(self)]
 
-    @staticmethod
-    def from_label(s: str) -> "State":
-        for st in State:
-            if st.label.lower() == s.lower():
-                return st
-        raise ValueError(s)
-
-
 @dataclass
 class Command:
     """Algorithm 1's outputs: v_m, w_m, eps_sm."""

@@ -16,7 +16,6 @@ import threading
 import time
 import tty
 from importlib import resources
-from typing import Optional
 
 import can
 import cantools
@@ -262,9 +261,6 @@ class AgileXEmulator:
             if now >= next_state:
                 self._state()
                 next_state = now + 0.1
-
-    def last_command(self) -> Optional[tuple[float, float, float]]:
-        return self.commands[-1] if self.commands else None
 
     def close(self) -> None:
         self._stop.set()

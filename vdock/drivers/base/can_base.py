@@ -142,9 +142,6 @@ class DbcBase(Base):
             return BaseFeedback(f.v_cm_s, f.w_rad_s, f.estop, f.fault, f.contact, f.seq, f.odom_left_mm,
                                 f.odom_right_mm)
 
-    def seconds_since_feedback(self) -> float:
-        return time.monotonic() - self._last_rx if self._last_rx else float("inf")
-
     def describe(self) -> str:
         f = self.feedback()
         state = "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")

@@ -12,8 +12,6 @@ import time
 from typing import Optional
 
 import cv2
-import numpy as np
-
 from vdock.config import CameraConfig
 from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
 
@@ -92,7 +90,3 @@ class OpenCVCamera(CameraSource):
         self._stop.set()
         self._thread.join(timeout=1.0)
         self.cap.release()
-
-
-def frame_signature(img: np.ndarray) -> bytes:
-    return img[::16, ::16].tobytes()
