@@ -41,25 +41,28 @@ class Nuisance:
         )
 
     def apply(self, img: np.ndarray) -> np.ndarray:
-        """Return a new uint8 BGR image with the nuisances applied (in place where possible)."""
-        out = img.astype(np.float32)
-        scale = np.array(self.cast_bgr, np.float32) * self.gain
-        if not np.allclose(scale, 1.0):
-            out *= scale
-        if self.gamma != 1.0:
-            np.clip(out, 0, 255, out=out)
-            out = 255.0 * np.power(out / 255.0, self.gamma, dtype=np.float32)
+        """Return a new uint8 BGR image with the nuisances applied.
+
+        Gain, cast and gamma are pointwise, so they are one per-channel lookup table;
+        the noise comes from OpenCV's generator seeded with ``seed`` (fast and repeatable).
+        """
+        x = np.arange(256, dtype=np.float64)
+        lut = np.empty((256, 1, 3), np.uint8)
+        for c in range(3):
+            y = np.clip(x * self.gain * self.cast_bgr[c] / 255.0, 0.0, 1.0) ** self.gamma
+            lut[:, 0, c] = np.clip(255.0 * y + 0.5, 0, 255).astype(np.uint8)
+        out = cv2.LUT(img, lut)
         if self.motion_blur_px >= 0.5:
             n = max(1, int(round(self.motion_blur_px)))
-            k = np.ones((1, n), np.float32) / n
-            out = cv2.filter2D(out, -1, k, borderType=cv2.BORDER_REPLICATE)
+            out = cv2.filter2D(out, -1, np.ones((1, n), np.float32) / n, borderType=cv2.BORDER_REPLICATE)
         if self.defocus_sigma_px > 0.05:
             out = cv2.GaussianBlur(out, (0, 0), self.defocus_sigma_px)
         if self.noise_sigma > 0:
-            rng = np.random.default_rng(self.seed)
-            out += rng.normal(0.0, self.noise_sigma, out.shape).astype(np.float32)
-        res = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+            noise = np.empty(out.shape, np.int16)
+            cv2.setRNGSeed(int(self.seed) & 0x7FFFFFFF)
+            cv2.randn(noise.reshape(out.shape[0], -1), 0.0, float(self.noise_sigma))  # every channel
+            out = cv2.add(out, noise, dtype=cv2.CV_8U)
         if self.jpeg_quality:
-            ok, buf = cv2.imencode(".jpg", res, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
-            res = cv2.imdecode(buf, cv2.IMREAD_COLOR)
-        return res
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return out
