@@ -19,7 +19,7 @@ def test_accuracy_on_300_seeded_views(report):
     """Scored against the camera model's ground truth; figures are in the issue notes.
 
     Rates, u_B median, dl median, no swap and no false B are the issue's targets.
-    The u_B p95 is a floor at today's measured 0.63 px: the target of 0.6 px is not
+    The u_B p95 is a floor at today's measured 0.625 px: the target of 0.6 px is not
     met (silhouettes against clutter with motion blur and JPEG at 2-3 m are the tail).
     """
     r = report
