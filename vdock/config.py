@@ -232,7 +232,7 @@ class BaseConfig:
     fb_v_signal: str = _f("")
     fb_w_signal: str = _f("")
     estop_signal: str = _f("")
-    contact_signal: str = _f("")  # docking contact / charging; on AgileX too, when mapped
+    contact_signal: str = _f("")  # docking contact / charging ("none": the base has none)
     v_scale_cm_s: float = _f(100.0, gt=0)  # signal value (physical, after the DBC's scaling) -> cm/s
     w_scale_rad_s: float = _f(1.0, gt=0)
 

@@ -96,7 +96,8 @@ def run(args) -> int:
             e.close()
         raise
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
-    odo = cfg.base.protocol == "dbc" and not cfg.base.contact_signal
+    # no contact signal on this base: docking is confirmed by driving R_g past the gate
+    odo = cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
     recorder = None
     if args.record:
         from vdock.recording import Recorder

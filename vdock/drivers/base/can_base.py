@@ -53,7 +53,7 @@ class DbcBase(Base):
         self._map = {}
         for key in ("cmd_v_signal", "cmd_w_signal", "fb_v_signal", "fb_w_signal", "estop_signal", "contact_signal"):
             ref = getattr(cfg, key) or self._default(key)
-            if ref:
+            if ref and ref != "none":  # "none": this base has no such signal
                 m, s = _split(ref, f"base.{key}")
                 try:
                     msg = db.get_message_by_name(m)
