@@ -20,8 +20,10 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/eval", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    p.add_argument("--noise-px", type=float, default=None, help="feature noise (default 1.0 px)")
-    p.add_argument("--drop", type=float, default=None, help="dropped-frame probability (default 0.05)")
+    p.add_argument("--noise-px", type=float, default=None,
+                   help="feature noise (default 1.0 px with the analytic camera, 0 with the rendered one)")
+    p.add_argument("--drop", type=float, default=None,
+                   help="dropped-frame probability (default 0.05 analytic, 0 rendered)")
     p.add_argument("--latency", type=int, default=None, help="camera latency in cycles (default 0)")
     p.add_argument("--backlash-deg", type=float, default=None, help="servo backlash (default 0)")
     p.add_argument("--servo-lag-s", type=float, default=None, help="servo first-order lag (default 0)")
@@ -47,6 +49,9 @@ def run(args) -> int:
     if args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     s = EvalSettings(camera=args.camera)
+    if args.camera == "rendered":
+        # the rendered camera has its own noise and misses, and its own tracker: no feature-level extras
+        s.feature_noise_px, s.drop_prob = 0.0, 0.0
     for a, k in _MAP.items():
         v = getattr(args, a)
         if v is not None:
