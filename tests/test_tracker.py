@@ -71,3 +71,13 @@ def test_smooths_noise(cfg):
         errs_in.append(abs(z - 320))
         errs_out.append(abs(out.u_B - 320))
     assert np.mean(errs_out[20:]) < 0.8 * np.mean(errs_in[20:])
+
+
+def test_far_away_it_predicts_longer(cfg):
+    """At 3-4 m (dl ~ 9 px) detections flicker: B is kept through max_missed_far frames."""
+    tr = FeatureTracker(cfg)
+    for _ in range(10):
+        tr.update(_f(320, dl=9.0), 0.1)
+    for _ in range(cfg.tracker.max_missed_far):
+        assert tr.update(Features.none(), 0.1).B_f
+    assert not tr.update(Features.none(), 0.1).B_f

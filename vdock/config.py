@@ -184,6 +184,8 @@ class TrackerConfig:
 
     enabled: bool = _f(True)
     max_missed: int = _f(3, lo=0)  # frames predicted through before B is declared lost
+    max_missed_far: int = _f(10, lo=0)  # the same while B is far (dl below far_dl_px): detections flicker there
+    far_dl_px: float = _f(12.0, gt=0)
     gate_sigma: float = _f(4.0, gt=0)  # Mahalanobis gate, in standard deviations
     meas_sigma_px: float = _f(0.4, gt=0)  # measurement noise of u and dl
     accel_sigma_px_s2: float = _f(150.0, gt=0)  # process noise: image acceleration

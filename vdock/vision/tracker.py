@@ -108,7 +108,8 @@ class VertexTrack:
         else:
             self._pending = None
         self.missed += 1
-        if self.missed > self.t.max_missed:
+        far = self.with_dl and float(self.kf.x[2, 0]) < self.t.far_dl_px
+        if self.missed > (self.t.max_missed_far if far else self.t.max_missed):
             self.kf = None
             return False
         return True
