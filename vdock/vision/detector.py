@@ -26,48 +26,9 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.features import Features, Vertex
-from vdock.vision.edges import fit_line, fit_lines_grouped, step_positions, step_positions_rowwise
+from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit
 
-# BGR channel weights of the scalar used across each kind of edge.
-_B, _G, _R = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
-_TOP = {"red": _R, "blue": _B, "green": _G, "yellow": (0, 0.5, 0.5)}  # black -> colour
-_BOTTOM = {"red": (0.5, 0.5, 0), "blue": (0, 0.5, 0.5), "green": (0.5, 0, 0.5), "yellow": _B}  # colour -> white
-_BORDER = {("red", "blue"): (-1.0, 0, 1.0), ("green", "red"): (0, -1.0, 1.0), ("blue", "yellow"): (-1.0, 0, 1.0),
-           ("bg", "blue"): (1.0, 0, -1.0), ("red", "bg"): (-1.0, 0, 1.0)}
 _CLASSES = ("red", "yellow", "green", "blue")
-
-
-@dataclass
-class Segment:
-    """A coarse colour segment with the marker's banding."""
-
-    colour: str
-    x: int  # bbox in full-resolution pixels (left edge of the first column)
-    y: int
-    w: int
-    h: int
-    top_l: float  # full-res row of the band top at the segment's left and right columns
-    top_r: float
-    bot_l: float
-    bot_r: float
-    score: float
-
-    @property
-    def left(self) -> float:
-        return self.x - 0.5
-
-    @property
-    def right(self) -> float:
-        return self.x + self.w - 0.5
-
-
-@dataclass
-class VertexFit:
-    u: float  # junction, raw (distorted) pixels
-    v: float
-    v_bottom: float
-    u_bottom: float
-    rms: float
 
 
 @dataclass
@@ -101,6 +62,7 @@ class MarkerDetector:
         self._K = cfg.camera.matrix()
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
+        self._refiner = JunctionRefiner(self.d.edge_halfwidth_px)
         self._keep_rb = np.zeros(256, np.uint8)
         self._keep_rb[[1, 4]] = [1, 4]
 
@@ -265,24 +227,21 @@ class MarkerDetector:
         return Detection(Features.none())
 
     def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, origin) -> Optional[Detection]:
-        fits: dict[str, VertexFit] = {}
-        if kind == "pair":
-            fb = self._refine(img, r, b, ("red", "blue"))
-        elif kind == "S1":
-            fb = self._refine(img, None, b, ("bg", "blue"))
-        else:
-            fb = self._refine(img, r, None, ("red", "bg"))
+        """B of one candidate and, with their neighbour colours in place, L and R, in one batch."""
+        b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
+        jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
+        names = ["B"]
+        if r is not None and self._neighbour(cls, r, "left", 3, origin):
+            jobs.append(JunctionJob(None, r, ("green", "red"), need_bottom=False))
+            names.append("L")
+        if b is not None and self._neighbour(cls, b, "right", 2, origin):
+            jobs.append(JunctionJob(b, None, ("blue", "yellow"), need_bottom=False))
+            names.append("R")
+        res = self._refiner.refine(img, jobs)
+        fb = res[0]
         if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
             return None
-        fits["B"] = fb
-        if r is not None and self._neighbour(cls, r, "left", 3, origin):
-            fl = self._refine(img, None, r, ("green", "red"), need_bottom=False)
-            if fl is not None:
-                fits["L"] = fl
-        if b is not None and self._neighbour(cls, b, "right", 2, origin):
-            fr = self._refine(img, b, None, ("blue", "yellow"), need_bottom=False)
-            if fr is not None:
-                fits["R"] = fr
+        fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
         segs = [s for s in (r, b) if s is not None]
         bbox = (min(s.x for s in segs), min(s.y for s in segs), max(s.x + s.w for s in segs),
                 max(s.y + s.h for s in segs))
@@ -310,147 +269,6 @@ class MarkerDetector:
         white = float(np.median(vb))
         return (float(np.median(va)) < 0.3 * white and float(np.median(sb)) * 255 < self.d.white_sat_max
                 and white > self.d.val_min)
-
-    def _refine(self, img, left: Optional[Segment], right: Optional[Segment], pair: tuple[str, str],
-                need_bottom: bool = True) -> Optional[VertexFit]:
-        """Subpixel junction and border bottom of the vertical edge between ``left`` and ``right``.
-
-        ``left`` is the segment whose *right* edge is the border (or None),
-        ``right`` the one whose *left* edge is (or None); the colour names in
-        ``pair`` tell the scalars (``bg`` for the unknown background).
-        """
-        H, W = img.shape[:2]
-        if left is not None:
-            u0, top0, bot0 = left.right, left.top_r, left.bot_r
-        else:
-            u0, top0, bot0 = right.left, right.top_l, right.bot_l
-        if right is not None and left is not None:
-            u0 = 0.5 * (left.right + right.left)
-            top0, bot0 = 0.5 * (left.top_r + right.top_l), 0.5 * (left.bot_r + right.bot_l)
-        h = bot0 - top0
-        if h < 3:
-            return None
-        r_cfg = self.d.edge_halfwidth_px
-        widths = [s.w for s in (left, right) if s is not None]
-        r = int(max(2, min(r_cfg, min(widths) // 2 - 1)))
-        # 1) vertical border: rows in the middle of the colour band; for a silhouette also rows
-        #    of the black and white bands (the spine is their edge too), which keep the edge
-        #    visible against a wall of the segment's own colour
-        wts = np.array(_BORDER[pair], np.float32)
-        nrow = min(12, max(2, int(0.4 * h)))  # spacing >= 1 px
-        step = (0.4 * h) / (nrow - 1)
-        rows = np.round(top0 + 0.3 * h + step * np.arange(nrow)).astype(np.intp)
-        sil = "bg" in pair
-        if sil:
-            nb = min(6, max(1, int(0.3 * h)))
-            extra = np.concatenate([np.linspace(top0 - 0.6 * h, top0 - 0.2 * h, nb),
-                                    np.linspace(bot0 + 0.2 * h, bot0 + 0.6 * h, nb)])
-            extra = np.round(extra).astype(np.intp)
-            rows = np.concatenate([rows, extra])
-            lum = np.ones(3, np.float32)
-            wsel = np.concatenate([np.tile(wts, (nrow, 1)), np.tile(lum, (2 * nb, 1))])
-        keep = (rows >= 0) & (rows < H)
-        rows = rows[keep]
-        line = None
-        uc = u0
-        for _ in range(2):
-            c0 = int(round(uc)) - r
-            c1 = c0 + 2 * r + 1
-            if c0 < 0 or c1 > W or len(rows) < 2:
-                return None
-            px = img[rows, c0:c1].astype(np.float32)
-            if sil:
-                prof = np.einsum("nkc,nc->nk", px, wsel[keep])
-                e = step_positions_rowwise(prof, c0)
-                colour_rows = np.arange(len(rows)) < int(keep[:nrow].sum())
-                if np.isfinite(e[colour_rows]).sum() >= 2 and np.isfinite(e[~colour_rows]).any():
-                    # the band rows may see another panel's edge (a near edge-on left panel in
-                    # S3): they count only when they agree with the colour band's edge
-                    ec, eb = e[colour_rows], e[~colour_rows]
-                    mc, mb = np.nanmedian(ec), np.nanmedian(eb)
-                    if abs(mc - mb) > 0.5:
-                        e = np.where(colour_rows, e, np.nan)
-            else:
-                e = step_positions(px @ wts, c0)
-            line = fit_line(rows.astype(np.float64), e)
-            if line is None:
-                return None
-            uc_new = line[0] + line[1] * (0.5 * (top0 + bot0))
-            if abs(uc_new - uc) < 0.75:
-                break
-            uc = uc_new
-        a_u, b_u, rms_u = line
-        if rms_u > 1.5:
-            return None
-        u_at = lambda v: a_u + b_u * v  # noqa: E731
-        # 2) top and bottom band edges on each side, evaluated at the border
-        v_top, v_bot = self._band_edges(img, left, right, pair, u_at, h, need_bottom)
-        if not need_bottom:  # L and R: only the junction is a feature
-            v_bot = bot0 if v_top is not None else None
-        if v_top is None or v_bot is None or v_bot - v_top < 2:
-            return None
-        return VertexFit(u_at(v_top), v_top, v_bot, u_at(v_bot), rms_u)
-
-    def _band_edges(self, img, left, right, pair, u_at, h: float, need_bottom: bool = True
-                    ) -> tuple[Optional[float], Optional[float]]:
-        """Rows where the band's top and bottom edges meet the border line.
-
-        On each side with a known colour, each edge is located in a few columns
-        near the border (each window centred on the coarse guess for that
-        column); all columns of all four (edge, side) groups go through one
-        batched edge location and one grouped line fit, evaluated at the border.
-        """
-        H, W = img.shape[:2]
-        rv = int(max(2, min(self.d.edge_halfwidth_px, 0.35 * h)))
-        K = 2 * rv + 1
-        all_cols, all_r0, groups, at_u, wsel = [], [], [], [], []
-        for side, seg, colour in (("left", left, pair[0]), ("right", right, pair[1])):
-            if seg is None or colour == "bg":
-                continue
-            span = seg.w
-            n = int(max(1, min(6, span - 3)))
-            off = 2.0 + np.arange(n) * max(1.0, (span - 3) / n)
-            for gi, (which, table) in enumerate((("top", _TOP), ("bottom", _BOTTOM))[:2 if need_bottom else 1]):
-                a, b = (seg.top_l, seg.top_r) if which == "top" else (seg.bot_l, seg.bot_r)
-                ub = u_at(b if side == "left" else a)
-                cols = np.round(ub - off if side == "left" else ub + off).astype(int)
-                t = (cols - seg.left) / max(1.0, seg.w - 1.0)
-                r0 = np.round(a + (b - a) * np.clip(t, 0, 1)).astype(int) - rv
-                ok = (cols >= 0) & (cols < W) & (r0 >= 0) & (r0 + K <= H)
-                if not ok.any():
-                    continue
-                g = len(at_u)
-                at_u.append((gi, ub))
-                all_cols.append(cols[ok])
-                all_r0.append(r0[ok])
-                wsel.append(table[colour])
-                groups.append(np.full(int(ok.sum()), g))
-        if not at_u:
-            return None, None
-        cols = np.concatenate(all_cols)
-        r0 = np.concatenate(all_r0)
-        g = np.concatenate(groups)
-        wts = np.array(wsel, np.float32)[g]
-        for _ in range(2):  # the second pass re-centres each window on the first estimate
-            rows = r0[:, None] + np.arange(K)[None, :]
-            px = img[rows, cols[:, None]].astype(np.float32)  # (N, K, 3)
-            prof = np.einsum("nkc,nc->nk", px, wts)
-            e = step_positions_rowwise(prof, 0.0, min_contrast=8.0) + r0
-            ok = np.isfinite(e)
-            r1 = np.where(ok, np.round(np.where(ok, e, 0)).astype(int) - rv, r0)
-            r1 = np.clip(r1, 0, H - K)
-            if np.array_equal(r1, r0):
-                break
-            r0 = r1
-        c0, c1, cnt = fit_lines_grouped(cols.astype(np.float64), e, g, len(at_u))
-        tops, bots = [], []
-        for j, (gi, ub) in enumerate(at_u):
-            if cnt[j] < 1:
-                continue
-            v = c0[j] + c1[j] * ub
-            v = c0[j] + c1[j] * u_at(v)  # one fixed-point step onto the border
-            (tops if gi == 0 else bots).append(v)
-        return (sum(tops) / len(tops) if tops else None, sum(bots) / len(bots) if bots else None)
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:

@@ -82,10 +82,11 @@ def fit_line(t: np.ndarray, e: np.ndarray, k: float = 3.0) -> Optional[tuple[flo
 
 
 def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int,
-                      k: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      k: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines e = c0 + c1 t for each group label in ``g``, one k-sigma refit.
 
-    Returns (c0, c1, count) per group; groups with no finite points have count 0.
+    Returns (c0, c1, count, rms) per group, count and rms over the points kept;
+    groups with no finite points have count 0.  Per group the same as :func:`fit_line`.
     """
     ok = np.isfinite(e)
 
@@ -109,9 +110,12 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
     lim = np.maximum(k * np.sqrt(s2), 0.15)[g]
     w2 = w * (np.abs(r) <= lim)
     n2 = np.bincount(g, w2, n_groups)
-    if np.any((n2 >= 2) & (n2 < n)):
+    use = (n2 >= 2) & (n2 < n)
+    if np.any(use):
         c0b, c1b, _ = solve(w2)
-        use = n2 >= 2
         c0, c1 = np.where(use, c0b, c0), np.where(use, c1b, c1)
         n = np.where(use, n2, n)
-    return c0, c1, n
+        w = np.where(use[g], w2, w)
+    r = np.where(ok, e0 - (c0[g] + c1[g] * t), 0.0)
+    rms = np.sqrt(np.bincount(g, w * r * r, n_groups) / np.maximum(n, 1))
+    return c0, c1, n, rms
