@@ -26,7 +26,7 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.features import Features, Vertex
-from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit
+from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
@@ -174,10 +174,13 @@ class MarkerDetector:
             return None
         l0, l1 = int(lc.argmax()), bh - 1 - int(lc[::-1].argmax())
         r0, r1 = int(rc.argmax()), bh - 1 - int(rc[::-1].argmax())
-        off = (ds - 1) / 2.0  # coarse index -> full-res coordinate of its centre
+        # the band's top edge lies within a coarse row of the top boundary of the first coarse
+        # row in the mask (that row is more than half covered, the one above less), the bottom
+        # edge likewise of the bottom boundary of the last
+        t, b = -0.5, ds - 0.5
         return Segment(name, ox + x * ds, oy + y * ds, bw * ds, bh * ds,
-                       oy + (y + l0) * ds + off, oy + (y + r0) * ds + off,
-                       oy + (y + l1) * ds + off, oy + (y + r1) * ds + off,
+                       oy + (y + l0) * ds + t, oy + (y + r0) * ds + t,
+                       oy + (y + l1) * ds + b, oy + (y + r1) * ds + b,
                        score=min(1.0, bw * bh / 50.0))
 
     # ------------------------------------------------------------------ assembly
@@ -197,7 +200,7 @@ class MarkerDetector:
         else:
             xs = slice(x1, min(cls.shape[1], x1 + 3))
         patch = cls[max(0, yt):max(0, yb), xs]
-        return patch.size > 0 and float(np.mean(patch == cid)) > 0.25
+        return patch.size > 0 and np.count_nonzero(patch == cid) > 0.25 * patch.size
 
     def _assemble(self, img, segs: list[Segment], cls, origin) -> Detection:
         reds = [s for s in segs if s.colour == "red"]
@@ -266,9 +269,8 @@ class MarkerDetector:
         below = img[b0:b1, c].astype(np.float32)
         va, vb = above.max(axis=1), below.max(axis=1)
         sb = (vb - below.min(axis=1)) / np.maximum(vb, 1.0)
-        white = float(np.median(vb))
-        return (float(np.median(va)) < 0.3 * white and float(np.median(sb)) * 255 < self.d.white_sat_max
-                and white > self.d.val_min)
+        white = median(vb)
+        return median(va) < 0.3 * white and median(sb) * 255 < self.d.white_sat_max and white > self.d.val_min
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:

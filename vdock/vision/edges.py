@@ -81,41 +81,57 @@ def fit_line(t: np.ndarray, e: np.ndarray, k: float = 3.0) -> Optional[tuple[flo
     return c0, c1, float(np.sqrt(np.dot(r, r) / len(r)))
 
 
-def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int,
-                      k: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _solve_sums(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lines from the per-group sums (n, t, e, tt, te), shape (G, 5)."""
+    n, st, se, stt, ste = S.T
+    nn = np.maximum(n, 1e-12)
+    var = stt - st * st / nn
+    cov = ste - st * se / nn
+    bad = var <= 1e-9
+    var[bad] = 1.0
+    cov[bad] = 0.0
+    c1 = cov / var
+    return (se - c1 * st) / nn, c1, n.copy()
+
+
+def group_onehot(g: np.ndarray, n_groups: int) -> np.ndarray:
+    """(n_groups, N) float64 indicator of the group labels ``g`` (reusable across fits)."""
+    return (g[None, :] == np.arange(n_groups)[:, None]).astype(np.float64)
+
+
+def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int, k: float = 3.0,
+                      onehot: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines e = c0 + c1 t for each group label in ``g``, one k-sigma refit.
 
     Returns (c0, c1, count, rms) per group, count and rms over the points kept;
-    groups with no finite points have count 0.  Per group the same as :func:`fit_line`.
+    groups with no finite points have count 0.  Per group the same as
+    :func:`fit_line`; all groups' sums come from one product with the group
+    indicator ``onehot`` (see :func:`group_onehot`), which a caller fitting the
+    same groups again can pass in.
     """
+    oh = group_onehot(g, n_groups) if onehot is None else onehot
     ok = np.isfinite(e)
-
-    def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n = np.bincount(g, w, n_groups)
-        st = np.bincount(g, w * t, n_groups)
-        se = np.bincount(g, w * e0, n_groups)
-        stt = np.bincount(g, w * t * t, n_groups)
-        ste = np.bincount(g, w * t * e0, n_groups)
-        nn = np.maximum(n, 1e-12)
-        var = stt - st * st / nn
-        c1 = np.where(var > 1e-9, (ste - st * se / nn) / np.where(var > 1e-9, var, 1.0), 0.0)
-        c0 = (se - c1 * st) / nn
-        return c0, c1, n
-
-    e0 = np.where(ok, e, 0.0)
     w = ok.astype(np.float64)
-    c0, c1, n = solve(w)
-    r = np.where(ok, e0 - (c0[g] + c1[g] * t), 0.0)
-    s2 = np.bincount(g, w * r * r, n_groups) / np.maximum(n, 1)
-    lim = np.maximum(k * np.sqrt(s2), 0.15)[g]
-    w2 = w * (np.abs(r) <= lim)
-    n2 = np.bincount(g, w2, n_groups)
-    use = (n2 >= 2) & (n2 < n)
-    if np.any(use):
-        c0b, c1b, _ = solve(w2)
-        c0, c1 = np.where(use, c0b, c0), np.where(use, c1b, c1)
-        n = np.where(use, n2, n)
-        w = np.where(use[g], w2, w)
-    r = np.where(ok, e0 - (c0[g] + c1[g] * t), 0.0)
-    rms = np.sqrt(np.bincount(g, w * r * r, n_groups) / np.maximum(n, 1))
-    return c0, c1, n, rms
+    e0 = np.where(ok, e, 0.0)
+    M = np.empty((len(t), 5))
+    M[:, 0] = w
+    np.multiply(t, w, out=M[:, 1])
+    M[:, 2] = e0
+    np.multiply(M[:, 1], t, out=M[:, 3])
+    np.multiply(t, e0, out=M[:, 4])
+    c0, c1, n = _solve_sums(oh @ M)
+    r = (e0 - (c0[g] + c1[g] * t)) * w
+    r2 = r * r
+    lim = np.maximum(k * np.sqrt((oh @ r2) / np.maximum(n, 1)), 0.15)
+    out = np.abs(r) > lim[g]
+    if out.any():
+        w2 = w.copy()
+        w2[out] = 0.0
+        n2 = oh @ w2
+        use = (n2 >= 2) & (n2 < n)
+        if use.any():
+            c0b, c1b, _ = _solve_sums(oh @ (M * w2[:, None]))
+            c0[use], c1[use], n[use] = c0b[use], c1b[use], n2[use]
+            r = (e0 - (c0[g] + c1[g] * t)) * np.where(use[g], w2, w)
+            r2 = r * r
+    return c0, c1, n, np.sqrt((oh @ r2) / np.maximum(n, 1))

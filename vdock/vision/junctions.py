@@ -19,7 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from vdock.vision.edges import fit_lines_grouped
+from vdock.vision.edges import fit_lines_grouped, group_onehot
 
 # BGR channel weights of the scalar used across each kind of edge.
 _B, _G, _R = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
@@ -80,32 +80,49 @@ class JunctionJob:
     need_bottom: bool = True
 
 
-def _step_edges(prof: np.ndarray, kn: np.ndarray, job: np.ndarray, rowwise,
-                min_contrast, n_jobs: int) -> np.ndarray:
-    """Area-method edge position in each row of ``prof`` (N, Kmax), relative to the window start.
+class _Profiles:
+    """Constants of one batch of 1-D profiles for the area-method edge location.
 
-    Row n uses its first ``kn[n]`` samples.  The levels either side are the
-    means of the first/last PLATEAU samples: per row where ``rowwise`` (an
-    unknown background; ``True`` for all rows), else pooled over the job's rows.  Rows whose levels
-    differ by less than ``min_contrast`` come back NaN.
+    Row n of a profile matrix (N, Kmax) uses its first ``kn[n]`` samples.  The
+    levels either side of the edge are the means of the first and last
+    PLATEAU (2) samples: per row where ``rowwise`` (an unknown background;
+    ``True`` for all rows), else pooled over the rows of the same group.  Rows
+    whose levels differ by less than ``min_contrast`` come back NaN.
     """
-    n, kmax = prof.shape
-    ar = np.arange(n)
-    a_row = 0.5 * (prof[:, 0] + prof[:, 1])
-    b_row = 0.5 * (prof[ar, kn - 1] + prof[ar, kn - 2])
-    if rowwise is not True:
-        cnt = np.maximum(np.bincount(job, minlength=n_jobs), 1)
-        a_row = np.where(rowwise, a_row, (np.bincount(job, a_row, n_jobs) / cnt)[job])
-        b_row = np.where(rowwise, b_row, (np.bincount(job, b_row, n_jobs) / cnt)[job])
-    d = b_row - a_row
-    ok = np.abs(d) >= min_contrast
-    d = np.where(ok, d, 1.0)
-    f = np.minimum(np.maximum((prof - a_row[:, None]) / d[:, None], 0.0), 1.0)
-    if kmax > kn.min():
-        f[np.arange(kmax)[None, :] >= kn[:, None]] = 0.0
-    out = (kn - 0.5) - np.add.reduce(f, axis=1)
-    out[~ok] = np.nan
-    return out
+
+    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise, min_contrast):
+        n, kmax = len(kn), int(kn.max())
+        self.kmax = kmax
+        self.ib = np.arange(n) * kmax + kn - 2  # flat index of the first of the last two samples
+        self.pad = np.arange(kmax)[None, :] >= kn[:, None] if kmax > kn.min() else None
+        self.kn_h = kn - 0.5
+        self.g = g
+        self.rowwise = rowwise
+        self.min_contrast = min_contrast
+        if rowwise is not True:
+            self.mean_op = onehot / np.maximum(onehot.sum(axis=1), 1)[:, None]  # (G, N): group means
+
+    def edges(self, prof: np.ndarray) -> np.ndarray:
+        """Edge position in each row, in samples from the window start."""
+        flat = prof.reshape(-1)
+        a = prof[:, 0] + prof[:, 1]
+        b = flat[self.ib] + flat[self.ib + 1]
+        if self.rowwise is not True:
+            a = np.where(self.rowwise, a, (self.mean_op @ a)[self.g])
+            b = np.where(self.rowwise, b, (self.mean_op @ b)[self.g])
+        a *= 0.5
+        b *= 0.5
+        d = b - a
+        ok = np.abs(d) >= self.min_contrast
+        d[~ok] = 1.0
+        f = (prof - a[:, None]) / d[:, None]
+        np.maximum(f, 0.0, out=f)
+        np.minimum(f, 1.0, out=f)
+        if self.pad is not None:
+            f[self.pad] = 0.0
+        out = self.kn_h - f.sum(axis=1)
+        out[~ok] = np.nan
+        return out
 
 
 def median(a: np.ndarray) -> float:
@@ -165,77 +182,16 @@ class JunctionRefiner:
             return None
         return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, wts=wts, sil=sil, colour=colour)
 
-    def _borders(self, img: np.ndarray, setups: list) -> list:
-        """Border lines (c0, c1, rms) with u = c0 + c1 v, per setup (None where not found)."""
-        H, W = img.shape[:2]
-        lines: list = [None] * len(setups)
-        active = [j for j, s in enumerate(setups) if s is not None]
-        uc = {j: setups[j]["u"] for j in active}
-        for _ in range(2):  # the second pass re-centres the window on the first estimate
-            todo = []
-            for j in active:
-                s = setups[j]
-                c0 = int(round(uc[j])) - s["r"]
-                if c0 < 0 or c0 + 2 * s["r"] + 1 > W:
-                    lines[j] = None
-                else:
-                    todo.append((j, c0))
-            if not todo:
-                break
-            sel = [setups[j] for j, _ in todo]
-            gid, rows, kn, c0s, wts, sil = [], [], [], [], [], []
-            for g, (s, (_, c0)) in enumerate(zip(sel, todo)):
-                m = len(s["rows"])
-                gid += [g] * m
-                rows += s["rows"]
-                kn += [2 * s["r"] + 1] * m
-                c0s += [c0] * m
-                wts += s["wts"]
-                sil += [s["sil"]] * m
-            gid, rows, kn, c0s = np.array(gid), np.array(rows), np.array(kn), np.array(c0s)
-            wts, sil = np.array(wts, np.float32), np.array(sil)
-            kmax = int(kn.max())
-            px = _gather(img, rows[:, None], c0s[:, None] + np.arange(kmax)[None, :])
-            prof = np.einsum("nkc,nc->nk", px, wts)
-            e = _step_edges(prof, kn, gid, sil, np.where(sil, 20.0, 1e-6), len(sel)) + c0s
-            # a silhouette's band rows may see another panel's edge (a near edge-on left panel
-            # in S3): they count only when they agree with the colour band's edge
-            for g, s in enumerate(sel):
-                if not s["sil"]:
-                    continue
-                m = gid == g
-                es, col = e[m], s["colour"]
-                ec, eb = es[col], es[~col]
-                ec, eb = ec[np.isfinite(ec)], eb[np.isfinite(eb)]
-                if len(ec) >= 2 and len(eb):
-                    if abs(median(ec) - median(eb)) > 0.5:
-                        es[~col] = np.nan
-                        e[m] = es
-            c0, c1, cnt, rms = fit_lines_grouped(rows.astype(np.float64), e, gid, len(sel))
-            nxt = []
-            for g, (j, _) in enumerate(todo):
-                if cnt[g] < 1:
-                    lines[j] = None
-                    continue
-                lines[j] = (float(c0[g]), float(c1[g]), float(rms[g]))
-                u_new = lines[j][0] + lines[j][1] * setups[j]["mid"]
-                if abs(u_new - uc[j]) >= 0.75:
-                    uc[j] = u_new
-                    nxt.append(j)
-            active = nxt
-            if not active:
-                break
-        return lines
-
     # ---------------------------------------------------------------- band edges
-    def _band_groups(self, job: JunctionJob, line, h: float, H: int, W: int, acc: dict, j: int) -> None:
+    def _band_groups(self, job: JunctionJob, st: dict, u_at, W: int, H: int) -> list:
         """Columns near the border on each side with a known colour, for the top (and bottom) edge.
 
-        Each window is centred on the coarse band row interpolated at its column.
+        Each is a vertical window centred on the coarse band row interpolated at its column.
+        Returns (edge index, u at which to evaluate, cols, window starts, rv, weights) per group.
         """
-        a_u, b_u = line[0], line[1]
-        rv = int(max(2, min(self.r_cfg, 0.35 * h)))
+        rv = int(max(2, min(self.r_cfg, 0.35 * st["h"])))
         K = 2 * rv + 1
+        out = []
         for side, seg, colour in (("left", job.left, job.pair[0]), ("right", job.right, job.pair[1])):
             if seg is None or colour == "bg":
                 continue
@@ -247,7 +203,7 @@ class JunctionRefiner:
             edges = (("top", TOP), ("bottom", BOTTOM))[:2 if job.need_bottom else 1]
             for gi, (which, table) in enumerate(edges):
                 a, b = (seg.top_l, seg.top_r) if which == "top" else (seg.bot_l, seg.bot_r)
-                ub = a_u + b_u * (b if side == "left" else a)
+                ub = u_at(b if side == "left" else a)
                 cols, r0s = [], []
                 for i in range(n):
                     c = round(ub + sgn * (2.0 + i * stp))
@@ -256,77 +212,138 @@ class JunctionRefiner:
                     if 0 <= c < W and r0 >= 0 and r0 + K <= H:
                         cols.append(c)
                         r0s.append(r0)
-                if not cols:
-                    continue
-                m = len(cols)
-                acc["meta"].append((j, gi, ub))
-                acc["cols"] += cols
-                acc["r0"] += r0s
-                acc["rv"] += [rv] * m
-                acc["wts"] += [table[colour]] * m
-                acc["g"] += [len(acc["meta"]) - 1] * m
-
-    def _band_edges(self, img: np.ndarray, jobs: Sequence[JunctionJob], lines: list, setups: list) -> dict:
-        """(v_top, v_bottom) where the band edges meet each job's border line."""
-        H, W = img.shape[:2]
-        acc: dict = {"meta": [], "cols": [], "r0": [], "rv": [], "wts": [], "g": []}
-        for j, (job, line) in enumerate(zip(jobs, lines)):
-            if line is not None:
-                self._band_groups(job, line, setups[j]["h"], H, W, acc, j)
-        res: dict = {}
-        if not acc["meta"]:
-            return res
-        cols, r0, rv, g = np.array(acc["cols"]), np.array(acc["r0"]), np.array(acc["rv"]), np.array(acc["g"])
-        wts = np.array(acc["wts"], np.float32)
-        kn = 2 * rv + 1
-        kmax = int(kn.max())
-        ng = len(acc["meta"])
-        for _ in range(2):  # the second pass re-centres each window on the first estimate
-            px = _gather(img, r0[:, None] + np.arange(kmax)[None, :], cols[:, None])
-            prof = np.einsum("nkc,nc->nk", px, wts)
-            e = _step_edges(prof, kn, g, True, 8.0, ng) + r0
-            ok = np.isfinite(e)
-            r1 = np.where(ok, np.rint(np.where(ok, e, 0)).astype(np.intp) - rv, r0)
-            r1 = np.minimum(np.maximum(r1, 0), H - kn)
-            if np.array_equal(r1, r0):
-                break
-            r0 = r1
-        c0, c1, cnt, _ = fit_lines_grouped(cols.astype(np.float64), e, g, ng)
-        for k, (j, gi, ub) in enumerate(acc["meta"]):
-            if cnt[k] < 1:
-                continue
-            a_u, b_u = lines[j][0], lines[j][1]
-            v = c0[k] + c1[k] * ub
-            v = c0[k] + c1[k] * (a_u + b_u * v)  # one fixed-point step onto the border
-            res.setdefault((j, gi), []).append(float(v))
-        return res
+                if cols:
+                    out.append((gi, b if side == "left" else a, cols, r0s, rv, table[colour]))
+        return out
 
     # ---------------------------------------------------------------- public
     def refine(self, img: np.ndarray, jobs: Sequence[JunctionJob]) -> list[Optional[VertexFit]]:
-        """One VertexFit (raw pixels) or None per job."""
-        H = img.shape[0]
+        """One VertexFit (raw pixels) or None per job.
+
+        Every border row and every band-edge column is a 1-D profile; all of
+        them are gathered, located and fitted together (two passes: the second
+        re-centres the windows that the first found off-centre).  Band columns
+        are placed from the coarse border, which is within a pixel or so.
+        """
+        H, W = img.shape[:2]
         setups = [self._border_setup(job, H) for job in jobs]
-        lines = self._borders(img, setups)
-        lines = [ln if ln is not None and ln[2] <= self.max_rms_px else None for ln in lines]
-        bands = self._band_edges(img, jobs, lines, setups)
+        # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t
+        r0l, c0l, drl, knl, gl, wl, rwl, mcl = [], [], [], [], [], [], [], []
+        groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows)
+        for j, (job, st) in enumerate(zip(jobs, setups)):
+            if st is None:
+                continue
+            u0, r = st["u"], st["r"]
+            c0 = int(round(u0)) - r
+            if c0 < 0 or c0 + 2 * r + 1 > W:
+                setups[j] = None
+                continue
+            g = len(groups)
+            m = len(st["rows"])
+            groups.append((j, "border", None, slice(len(r0l), len(r0l) + m)))
+            r0l += st["rows"]
+            c0l += [c0] * m
+            drl += [0] * m
+            knl += [2 * r + 1] * m
+            gl += [g] * m
+            wl += st["wts"]
+            rwl += [st["sil"]] * m
+            mcl += [20.0 if st["sil"] else 1e-6] * m
+            for gi, vb, cols, r0s, rv, wt in self._band_groups(job, st, lambda v, u=u0: u, W, H):
+                g = len(groups)
+                m = len(cols)
+                groups.append((j, gi, vb, None))
+                r0l += r0s
+                c0l += cols
+                drl += [1] * m
+                knl += [2 * rv + 1] * m
+                gl += [g] * m
+                wl += [wt] * m
+                rwl += [True] * m
+                mcl += [8.0] * m
+        if not groups:
+            return [None] * len(jobs)
+        r0, c0, dr = np.array(r0l), np.array(c0l), np.array(drl, bool)
+        kn, g = np.array(knl), np.array(gl)
+        wts = np.array(wl, np.float32)
+        ng = len(groups)
+        onehot = group_onehot(g, ng)
+        pr = _Profiles(kn, g, onehot, np.array(rwl), np.array(mcl))
+        ar = np.arange(pr.kmax)[None, :]
+        border_groups = [(k, grp[3], setups[grp[0]]) for k, grp in enumerate(groups) if grp[1] == "border"]
+        sil_rows = [(sl, st["colour"]) for _, sl, st in border_groups if st["sil"]]
+        start = np.where(dr, r0, c0)  # coordinate of sample 0 along the profile
+        t = np.where(dr, c0, r0).astype(np.float64)  # the other coordinate
+        half = (kn - 1) // 2
+        for it in range(2):
+            rows = r0[:, None] + dr[:, None] * ar
+            cols = c0[:, None] + (~dr)[:, None] * ar
+            e = pr.edges(np.einsum("nkc,nc->nk", _gather(img, rows, cols), wts)) + start
+            # a silhouette's band rows may see another panel's edge (a near edge-on left panel
+            # in S3): they count only when they agree with the colour band's edge
+            for sl, col in sil_rows:
+                es = e[sl]  # a view: writes go to e
+                ec, eb = es[col], es[~col]
+                ec, eb = ec[np.isfinite(ec)], eb[np.isfinite(eb)]
+                if len(ec) >= 2 and len(eb) and abs(median(ec) - median(eb)) > 0.5:
+                    es[~col] = np.nan
+            fa, fb, cnt, rms = (x.tolist() for x in fit_lines_grouped(t, e, g, ng, onehot=onehot))
+            if it == 1:
+                break
+            # a second pass re-centres the windows found off-centre: a border whose line is
+            # far from the window's centre for its width; band windows whose edge is so near an
+            # end that a plateau sample may be mixed
+            ok = np.isfinite(e)
+            new_start = np.where(ok, np.rint(np.where(ok, e, 0)).astype(np.intp) - half, start)
+            shift = np.abs(new_start - start)
+            move = dr & ok & (shift > 0) & (shift > half - 3)
+            new_start = np.where(dr, np.minimum(np.maximum(new_start, 0), H - kn), new_start)
+            for k, sl, st in border_groups:
+                if cnt[k] < 1:
+                    continue
+                u_new = fa[k] + fb[k] * st["mid"]
+                cu = int(round(u_new)) - st["r"]
+                centre = int(start[sl.start]) + st["r"]
+                if abs(u_new - centre) >= max(0.75, st["r"] - 2.5) and 0 <= cu <= W - (2 * st["r"] + 1):
+                    new_start[sl] = cu
+                    move[sl] = True
+            if not move.any():
+                break
+            start = np.where(move, new_start, start)
+            r0 = np.where(dr, start, r0)
+            c0 = np.where(dr, c0, start)
+        # assemble
+        lines: dict = {}
+        tops: dict = {}
+        for k, (j, kind, vb, _) in enumerate(groups):
+            if kind == "border" and cnt[k] >= 1 and rms[k] <= self.max_rms_px:
+                lines[j] = (fa[k], fb[k], rms[k])
+        for k, (j, kind, vb, _) in enumerate(groups):
+            if kind == "border" or cnt[k] < 1 or j not in lines:
+                continue
+            a_u, b_u, _ = lines[j]
+            ub = a_u + b_u * vb
+            v = fa[k] + fb[k] * ub
+            v = fa[k] + fb[k] * (a_u + b_u * v)  # one fixed-point step onto the border
+            tops.setdefault((j, kind), []).append(v)
         out: list[Optional[VertexFit]] = []
-        for j, (job, line) in enumerate(zip(jobs, lines)):
-            tops = bands.get((j, 0))
-            if line is None or not tops:
+        for j, job in enumerate(jobs):
+            vt = tops.get((j, 0))
+            if j not in lines or not vt:
                 out.append(None)
                 continue
-            v_top = sum(tops) / len(tops)
+            v_top = sum(vt) / len(vt)
             if job.need_bottom:
-                bots = bands.get((j, 1))
-                if not bots:
+                vbt = tops.get((j, 1))
+                if not vbt:
                     out.append(None)
                     continue
-                v_bot = sum(bots) / len(bots)
+                v_bot = sum(vbt) / len(vbt)
             else:
                 v_bot = setups[j]["mid"] + 0.5 * setups[j]["h"]  # L and R: only the junction is a feature
             if v_bot - v_top < 2:
                 out.append(None)
                 continue
-            a_u, b_u, rms = line
-            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms))
+            a_u, b_u, rms_j = lines[j]
+            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms_j))
         return out
