@@ -6,22 +6,33 @@ import pytest
 from vdock.sim.renderer import Renderer
 from vdock.sim.virtual_camera import VirtualCamera
 from vdock.vision.detector import MarkerDetector
-from vdock.vision.evaluate import evaluate
+
+
+KEEP = (219,)  # views of seed 0 that tests below look at again
 
 
 @pytest.fixture(scope="module")
-def report():
+def seed0():
+    """The 300 seeded views of seed 0 scored (the report), keeping the views in KEEP."""
     from vdock.config import Config
-    return evaluate(Config(), 300, seed=0).report()
+    from vdock.vision.evaluate import Score, sample_views
+    cfg = Config()
+    det, sc, kept = MarkerDetector(cfg), Score(), {}
+    for i, v in enumerate(sample_views(cfg, 300, 0)):
+        sc.add(i, v, det.detect(v.image).features)
+        if i in KEEP:
+            kept[i] = v
+    return sc.report(), kept
+
+
+@pytest.fixture(scope="module")
+def report(seed0):
+    return seed0[0]
 
 
 def test_accuracy_on_300_seeded_views(report):
-    """Scored against the camera model's ground truth; figures are in the issue notes.
-
-    Rates, u_B median, dl median, no swap and no false B are the issue's targets.
-    The u_B p95 is a floor at today's measured 0.625 px: the target of 0.6 px is not
-    met (silhouettes against clutter with motion blur and JPEG at 2-3 m are the tail).
-    """
+    """Scored against the camera model's ground truth, with the issue's targets; figures
+    for this and five more seeds are in the issue notes (seed 0: u_B p95 0.55 px)."""
     r = report
     assert r["views"] == 300 and r["empty"] >= 30 and r["B_visible"] >= 200
     assert r["u_B_err_median_px"] <= 0.2
@@ -30,7 +41,7 @@ def test_accuracy_on_300_seeded_views(report):
     assert r["false_B_rate"] <= 0.01
     assert r["B_rate"] >= 0.98
     assert r["L_rate"] >= 0.95 and r["R_rate"] >= 0.95
-    assert r["u_B_err_p95_px"] <= 0.65
+    assert r["u_B_err_p95_px"] <= 0.6
 
 
 def test_L_and_R_come_from_their_colour_pairs(cfg):
@@ -79,6 +90,56 @@ def test_search_window_and_undistortion(cfg):
     assert win.window is not None and win.features.u_B == pytest.approx(full.features.u_B, abs=0.05)
     miss = det.detect(img, (0, 0, 60, 60))  # a window with nothing in it
     assert not miss.features.B_f
+
+
+def _banded_patches(colours):
+    """Grey image with a black band, side-by-side colour patches, a white band: a hand-made
+    panel face (BGR colours left to right), the spine at x = 300."""
+    import numpy as np
+    img = np.full((480, 640, 3), 128, np.uint8)
+    x = 300
+    cv2.rectangle(img, (x, 160), (x + 40 * len(colours) - 1, 219), (10, 10, 10), -1)
+    for i, c in enumerate(colours):
+        cv2.rectangle(img, (x + 40 * i, 220), (x + 40 * i + 39, 259), c, -1)
+    cv2.rectangle(img, (x, 260), (x + 40 * len(colours) - 1, 319), (235, 235, 235), -1)
+    return img
+
+
+def test_a_lone_blue_blob_under_black_is_not_a_silhouette(cfg):
+    """S1 needs the panel's yellow right of its blue (unless out of frame or edge-on)."""
+    det = MarkerDetector(cfg)
+    blue, yellow = (200, 60, 30), (30, 200, 220)
+    assert not det.detect(_banded_patches([blue])).features.B_f
+    d = det.detect(_banded_patches([blue, yellow]))
+    assert d.kind == "S1" and d.features.u_B == pytest.approx(299.5, abs=0.1)
+    assert d.features.u_R == pytest.approx(339.5, abs=0.1)
+
+
+def test_border_step_direction_names_the_edge(cfg, seed0, monkeypatch):
+    """View 219 of seed 0: S1 against a blue wall, the right panel oblique, so the blue strip is
+    narrow and its blue|yellow edge is the strongest B - R step in the spine's window.  It falls
+    where the spine's step rises (BORDER_SIGN), so it is not taken for B."""
+    import vdock.vision.junctions as junctions
+    v = seed0[1][219]
+    assert v.area == "S1" and v.b_visible
+    assert MarkerDetector(cfg).detect(v.image).features.u_B == pytest.approx(v.truth.u_B, abs=0.5)
+    monkeypatch.setattr(junctions, "BORDER_SIGN", {k: 0 for k in junctions.BORDER_SIGN})
+    assert abs(MarkerDetector(cfg).detect(v.image).features.u_B - v.truth.u_B) > 2.0  # the strip's far edge
+
+
+def test_border_slope_prior_follows_the_lens(cfg):
+    """With distortion the prior slope is the lens model's slope of a vertical line."""
+    import numpy as np
+    from vdock.sim.lens import project_camera_points
+    cfg.camera.distortion = [-0.3, 0.1, 0.001, -0.001, 0.0]
+    det, cam = MarkerDetector(cfg), cfg.camera
+    K = cam.matrix()
+    for X in (-40.0, 5.0, 30.0):
+        pts = np.array([[X, -20.0, 100.0], [X, -20.01, 100.0]])
+        uv = project_camera_points(pts, K[0, 0], K[1, 1], K[0, 2], K[1, 2], cam.distortion)
+        slope = (uv[1, 0] - uv[0, 0]) / (uv[1, 1] - uv[0, 1])
+        assert det._vertical_slope(uv[:1, 0], uv[:1, 1])[0] == pytest.approx(slope, abs=2e-3)
+    assert abs(slope) > 0.02  # it matters: a vertical prior would be off by more than its sd
 
 
 def test_rejects_garbage_input(cfg):

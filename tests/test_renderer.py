@@ -30,6 +30,22 @@ def test_spine_edge_lands_on_the_camera_model(cfg):
         assert e == pytest.approx(t.u_B, abs=0.1)
 
 
+@pytest.mark.parametrize("length", [2.0, 2.5, 3.0, 4.0])
+def test_motion_blur_moves_no_edge(cfg, length):
+    """The blur box is centred: an even box of whole taps used to move every edge half a pixel
+    while the ground truth stayed put (a quarter of the detector's u_B tail was this)."""
+    from vdock.sim.nuisance import Nuisance
+    r = Renderer(cfg, seed=3)
+    x, y = 7.3, -90.0
+    h = math.atan2(-y, -x) + 0.05
+    t = VirtualCamera(cfg).observe(x, y, h, 0.0)
+    img = Nuisance(motion_blur_px=length).apply(r.render_clean(x, y, h, 0.0))
+    row = int(round(t.vertices["B"].v + 0.5 * t.dl))
+    c0 = int(round(t.u_B)) - 5
+    prof = img[row, c0:c0 + 11].astype(np.float32) @ np.array([-1.0, 0.0, 1.0], np.float32)  # R - B
+    assert step_positions(prof[None, :], c0)[0] == pytest.approx(t.u_B, abs=0.1)
+
+
 def test_hidden_faces(cfg):
     """From S1 the left panel's face (red, green) is hidden; from S2 the right one (blue, yellow)."""
     r = Renderer(cfg, seed=0, clutter=0)

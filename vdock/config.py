@@ -175,6 +175,11 @@ class DetectorConfig:
     min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
     min_dl_px: float = _f(7.0, gt=0)  # shortest border line accepted (B at 4 m: 8.7 px)
     edge_halfwidth_px: int = _f(5, lo=2, hi=20)  # subpixel edge windows, full-res pixels
+    # prior sd of the image slope du/dv of the marker's vertical borders (the camera model's
+    # axis is level, so they are vertical; with lens distortion the prior follows the lens):
+    # keeps a few noisy rows or a clutter edge touching the border from tilting it; widen it
+    # for a camera mounted with roll
+    border_slope_sd: float = _f(0.01, gt=0)
     track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
 
 

@@ -94,3 +94,12 @@ def wrap_deg(a: float) -> float:
         a += 360.0
     return a - 180.0
 
+
+def distort_normalized(x: np.ndarray, y: np.ndarray, dist: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Apply OpenCV's distortion model to normalised image coordinates."""
+    k1, k2, p1, p2, k3 = (list(dist) + [0.0] * 5)[:5]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd

@@ -9,6 +9,20 @@ import cv2
 import numpy as np
 
 
+
+def box_kernel(length_px: float) -> np.ndarray:
+    """A horizontal box of ``length_px`` centred on the pixel, area-sampled: (1, 2m+1) taps.
+
+    Centred, so a blur moves no edge: an even-length box of whole taps (the
+    obvious ``np.ones(n) / n``) would shift the image by half a pixel.
+    """
+    half = 0.5 * float(length_px)
+    m = int(np.ceil(half - 0.5))
+    x = np.arange(-m, m + 1, dtype=np.float64)
+    w = np.clip(np.minimum(x + 0.5, half) - np.maximum(x - 0.5, -half), 0.0, None)
+    return (w / w.sum()).astype(np.float32).reshape(1, -1)
+
+
 @dataclass
 class Nuisance:
     gain: float = 1.0  # overall lighting
@@ -53,8 +67,7 @@ class Nuisance:
             lut[:, 0, c] = np.clip(255.0 * y + 0.5, 0, 255).astype(np.uint8)
         out = cv2.LUT(img, lut)
         if self.motion_blur_px >= 0.5:
-            n = max(1, int(round(self.motion_blur_px)))
-            out = cv2.filter2D(out, -1, np.ones((1, n), np.float32) / n, borderType=cv2.BORDER_REPLICATE)
+            out = cv2.filter2D(out, -1, box_kernel(self.motion_blur_px), borderType=cv2.BORDER_REPLICATE)
         if self.defocus_sigma_px > 0.05:
             out = cv2.GaussianBlur(out, (0, 0), self.defocus_sigma_px)
         if self.noise_sigma > 0:

@@ -26,6 +26,7 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.features import Features, Vertex
+from vdock.geometry import distort_normalized
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median
 
 _CLASSES = ("red", "yellow", "green", "blue")
@@ -62,9 +63,20 @@ class MarkerDetector:
         self._K = cfg.camera.matrix()
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
-        self._refiner = JunctionRefiner(self.d.edge_halfwidth_px)
+        self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
+                                        vertical_slope=self._vertical_slope if self._undistort else None)
         self._keep_rb = np.zeros(256, np.uint8)
         self._keep_rb[[1, 4]] = [1, 4]
+
+    def _vertical_slope(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """du/dv at raw pixels (u, v) of the distorted image of a vertical line (lens model)."""
+        pts = np.stack([u, v], axis=1).reshape(-1, 1, 2).astype(np.float64)
+        xy = cv2.undistortPoints(pts, self._K, self._dist).reshape(-1, 2)
+        eps = 1e-3
+        x, y = np.repeat(xy[:, 0], 2), np.repeat(xy[:, 1], 2) + np.tile([-eps, eps], len(xy))
+        xd, yd = distort_normalized(x, y, list(self._dist))
+        ud, vd = self._K[0, 0] * xd, self._K[1, 1] * yd
+        return (ud[1::2] - ud[::2]) / (vd[1::2] - vd[::2])
 
     # ------------------------------------------------------------------ public
     def detect(self, img: np.ndarray, window: Optional[tuple[int, int, int, int]] = None) -> Detection:
@@ -240,6 +252,8 @@ class MarkerDetector:
         if b is not None and self._neighbour(cls, b, "right", 2, origin):
             jobs.append(JunctionJob(b, None, ("blue", "yellow"), need_bottom=False))
             names.append("R")
+        if kind != "pair" and not self._silhouette_plausible(img, kind, r if kind == "S2" else b, names):
+            return None
         res = self._refiner.refine(img, jobs)
         fb = res[0]
         if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
@@ -249,6 +263,17 @@ class MarkerDetector:
         bbox = (min(s.x for s in segs), min(s.y for s in segs), max(s.x + s.w for s in segs),
                 max(s.y + s.h for s in segs))
         return Detection(self._features(fits), fits, kind, bbox)
+
+    def _silhouette_plausible(self, img: np.ndarray, kind: str, seg: Segment, names: list[str]) -> bool:
+        """A silhouette's panel shows its other colour beside it (yellow right of an S1 blue,
+        green left of an S2 red), unless that side is out of the frame or the panel is seen so
+        near edge-on (one coarse column) that the other colour is a sub-pixel sliver.  A lone
+        red or blue blob under something dark, above something light, is clutter."""
+        ds = self.d.downsample
+        if ("R" if kind == "S1" else "L") in names or seg.w <= ds:
+            return True
+        W = img.shape[1]
+        return seg.x + seg.w >= W - ds if kind == "S1" else seg.x <= ds
 
     # ------------------------------------------------------------------ fine
     def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:

@@ -81,12 +81,16 @@ def fit_line(t: np.ndarray, e: np.ndarray, k: float = 3.0) -> Optional[tuple[flo
     return c0, c1, float(np.sqrt(np.dot(r, r) / len(r)))
 
 
-def _solve_sums(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Lines from the per-group sums (n, t, e, tt, te), shape (G, 5)."""
+def _solve_sums(S: np.ndarray, ridge=None, prior=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lines from the per-group sums (n, t, e, tt, te), shape (G, 5); with a slope prior (see
+    :func:`fit_lines_grouped`) the slope is the MAP estimate."""
     n, st, se, stt, ste = S.T
     nn = np.maximum(n, 1e-12)
     var = stt - st * st / nn
     cov = ste - st * se / nn
+    if ridge is not None:
+        var = var + ridge
+        cov = cov + ridge * prior
     bad = var <= 1e-9
     var[bad] = 1.0
     cov[bad] = 0.0
@@ -100,15 +104,19 @@ def group_onehot(g: np.ndarray, n_groups: int) -> np.ndarray:
 
 
 def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int, k: float = 3.0,
-                      onehot: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                      onehot: Optional[np.ndarray] = None, slope_prior: Optional[tuple] = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares lines e = c0 + c1 t for each group label in ``g``, one k-sigma refit.
 
     Returns (c0, c1, count, rms) per group, count and rms over the points kept;
     groups with no finite points have count 0.  Per group the same as
     :func:`fit_line`; all groups' sums come from one product with the group
     indicator ``onehot`` (see :func:`group_onehot`), which a caller fitting the
-    same groups again can pass in.
+    same groups again can pass in.  ``slope_prior`` = (mean, ridge) arrays per group
+    makes the slope a MAP estimate under a Gaussian prior: ridge = (point noise /
+    prior sd)^2, 0 for no prior.
     """
+    ridge, prior = (None, None) if slope_prior is None else (slope_prior[1], slope_prior[0])
     oh = group_onehot(g, n_groups) if onehot is None else onehot
     ok = np.isfinite(e)
     w = ok.astype(np.float64)
@@ -119,7 +127,7 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
     M[:, 2] = e0
     np.multiply(M[:, 1], t, out=M[:, 3])
     np.multiply(t, e0, out=M[:, 4])
-    c0, c1, n = _solve_sums(oh @ M)
+    c0, c1, n = _solve_sums(oh @ M, ridge, prior)
     r = (e0 - (c0[g] + c1[g] * t)) * w
     r2 = r * r
     lim = np.maximum(k * np.sqrt((oh @ r2) / np.maximum(n, 1)), 0.15)
@@ -130,7 +138,7 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
         n2 = oh @ w2
         use = (n2 >= 2) & (n2 < n)
         if use.any():
-            c0b, c1b, _ = _solve_sums(oh @ (M * w2[:, None]))
+            c0b, c1b, _ = _solve_sums(oh @ (M * w2[:, None]), ridge, prior)
             c0[use], c1[use], n[use] = c0b[use], c1b[use], n2[use]
             r = (e0 - (c0[g] + c1[g] * t)) * np.where(use[g], w2, w)
             r2 = r * r

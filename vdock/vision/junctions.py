@@ -15,7 +15,7 @@ the cost is the number of numpy calls, not the pixels.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -27,7 +27,13 @@ TOP = {"red": _R, "blue": _B, "green": _G, "yellow": (0, 0.5, 0.5)}  # black -> 
 BOTTOM = {"red": (0.5, 0.5, 0), "blue": (0, 0.5, 0.5), "green": (0.5, 0, 0.5), "yellow": _B}  # colour -> white
 BORDER = {("red", "blue"): (-1.0, 0, 1.0), ("green", "red"): (0, -1.0, 1.0), ("blue", "yellow"): (-1.0, 0, 1.0),
           ("bg", "blue"): (1.0, 0, -1.0), ("red", "bg"): (-1.0, 0, 1.0)}
+# Which way each border's scalar steps, left to right: a red|blue border falls (R - B),
+# a silhouette rises into blue and falls out of red (blue and red have the largest B - R and
+# R - B there are), so the edge of the next colour in a strip (blue|yellow behind an S1 blue
+# strip seen against a blue wall) cannot pass for the border.  Band edges all rise.
+BORDER_SIGN = {("red", "blue"): -1, ("green", "red"): 1, ("blue", "yellow"): 1, ("bg", "blue"): 1, ("red", "bg"): -1}
 _LUM = (1.0, 1.0, 1.0)
+EDGE_NOISE_PX = 0.25  # nominal sd of one row's edge position, for the slope prior's weight
 PLATEAU = 2  # samples at each end of a window that estimate the levels on either side
 
 
@@ -62,6 +68,7 @@ class VertexFit:
     v_bottom: float  # where the border line ends at the band's bottom edge
     u_bottom: float
     rms: float  # of the border line fit, px
+    band_rows: int = 0  # silhouettes: rows of the black and white bands whose edge agreed with the border
 
 
 @dataclass
@@ -87,10 +94,12 @@ class _Profiles:
     levels either side of the edge are the means of the first and last
     PLATEAU (2) samples: per row where ``rowwise`` (an unknown background;
     ``True`` for all rows), else pooled over the rows of the same group.  Rows
-    whose levels differ by less than ``min_contrast`` come back NaN.
+    whose levels differ by less than ``min_contrast`` in the direction ``sign``
+    (+1 rising, -1 falling, 0 either) come back NaN.
     """
 
-    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise, min_contrast):
+    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise, min_contrast,
+                 sign: np.ndarray):
         n, kmax = len(kn), int(kn.max())
         self.kmax = kmax
         self.ib = np.arange(n) * kmax + kn - 2  # flat index of the first of the last two samples
@@ -99,6 +108,8 @@ class _Profiles:
         self.g = g
         self.rowwise = rowwise
         self.min_contrast = min_contrast
+        self.sign = sign.astype(np.float64)
+        self.either = sign == 0
         if rowwise is not True:
             self.mean_op = onehot / np.maximum(onehot.sum(axis=1), 1)[:, None]  # (G, N): group means
 
@@ -113,7 +124,7 @@ class _Profiles:
         a *= 0.5
         b *= 0.5
         d = b - a
-        ok = np.abs(d) >= self.min_contrast
+        ok = np.where(self.either, np.abs(d), d * self.sign) >= self.min_contrast
         d[~ok] = 1.0
         f = (prof - a[:, None]) / d[:, None]
         np.maximum(f, 0.0, out=f)
@@ -141,9 +152,14 @@ def _gather(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
 class JunctionRefiner:
     """Batched subpixel refinement of junction jobs in one frame."""
 
-    def __init__(self, edge_halfwidth_px: int, max_rms_px: float = 1.5):
+    def __init__(self, edge_halfwidth_px: int, max_rms_px: float = 1.5, border_slope_sd: float = 0.01,
+                 vertical_slope: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None):
+        """``vertical_slope(u, v)``: du/dv of the image of a vertical line through raw pixel (u, v),
+        the border's prior slope (None: 0, an undistorted camera)."""
         self.r_cfg = int(edge_halfwidth_px)
         self.max_rms_px = float(max_rms_px)
+        self.ridge = (EDGE_NOISE_PX / float(border_slope_sd)) ** 2
+        self.vertical_slope = vertical_slope
 
     # ---------------------------------------------------------------- border
     def _border_setup(self, job: JunctionJob, H: int):
@@ -167,6 +183,7 @@ class JunctionRefiner:
         step = (0.4 * h) / (nrow - 1)
         rows = [round(top0 + 0.3 * h + step * i) for i in range(nrow)]
         wts = [BORDER[pair]] * nrow
+        signs = [BORDER_SIGN[pair]] * nrow
         sil = "bg" in pair
         if sil:
             nb = min(6, max(1, int(0.3 * h)))
@@ -174,13 +191,16 @@ class JunctionRefiner:
             rows += [round(top0 - 0.6 * h + 0.4 * h * x) for x in f]
             rows += [round(bot0 + 0.2 * h + 0.4 * h * x) for x in f]
             wts = wts + [_LUM] * (2 * nb)
+            signs = signs + [0] * (2 * nb)  # black and white against an unknown background
         keep = [0 <= r < H for r in rows]
         colour = np.array([i < nrow for i, k in enumerate(keep) if k])
         rows = [r for r, k in zip(rows, keep) if k]
         wts = [w for w, k in zip(wts, keep) if k]
+        signs = [x for x, k in zip(signs, keep) if k]
         if len(rows) < 2:
             return None
-        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, wts=wts, sil=sil, colour=colour)
+        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, wts=wts, signs=signs, sil=sil,
+                    colour=colour)
 
     # ---------------------------------------------------------------- band edges
     def _band_groups(self, job: JunctionJob, st: dict, u_at, W: int, H: int) -> list:
@@ -228,7 +248,7 @@ class JunctionRefiner:
         H, W = img.shape[:2]
         setups = [self._border_setup(job, H) for job in jobs]
         # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t
-        r0l, c0l, drl, knl, gl, wl, rwl, mcl = [], [], [], [], [], [], [], []
+        r0l, c0l, drl, knl, gl, wl, rwl, mcl, sgl = [], [], [], [], [], [], [], [], []
         groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows)
         for j, (job, st) in enumerate(zip(jobs, setups)):
             if st is None:
@@ -249,6 +269,7 @@ class JunctionRefiner:
             wl += st["wts"]
             rwl += [st["sil"]] * m
             mcl += [20.0 if st["sil"] else 1e-6] * m
+            sgl += st["signs"]
             for gi, vb, cols, r0s, rv, wt in self._band_groups(job, st, lambda v, u=u0: u, W, H):
                 g = len(groups)
                 m = len(cols)
@@ -261,6 +282,7 @@ class JunctionRefiner:
                 wl += [wt] * m
                 rwl += [True] * m
                 mcl += [8.0] * m
+                sgl += [1] * m
         if not groups:
             return [None] * len(jobs)
         r0, c0, dr = np.array(r0l), np.array(c0l), np.array(drl, bool)
@@ -268,26 +290,39 @@ class JunctionRefiner:
         wts = np.array(wl, np.float32)
         ng = len(groups)
         onehot = group_onehot(g, ng)
-        pr = _Profiles(kn, g, onehot, np.array(rwl), np.array(mcl))
+        pr = _Profiles(kn, g, onehot, np.array(rwl), np.array(mcl), np.array(sgl))
         ar = np.arange(pr.kmax)[None, :]
         border_groups = [(k, grp[3], setups[grp[0]]) for k, grp in enumerate(groups) if grp[1] == "border"]
-        sil_rows = [(sl, st["colour"]) for _, sl, st in border_groups if st["sil"]]
+        sil_rows = [(k, sl, st["colour"]) for k, sl, st in border_groups if st["sil"]]
         start = np.where(dr, r0, c0)  # coordinate of sample 0 along the profile
         t = np.where(dr, c0, r0).astype(np.float64)  # the other coordinate
         half = (kn - 1) // 2
+        # the border's slope: a MAP estimate around the lens model's slope of a vertical line
+        bk = [k for k, _, _ in border_groups]
+        ridge, mean = np.zeros(ng), np.zeros(ng)
+        ridge[bk] = self.ridge
+        if self.vertical_slope is not None:
+            mean[bk] = self.vertical_slope(np.array([st["u"] for _, _, st in border_groups]),
+                                           np.array([st["mid"] for _, _, st in border_groups]))
+        prior = (mean, ridge)
         for it in range(2):
             rows = r0[:, None] + dr[:, None] * ar
             cols = c0[:, None] + (~dr)[:, None] * ar
             e = pr.edges(np.einsum("nkc,nc->nk", _gather(img, rows, cols), wts)) + start
             # a silhouette's band rows may see another panel's edge (a near edge-on left panel
             # in S3): they count only when they agree with the colour band's edge
-            for sl, col in sil_rows:
+            band_rows = {}
+            for k, sl, col in sil_rows:
                 es = e[sl]  # a view: writes go to e
                 ec, eb = es[col], es[~col]
                 ec, eb = ec[np.isfinite(ec)], eb[np.isfinite(eb)]
                 if len(ec) >= 2 and len(eb) and abs(median(ec) - median(eb)) > 0.5:
                     es[~col] = np.nan
-            fa, fb, cnt, rms = (x.tolist() for x in fit_lines_grouped(t, e, g, ng, onehot=onehot))
+                    band_rows[k] = 0
+                else:
+                    band_rows[k] = len(eb)
+            fa, fb, cnt, rms = (x.tolist() for x in fit_lines_grouped(t, e, g, ng, onehot=onehot,
+                                                                       slope_prior=prior))
             if it == 1:
                 break
             # a second pass re-centres the windows found off-centre: a border whose line is
@@ -317,11 +352,11 @@ class JunctionRefiner:
         tops: dict = {}
         for k, (j, kind, vb, _) in enumerate(groups):
             if kind == "border" and cnt[k] >= 1 and rms[k] <= self.max_rms_px:
-                lines[j] = (fa[k], fb[k], rms[k])
+                lines[j] = (fa[k], fb[k], rms[k], band_rows.get(k, 0))
         for k, (j, kind, vb, _) in enumerate(groups):
             if kind == "border" or cnt[k] < 1 or j not in lines:
                 continue
-            a_u, b_u, _ = lines[j]
+            a_u, b_u = lines[j][:2]
             ub = a_u + b_u * vb
             v = fa[k] + fb[k] * ub
             v = fa[k] + fb[k] * (a_u + b_u * v)  # one fixed-point step onto the border
@@ -344,6 +379,6 @@ class JunctionRefiner:
             if v_bot - v_top < 2:
                 out.append(None)
                 continue
-            a_u, b_u, rms_j = lines[j]
-            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms_j))
+            a_u, b_u, rms_j, nb = lines[j]
+            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms_j, nb))
         return out
