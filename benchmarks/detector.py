@@ -2,8 +2,10 @@
 
 Prints ms per frame (median, p95) for the full frame and for the tracked search
 window, and, on the same frames with an AprilTag pasted in, pupil-apriltags
-(tag36h11, quad_decimate 2) and cv2.aruco as baselines with the ratios.
-Also prints the accuracy report of the 300 seeded views.
+(tag36h11, quad_decimate 2) and cv2.aruco as baselines with the ratios.  Then
+tracking on rendered sequences (the camera panning at 15 deg/s, 30 Hz): the
+refinement from the previous frame's segments that the pipeline runs between
+searches.  Also prints the accuracy report of the 300 seeded views.
 
     python3 benchmarks/detector.py [--frames 200] [--no-accuracy]
 """
@@ -38,6 +40,21 @@ def frames(cfg: Config, n: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
+def sequences(cfg: Config, n: int, length: int = 10, seed: int = 2) -> list[list[np.ndarray]]:
+    """``n`` rendered sequences of ``length`` frames, the camera panning at 15 deg/s at 30 Hz."""
+    rng = np.random.default_rng(seed)
+    r = Renderer(cfg, seed=seed, clutter=180)
+    out = []
+    for _ in range(n):
+        d = rng.uniform(40, 350)
+        phi = math.radians(rng.uniform(-70, 70))
+        x, y = d * math.sin(phi), -d * math.cos(phi)
+        h = math.atan2(-y, -x) + math.radians(rng.uniform(-10, 10))
+        nz = Nuisance(gain=rng.uniform(0.7, 1.2), noise_sigma=rng.uniform(1, 4), seed=int(rng.integers(1 << 30)))
+        out.append([r.render(x, y, h, -2.5 + 0.5 * k, nz) for k in range(length)])
+    return out
+
+
 def paste_tag(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     side = int(rng.integers(60, 140))
@@ -50,18 +67,52 @@ def paste_tag(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def timed(fn, items) -> np.ndarray:
-    ts = []
-    for it in items:
-        t0 = time.perf_counter()
-        fn(it)
-        ts.append((time.perf_counter() - t0) * 1e3)
-    return np.array(ts)
+_KEEP: list = []
+
+
+def in_rounds(methods: dict, items: list, rounds: int) -> dict:
+    """ms per call of each method: each method over all items in turn, ``rounds`` times over,
+    so that a slow spell of this (shared) machine hits all of them alike."""
+    out: dict = {k: [] for k in methods}
+    for _ in range(rounds):
+        for name, (fn, arg_of) in methods.items():
+            for it in items:
+                arg = arg_of(it)
+                if arg is None:
+                    continue
+                t0 = time.perf_counter()
+                fn(arg)
+                out[name].append((time.perf_counter() - t0) * 1e3)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def tracking_times(cfg: Config, det: MarkerDetector, n_seq: int) -> tuple[np.ndarray, int, int]:
+    """ms per frame of the refinement from the previous frame's segments, on panning sequences."""
+    from vdock.vision.pipeline import VisionPipeline
+    pipe = VisionPipeline(cfg)
+    ts, held, tried = [], 0, 0
+    for seq in sequences(cfg, n_seq):
+        prev = det.detect(seq[0])
+        for img in seq[1:]:
+            if not prev.features.B_f:
+                break
+            pipe.last = prev
+            shift = pipe._shift_px(math.radians(15.0), 1 / 30)
+            t0 = time.perf_counter()
+            cur = det.track(img, prev, shift)
+            ts.append((time.perf_counter() - t0) * 1e3)
+            tried += 1
+            if cur is None:
+                break
+            held += 1
+            prev = cur
+    return np.array(ts), held, tried
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=3, help="passes of every method over the frames")
     ap.add_argument("--no-accuracy", action="store_true")
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -69,39 +120,48 @@ def main() -> None:
     det = MarkerDetector(cfg)
     rng = np.random.default_rng(1)
     imgs = [paste_tag(f, rng) for f in frames(cfg, args.frames)]
-    for f in imgs[:10]:
-        det.detect(f)  # warm-up
-    full = timed(det.detect, imgs)
+    grays = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in imgs]
     dets = [det.detect(f) for f in imgs]
-    wins = []
-    for d in dets:
+    items = []
+    for i, d in enumerate(dets):
+        win = None
         if d.bbox is not None:
             x0, y0, x1, y1 = d.bbox
             m = cfg.detector.track_margin_px + 0.5 * (y1 - y0)
-            wins.append((int(x0 - m), int(y0 - m), int(x1 + m), int(y1 + m)))
-        else:
-            wins.append(None)
-    pairs = [(f, w) for f, w in zip(imgs, wins) if w is not None]
-    tracked = timed(lambda p: det.detect(p[0], p[1]), pairs)
-    print(f"{len(imgs)} frames 640x480, noise and clutter, 1 thread (B found in {sum(d.features.B_f for d in dets)})")
-    print(f"  vdock full frame     median {np.median(full):6.2f} ms   p95 {np.percentile(full, 95):6.2f} ms")
-    print(f"  vdock tracked window median {np.median(tracked):6.2f} ms   p95 {np.percentile(tracked, 95):6.2f} ms")
-    base = {}
+            win = (int(x0 - m), int(y0 - m), int(x1 + m), int(y1 + m))
+        items.append((i, win))
+    methods = {
+        "vdock full frame": (det.detect, lambda it: imgs[it[0]]),
+        "vdock tracked window": (lambda p: det.detect(*p), lambda it: None if it[1] is None else (imgs[it[0]], it[1])),
+    }
     try:
         from pupil_apriltags import Detector
         at = Detector(families="tag36h11", nthreads=1, quad_decimate=2.0)
-        grays = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in imgs]
-        at.detect(grays[0])
-        base["pupil-apriltags (tag36h11, decimate 2)"] = timed(at.detect, grays)
+        _KEEP.append(at)  # its teardown can corrupt the heap: never collected, os._exit below
+        methods["pupil-apriltags (36h11, decimate 2)"] = (at.detect, lambda it: grays[it[0]])
     except ImportError:
         print("  pupil-apriltags not installed (pip install pupil-apriltags): baseline skipped")
     ar = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
                                  cv2.aruco.DetectorParameters())
-    base["cv2.aruco (36h11)"] = timed(ar.detectMarkers, imgs)
-    for name, t in base.items():
-        print(f"  {name:38s} median {np.median(t):6.2f} ms   p95 {np.percentile(t, 95):6.2f} ms   "
-              f"vdock full frame is {np.median(t) / np.median(full):.1f}x faster")
-    print("  targets: full <= 1.5 ms median and <= 3 ms p95, tracked <= 0.5 ms median")
+    methods["cv2.aruco (36h11)"] = (ar.detectMarkers, lambda it: imgs[it[0]])
+    for fn, arg in methods.values():  # warm-up
+        for it in items[:10]:
+            if arg(it) is not None:
+                fn(arg(it))
+    t = in_rounds(methods, items, args.rounds)
+    tr, held, tried = tracking_times(cfg, det, max(10, args.frames // 10))
+    t["vdock tracking"] = tr
+    print(f"{len(imgs)} frames 640x480, noise and clutter, 1 thread, {args.rounds} rounds "
+          f"(B found in {sum(d.features.B_f for d in dets)})")
+    full = np.median(t["vdock full frame"])
+    for name, v in t.items():
+        line = f"  {name:36s} median {np.median(v):6.2f} ms   p95 {np.percentile(v, 95):6.2f} ms"
+        if not name.startswith("vdock"):
+            line += f"   vdock full frame {np.median(v) / full:.1f}x faster"
+        if name == "vdock tracking":
+            line += f"   ({held} of {tried} frames held from the previous frame's segments)"
+        print(line)
+    print("  targets: full <= 1.5 ms median and <= 3 ms p95, tracked window <= 0.5 ms median")
     if not args.no_accuracy:
         from vdock.vision.evaluate import evaluate
         print("accuracy, 300 seeded views:", json.dumps({k: (round(v, 4) if isinstance(v, float) else v)

@@ -149,3 +149,41 @@ def test_rejects_garbage_input(cfg):
         det.detect(np.zeros((10, 10), np.uint8))
     assert not det.detect(np.zeros((480, 640, 3), np.uint8)).features.B_f
     assert not det.detect(cv2.resize(np.full((4, 4, 3), 255, np.uint8), (640, 480))).features.B_f
+
+
+def _turning_views(cfg, n=36, rate_deg_s=15.0, dt=1 / 30):
+    """The camera panning at ``rate_deg_s`` while the robot creeps toward the dock."""
+    from vdock.sim.nuisance import Nuisance
+    r, vc = Renderer(cfg, seed=3, clutter=150), VirtualCamera(cfg)
+    x, y = 30.0, -150.0
+    h = math.atan2(-y, -x)
+    for k in range(n):
+        servo = -20 + rate_deg_s * dt * k
+        yield (r.render(x, y + 0.8 * k, h, servo, Nuisance(noise_sigma=2, seed=k)),
+               vc.observe(x, y + 0.8 * k, h, servo))
+
+
+def test_pipeline_tracks_from_the_last_frames_segments(cfg):
+    """Between searches the detector refines from the last frame's segments moved by the
+    predicted image motion of the pan; it is as accurate as a search."""
+    from vdock.vision.pipeline import VisionPipeline
+    pipe = VisionPipeline(cfg)
+    errs = []
+    for img, t in _turning_views(cfg):
+        det = pipe.detect(img, 1 / 30, math.radians(15.0))
+        assert det.features.B_f
+        errs.append(abs(det.features.u_B - t.u_B))
+    assert pipe.tracked == 30 and pipe.windowed == 5 and pipe.full == 1  # a search every 6th frame
+    assert max(errs) < 0.3
+
+
+def test_tracking_refuses_a_wrong_prediction(cfg):
+    """Seeds moved the wrong way land on one colour: no edge there, so no detection from them
+    (the pipeline then searches); the right prediction tracks."""
+    det = MarkerDetector(cfg)
+    (a, _), (b, tb) = list(_turning_views(cfg, n=2, rate_deg_s=240.0))  # 8 px of image motion
+    prev = det.detect(a)
+    good = det.track(b, prev, shift_px=tb.u_B - prev.features.u_B)
+    assert good is not None and good.tracked and good.features.u_B == pytest.approx(tb.u_B, abs=0.2)
+    assert det.track(b, prev, shift_px=0.0) is None
+    assert det.track(b, prev, shift_px=-(tb.u_B - prev.features.u_B)) is None

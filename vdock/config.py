@@ -181,6 +181,9 @@ class DetectorConfig:
     # for a camera mounted with roll
     border_slope_sd: float = _f(0.01, gt=0)
     track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
+    # frames refined straight from the previous frame's segments (no coarse search) before a
+    # search in the window looks again (and finds a vertex that came into view); 0: always search
+    track_frames: int = _f(5, lo=0)
 
 
 @dataclass

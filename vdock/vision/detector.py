@@ -27,7 +27,7 @@ import numpy as np
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
-from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median
+from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
@@ -41,6 +41,8 @@ class Detection:
     kind: str = ""  # "pair" (S3), "S1" or "S2" silhouette
     bbox: Optional[tuple[int, int, int, int]] = None  # raw pixels x0, y0, x1, y1 of the marker
     window: Optional[tuple[int, int, int, int]] = None  # search window used (None = full frame)
+    seeds: Optional[tuple] = None  # (red, blue) Segments refined from the fits: the next frame's start
+    tracked: bool = False  # refined from the previous frame's seeds, without a coarse search
 
 
 def _hue_lut(cfg) -> np.ndarray:
@@ -160,17 +162,19 @@ class MarkerDetector:
         vr = vch[(sr + er) // 2, sc].astype(np.float32)
         good = ((vch[ra, sc] < 1.5 * d.black_ratio * vr) & (sch[rb, sc] < d.white_sat_max)
                 & (vch[rb, sc] > d.white_ratio * vr))
+        if not good.any():
+            return out
+        # paint the good runs: +class at each run's first row, -class below its last, summed
+        # down the columns (a run's end and the next run's start may share a row: two arrays)
+        sc, sr, er, v = sc[good], sr[good], er[good], v[good].astype(np.int8)
+        up, down = np.zeros((H + 1, W), np.int8), np.zeros((H + 1, W), np.int8)
+        up[sr, sc] = v
+        down[er, sc] = v
+        lab = np.cumsum(up - down, axis=0, dtype=np.int8)[:H]
         for cid in (1, 4):
-            g = good & (v == cid)
-            if not g.any():
-                continue
-            lens = ln[g]
-            starts = sr[g] * W + sc[g]  # flat index of each run's first pixel (row-major image)
-            offs = np.repeat(np.cumsum(lens) - lens, lens)
-            flat = np.repeat(starts, lens) + (np.arange(int(lens.sum())) - offs) * W
-            m = np.zeros(H * W, np.uint8)
-            m[flat] = 255
-            out[cid] = m.reshape(H, W)
+            m = lab == cid
+            if m.any():
+                out[cid] = m.view(np.uint8)
         return out
 
     @staticmethod
@@ -243,34 +247,59 @@ class MarkerDetector:
 
     def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, origin) -> Optional[Detection]:
         """B of one candidate and, with their neighbour colours in place, L and R, in one batch."""
+        want_l = r is not None and self._neighbour(cls, r, "left", 3, origin)
+        want_r = b is not None and self._neighbour(cls, b, "right", 2, origin)
+        if kind != "pair" and not self._silhouette_plausible(img, kind, r if kind == "S2" else b,
+                                                             want_r if kind == "S1" else want_l):
+            return None
+        return self._refine_candidate(img, kind, r, b, want_l, want_r)
+
+    def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
+                          want_r: bool) -> Optional[Detection]:
         b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
         jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
         names = ["B"]
-        if r is not None and self._neighbour(cls, r, "left", 3, origin):
+        if want_l:
             jobs.append(JunctionJob(None, r, ("green", "red"), need_bottom=False))
             names.append("L")
-        if b is not None and self._neighbour(cls, b, "right", 2, origin):
+        if want_r:
             jobs.append(JunctionJob(b, None, ("blue", "yellow"), need_bottom=False))
             names.append("R")
-        if kind != "pair" and not self._silhouette_plausible(img, kind, r if kind == "S2" else b, names):
-            return None
         res = self._refiner.refine(img, jobs)
         fb = res[0]
         if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
             return None
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
         segs = [s for s in (r, b) if s is not None]
-        bbox = (min(s.x for s in segs), min(s.y for s in segs), max(s.x + s.w for s in segs),
-                max(s.y + s.h for s in segs))
-        return Detection(self._features(fits), fits, kind, bbox)
+        bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
+                int(np.ceil(max(s.y + s.h for s in segs))))
+        return Detection(self._features(fits), fits, kind, bbox, seeds=seeds_from_fits(kind, r, b, fits))
 
-    def _silhouette_plausible(self, img: np.ndarray, kind: str, seg: Segment, names: list[str]) -> bool:
+    def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
+        """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
+        with no coarse search: the same vertices as ``prev``, or None when they do not hold
+        (the caller searches then).  It holds when B refines with its banding, within
+        ``track_gate`` of where it is predicted, with dl within 25 % of the last."""
+        if prev.seeds is None or "B" not in prev.raw:
+            return None
+        r, b = (None if s is None else shifted(s, shift_px) for s in prev.seeds)
+        det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw)
+        if det is None or sorted(det.raw) != sorted(prev.raw):
+            return None
+        pb, fb = prev.raw["B"], det.raw["B"]
+        dl0, dl1 = pb.v_bottom - pb.v, fb.v_bottom - fb.v
+        if abs(fb.u - (pb.u + shift_px)) > max(3.0, 0.25 * dl0) or abs(dl1 - dl0) > 0.25 * dl0:
+            return None
+        det.tracked = True
+        return det
+
+    def _silhouette_plausible(self, img: np.ndarray, kind: str, seg: Segment, other_colour: bool) -> bool:
         """A silhouette's panel shows its other colour beside it (yellow right of an S1 blue,
         green left of an S2 red), unless that side is out of the frame or the panel is seen so
         near edge-on (one coarse column) that the other colour is a sub-pixel sliver.  A lone
         red or blue blob under something dark, above something light, is clutter."""
         ds = self.d.downsample
-        if ("R" if kind == "S1" else "L") in names or seg.w <= ds:
+        if other_colour or seg.w <= ds:
             return True
         W = img.shape[1]
         return seg.x + seg.w >= W - ds if kind == "S1" else seg.x <= ds

@@ -14,7 +14,7 @@ the cost is the number of numpy calls, not the pixels.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -69,6 +69,43 @@ class VertexFit:
     u_bottom: float
     rms: float  # of the border line fit, px
     band_rows: int = 0  # silhouettes: rows of the black and white bands whose edge agreed with the border
+
+
+def shifted(seg: Segment, du: float) -> Segment:
+    """``seg`` moved ``du`` px sideways."""
+    return replace(seg, x=seg.x + du)
+
+
+def seeds_from_fits(kind: str, red: Optional[Segment], blue: Optional[Segment], fits: dict) -> tuple:
+    """The segments of a detection with their edges moved onto the refined borders and band rows.
+
+    A segment's vertical edges are its borders (B, and L or R where found), its
+    top and bottom rows at each end the band edges found there; an edge with no
+    fit moves with B.  These start the next frame's refinement when tracking.
+    """
+    fb = fits["B"]
+    ub = 0.5 * (fb.u + fb.u_bottom)
+
+    def moved(seg: Segment, side_b: str, other: Optional[VertexFit]) -> Segment:
+        # side_b: which end of seg is B ("right" for red, "left" for blue)
+        if side_b == "right":
+            d_top, d_bot, du = fb.v - seg.top_r, fb.v_bottom - seg.bot_r, ub - seg.right
+            far_top, far_bot, far_u = seg.top_l + d_top, seg.bot_l + d_bot, seg.left + du
+        else:
+            d_top, d_bot, du = fb.v - seg.top_l, fb.v_bottom - seg.bot_l, ub - seg.left
+            far_top, far_bot, far_u = seg.top_r + d_top, seg.bot_r + d_bot, seg.right + du
+        if other is not None:  # L or R: its junction is the far end's top, its border the far edge
+            far_bot += other.v - far_top
+            far_top, far_u = other.v, 0.5 * (other.u + other.u_bottom)
+        left, right = (far_u, ub) if side_b == "right" else (ub, far_u)
+        tl, tr = (far_top, fb.v) if side_b == "right" else (fb.v, far_top)
+        bl, br = (far_bot, fb.v_bottom) if side_b == "right" else (fb.v_bottom, far_bot)
+        y = min(tl, tr) - 0.5
+        return Segment(seg.colour, left + 0.5, y, right - left, max(bl, br) + 0.5 - y, tl, tr, bl, br, seg.score)
+
+    r = moved(red, "right", fits.get("L")) if red is not None and kind != "S1" else None
+    b = moved(blue, "left", fits.get("R")) if blue is not None and kind != "S2" else None
+    return r, b
 
 
 @dataclass
@@ -141,12 +178,6 @@ def median(a: np.ndarray) -> float:
     a = np.sort(a)
     n = len(a)
     return float(a[n // 2]) if n % 2 else 0.5 * float(a[n // 2 - 1] + a[n // 2])
-
-
-def _gather(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """img[rows, cols] as float32 with indices clipped into the image (padding samples)."""
-    H, W = img.shape[:2]
-    return img[np.minimum(rows, H - 1), np.minimum(cols, W - 1)].astype(np.float32)
 
 
 class JunctionRefiner:
@@ -268,7 +299,7 @@ class JunctionRefiner:
             gl += [g] * m
             wl += st["wts"]
             rwl += [st["sil"]] * m
-            mcl += [20.0 if st["sil"] else 1e-6] * m
+            mcl += [20.0] * m  # a window on one colour (a seed that missed) has no edge
             sgl += st["signs"]
             for gi, vb, cols, r0s, rv, wt in self._band_groups(job, st, lambda v, u=u0: u, W, H):
                 g = len(groups)
@@ -305,10 +336,12 @@ class JunctionRefiner:
             mean[bk] = self.vertical_slope(np.array([st["u"] for _, _, st in border_groups]),
                                            np.array([st["mid"] for _, _, st in border_groups]))
         prior = (mean, ridge)
+        flat_img = img.reshape(-1, 3)
+        last = H * W - 1
+        stride = np.where(dr, W, 1)[:, None] * ar  # sample offsets in flat pixels
         for it in range(2):
-            rows = r0[:, None] + dr[:, None] * ar
-            cols = c0[:, None] + (~dr)[:, None] * ar
-            e = pr.edges(np.einsum("nkc,nc->nk", _gather(img, rows, cols), wts)) + start
+            idx = np.minimum((r0 * W + c0)[:, None] + stride, last)  # padding samples clipped in
+            e = pr.edges(np.einsum("nkc,nc->nk", flat_img[idx].astype(np.float32), wts)) + start
             # a silhouette's band rows may see another panel's edge (a near edge-on left panel
             # in S3): they count only when they agree with the colour band's edge
             band_rows = {}

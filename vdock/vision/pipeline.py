@@ -1,5 +1,6 @@
-"""Frame -> features: the detector in a search window around the last detection
-(full frame when that fails or nothing is tracked), then the Kalman tracker."""
+"""Frame -> features: the detector refining from the last frame's segments (no search) for up
+to ``detector.track_frames`` frames, else searching a window around the last detection (the
+full frame when that fails or nothing is tracked), then the Kalman tracker."""
 
 from __future__ import annotations
 
@@ -19,8 +20,10 @@ class VisionPipeline:
         self.detector = MarkerDetector(cfg)
         self.tracker = FeatureTracker(cfg)
         self.last: Optional[Detection] = None
+        self.tracked = 0  # frames refined from the last frame's segments
         self.windowed = 0  # frames found inside the search window
         self.full = 0  # frames that needed the full frame
+        self._run = 0  # consecutive tracked frames
 
     def _window(self, cam_rate_rad_s: float, dt: float) -> Optional[tuple[int, int, int, int]]:
         if self.last is None or self.last.bbox is None:
@@ -31,7 +34,21 @@ class VisionPipeline:
         lo, hi = min(0.0, shift), max(0.0, shift)
         return (int(x0 - m + lo), int(y0 - m), int(x1 + m + hi), int(y1 + m))
 
+    def _shift_px(self, cam_rate_rad_s: float, dt: float) -> float:
+        """Predicted image motion of B for a camera turning at ``cam_rate_rad_s`` (as the tracker's)."""
+        cam = self.cfg.camera
+        x = (self.last.features.u_B - cam.u0_px) / cam.kx_px
+        return cam.kx_px * (1.0 + x * x) * cam_rate_rad_s * dt
+
     def detect(self, img: np.ndarray, dt: float, cam_rate_rad_s: float = 0.0) -> Detection:
+        if self.last is not None and self._run < self.cfg.detector.track_frames:
+            det = self.detector.track(img, self.last, self._shift_px(cam_rate_rad_s, dt))
+            if det is not None:
+                self._run += 1
+                self.tracked += 1
+                self.last = det
+                return det
+        self._run = 0
         win = self._window(cam_rate_rad_s, dt)
         det = self.detector.detect(img, win) if win is not None else None
         if det is None or not det.features.B_f:
