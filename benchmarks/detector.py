@@ -26,7 +26,9 @@ from vdock.sim.renderer import Renderer
 from vdock.vision.detector import MarkerDetector
 
 
-def frames(cfg: Config, n: int, seed: int = 0) -> list[np.ndarray]:
+def _views(cfg: Config, n: int, seed: int, heading_deg: float, length: int) -> list[list[np.ndarray]]:
+    """``n`` seeded starts 40-350 cm out, +-70 deg around the entrance, each rendered ``length``
+    times with the servo panning 0.5 deg per frame (15 deg/s at 30 Hz), centred on 0."""
     rng = np.random.default_rng(seed)
     r = Renderer(cfg, seed=seed, clutter=180)
     out = []
@@ -34,25 +36,20 @@ def frames(cfg: Config, n: int, seed: int = 0) -> list[np.ndarray]:
         d = rng.uniform(40, 350)
         phi = math.radians(rng.uniform(-70, 70))
         x, y = d * math.sin(phi), -d * math.cos(phi)
-        h = math.atan2(-y, -x) + math.radians(rng.uniform(-15, 15))
+        h = math.atan2(-y, -x) + math.radians(rng.uniform(-heading_deg, heading_deg))
         nz = Nuisance(gain=rng.uniform(0.7, 1.2), noise_sigma=rng.uniform(1, 4), seed=int(rng.integers(1 << 30)))
-        out.append(r.render(x, y, h, 0.0, nz))
+        out.append([r.render(x, y, h, 0.5 * (k - (length - 1) / 2), nz) for k in range(length)])
     return out
+
+
+def frames(cfg: Config, n: int, seed: int = 0) -> list[np.ndarray]:
+    """``n`` single views."""
+    return [v[0] for v in _views(cfg, n, seed, 15.0, 1)]
 
 
 def sequences(cfg: Config, n: int, length: int = 10, seed: int = 2) -> list[list[np.ndarray]]:
-    """``n`` rendered sequences of ``length`` frames, the camera panning at 15 deg/s at 30 Hz."""
-    rng = np.random.default_rng(seed)
-    r = Renderer(cfg, seed=seed, clutter=180)
-    out = []
-    for _ in range(n):
-        d = rng.uniform(40, 350)
-        phi = math.radians(rng.uniform(-70, 70))
-        x, y = d * math.sin(phi), -d * math.cos(phi)
-        h = math.atan2(-y, -x) + math.radians(rng.uniform(-10, 10))
-        nz = Nuisance(gain=rng.uniform(0.7, 1.2), noise_sigma=rng.uniform(1, 4), seed=int(rng.integers(1 << 30)))
-        out.append([r.render(x, y, h, -2.5 + 0.5 * k, nz) for k in range(length)])
-    return out
+    """``n`` panning sequences of ``length`` frames."""
+    return _views(cfg, n, seed, 10.0, length)
 
 
 def paste_tag(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
