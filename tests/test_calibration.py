@@ -107,3 +107,68 @@ def test_lset_without_the_marker(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "lset", "--distance-cm", "40", "--video",
                         str(tmp_path / "empty.avi")], capture_output=True, text=True)
     assert r.returncode == 2 and "B found" in r.stderr and r.stderr.count("\n") == 1
+
+
+def _cast_views(cfg, cast):
+    r = Renderer(cfg, seed=2)
+    out = []
+    for i, (x, y) in enumerate([(0, -60), (20, -90), (-20, -90), (10, -130), (-10, -50), (30, -110), (0, -200),
+                                (-40, -160)]):
+        h = math.atan2(-y, -x)
+        out.append(r.render(x, y, h, 0, Nuisance(gain=0.9, cast_bgr=cast, noise_sigma=2, seed=i)))
+    return out
+
+
+def test_colour_classes_follow_the_light(cfg, tmp_path, capsys):
+    """Calibrated on views under a bluish light, the classes (and the white band's saturation
+    ceiling) find the marker under a stronger tint of it, where the defaults find nothing."""
+    from vdock.vision.detector import MarkerDetector
+    d = tmp_path / "views"
+    d.mkdir()
+    for i, img in enumerate(_cast_views(cfg, (1.3, 1.0, 0.8))):
+        cv2.imwrite(str(d / f"v{i}.png"), img)
+    conf = tmp_path / "robot.yaml"
+    conf.write_text("# my robot\ndetector:\n  downsample: 2   # keep\n")
+    assert main(["calibrate", "colours", "--images", str(d), "--write", str(conf)]) == 0
+    out = capsys.readouterr().out
+    assert "marker found in 8 of 8 views" in out and "found in 8 of 8 views" in out.splitlines()[-2]
+    text = conf.read_text()
+    assert "# my robot" in text and "# keep" in text
+    tuned = config.load(conf)
+    assert tuned.detector.white_sat_max > cfg.detector.white_sat_max
+    stronger = _cast_views(cfg, (1.45, 1.0, 0.7))
+    assert sum(MarkerDetector(cfg).detect(img).features.B_f for img in stronger) == 0
+    found = [MarkerDetector(tuned).detect(img).features for img in stronger]
+    assert all(f.B_f and f.u_L is not None and f.u_R is not None for f in found)
+
+
+def test_colour_class_fit():
+    from vdock.calibration.colours import ColourSamples, fit_classes
+    from vdock.errors import InputError
+    rng = np.random.default_rng(0)
+
+    def samples(hues):
+        s = ColourSamples()
+        for c, h in hues.items():
+            s.hue[c].append(np.round(rng.normal(h, 2.0, 500)) % 180)
+            s.sat[c].append(np.full(500, 200))
+            s.val[c].append(np.full(500, 180))
+        return s
+
+    f = fit_classes(samples({"red": 178, "yellow": 22, "green": 60, "blue": 115}), margin=8)
+    assert f["red"].hue_lo > 160 and f["red"].hue_hi < 20  # wraps through 0
+    assert f["red"].hue_hi < f["yellow"].hue_lo  # no overlap
+    assert f["yellow"].hue_hi < f["green"].hue_lo < f["green"].hue_hi < f["blue"].hue_lo
+    close = fit_classes(samples({"red": 4, "yellow": 20, "green": 60, "blue": 115}), margin=8)
+    assert close["red"].hue_hi < close["yellow"].hue_lo  # overlapping spans meet half way
+    with pytest.raises(InputError, match="look alike"):
+        fit_classes(samples({"red": 4, "yellow": 10, "green": 60, "blue": 115}), margin=8)
+
+
+def test_colours_without_the_marker(tmp_path):
+    d = tmp_path / "views"
+    d.mkdir()
+    cv2.imwrite(str(d / "grey.png"), np.full((480, 640, 3), 90, np.uint8))
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "found in none" in r.stderr and r.stderr.count("\n") == 1, r.stderr

@@ -67,10 +67,10 @@ def test_silhouettes_in_S1_and_S2(cfg):
         assert d.features.u_B == pytest.approx(t.u_B, abs=0.5) and d.features.dl == pytest.approx(t.dl, rel=0.02)
 
 
-def test_range_25cm_to_380cm(cfg):
+def test_range_25cm_to_4m(cfg):
     det, vc = MarkerDetector(cfg), VirtualCamera(cfg)
     r = Renderer(cfg, seed=6)
-    for d in (25, 380):
+    for d in (25, 380, 400):
         f = det.detect(r.render(0, -d, math.pi / 2, 0)).features
         t = vc.observe(0, -d, math.pi / 2, 0)
         assert f.B_f and f.dl == pytest.approx(t.dl, rel=0.03)

@@ -47,31 +47,5 @@ def estimate(samples: list[float], ky_px: float, l_b_cm: float, distance_cm: flo
 
 def write_lset(path: str | Path, value: float) -> None:
     """Set decision.l_set_px in a YAML config file, keeping its other content and comments."""
-    from ruamel.yaml import YAML
-    from ruamel.yaml.error import YAMLError
-
-    p = Path(path)
-    y = YAML()
-    y.preserve_quotes = True
-    if p.exists():
-        try:
-            data = y.load(p.read_text())
-        except YAMLError:
-            raise InputError(f"--write {p}: not valid YAML") from None
-    else:
-        data = None
-    if data is None:
-        from ruamel.yaml.comments import CommentedMap
-        data = CommentedMap()
-    if not hasattr(data, "get"):
-        raise InputError(f"--write {p}: the top level is not a mapping")
-    dec = data.get("decision")
-    if dec is None:
-        from ruamel.yaml.comments import CommentedMap
-        dec = CommentedMap()
-        data["decision"] = dec
-    dec["l_set_px"] = round(float(value), 2)
-    with open(p, "w") as fh:
-        y.dump(data, fh)
-
-
+    from vdock.calibration.config_edit import set_keys
+    set_keys(path, {"decision.l_set_px": round(float(value), 2)})

@@ -1,4 +1,4 @@
-"""``vdock calibrate intrinsics|lset``: camera intrinsics and l_set."""
+"""``vdock calibrate intrinsics|lset|colours``: camera intrinsics, l_set, the detector's colour classes."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from vdock.errors import InputError
 
 
 def add_parser(sub, add_config, triple) -> None:
-    p = sub.add_parser("calibrate", help="camera intrinsics, and l_set")
+    p = sub.add_parser("calibrate", help="camera intrinsics, l_set, colour classes")
     cs = p.add_subparsers(dest="cal_command", metavar="SUBCOMMAND")
     cs.required = True
     a = cs.add_parser("intrinsics", help="OpenCV calibration from board views; writes ROS camera_info YAML")
@@ -31,6 +31,14 @@ def add_parser(sub, add_config, triple) -> None:
     _sources(b)
     b.add_argument("--write", metavar="CONFIG", help="set decision.l_set_px in this config file")
     add_config(b)
+    c = cs.add_parser("colours", help="the detector's hue ranges (and S/V floors) from views of the marker "
+                                      "in this light")
+    _sources(c)
+    c.add_argument("--margin", type=float, default=8.0, help="hue units added each side of the seen span (default 8)")
+    c.add_argument("--hues-only", action="store_true",
+                   help="leave detector.sat_min, val_min and white_sat_max as they are")
+    c.add_argument("--write", metavar="CONFIG", help="set the detector's colour keys in this config file")
+    add_config(c)
 
 
 def _sources(p) -> None:
@@ -99,6 +107,8 @@ def run(args) -> int:
     cfg = config.load(args.config)
     if args.cal_command == "intrinsics":
         return _intrinsics(args, cfg)
+    if args.cal_command == "colours":
+        return _colours(args, cfg)
     return _lset(args, cfg)
 
 
@@ -152,4 +162,43 @@ def _lset(args, cfg) -> int:
     if args.write:
         write_lset(args.write, est.l_set_px)
         print(f"wrote decision.l_set_px = {est.l_set_px:.2f} to {args.write}")
+    return 0
+
+
+def _colours(args, cfg) -> int:
+    import copy
+
+    from vdock.calibration.colours import CLASSES, collect, config_values, fit_classes, floors
+    from vdock.calibration.config_edit import set_keys
+    from vdock.vision.detector import MarkerDetector
+
+    if args.margin < 0:
+        raise InputError(f"--margin must be at least 0, got {args.margin}")
+    views = list(frames(args, cfg))
+    s = collect(views, MarkerDetector(cfg))
+    if s.views == 0:
+        raise InputError(f"the marker was found in none of the {s.seen} views with the current colour classes: "
+                         f"widen detector.<colour>.hue_lo/hue_hi or lower sat_min/val_min in the config")
+    fits = fit_classes(s, args.margin)
+    levels = None if args.hues_only else floors(fits, s)
+    print(f"marker found in {s.views} of {s.seen} views")
+    print("  colour   pixels  hue median  range now     was          S p2   V p2")
+    for c in CLASSES:
+        f, old = fits[c], getattr(cfg.detector, c)
+        print(f"  {c:7s} {f.samples:7d}  {f.hue_median:9.1f}   {f.hue_lo:5.1f}-{f.hue_hi:5.1f}   "
+              f"{old.hue_lo:5.1f}-{old.hue_hi:5.1f}  {f.sat_p2:5.0f}  {f.val_p2:5.0f}")
+    if levels is not None:
+        print("  " + ", ".join(f"{k} {getattr(cfg.detector, k):g} -> {v:g}" for k, v in levels.items()))
+    new = copy.deepcopy(cfg)
+    for key, value in config_values(fits, levels).items():
+        _, *path, leaf = key.split(".")
+        node = new.detector
+        for name in path:
+            node = getattr(node, name)
+        setattr(node, leaf, value)
+    again = sum(MarkerDetector(new).detect(img).features.B_f for _, img in views)
+    print(f"with the new classes the marker is found in {again} of {s.seen} views")
+    if args.write:
+        set_keys(args.write, config_values(fits, levels))
+        print(f"wrote the detector's colour classes to {args.write}")
     return 0
