@@ -42,10 +42,10 @@ class Segment:
     """A coarse colour segment with the marker's banding (full-resolution pixels)."""
 
     colour: str
-    x: int  # bbox: left edge of the first column
-    y: int
-    w: int
-    h: int
+    x: float  # bbox: the first column (whole coarse pixels from the search; refined seeds are fractional)
+    y: float
+    w: float
+    h: float
     top_l: float  # row of the band top at the segment's left and right columns
     top_r: float
     bot_l: float
