@@ -115,6 +115,19 @@ def test_a_lone_blue_blob_under_black_is_not_a_silhouette(cfg):
     assert d.features.u_R == pytest.approx(339.5, abs=0.1)
 
 
+def test_a_clutter_blob_beside_a_silhouette_does_not_hide_it(cfg):
+    """A banded red blob touching an S1 blue, out of step with it (its bands 14 px lower), makes
+    a red|blue pair that fails; the blue is then tried as the silhouette it is."""
+    det = MarkerDetector(cfg)
+    blue, yellow, red = (200, 60, 30), (30, 200, 220), (30, 30, 220)
+    img = _banded_patches([blue, yellow])
+    cv2.rectangle(img, (280, 174), (299, 233), (10, 10, 10), -1)
+    cv2.rectangle(img, (280, 234), (299, 273), red, -1)
+    cv2.rectangle(img, (280, 274), (299, 333), (235, 235, 235), -1)
+    d = det.detect(img)
+    assert d.kind == "S1" and d.features.u_B == pytest.approx(299.5, abs=0.1)
+
+
 def test_border_step_direction_names_the_edge(cfg, seed0, monkeypatch):
     """View 219 of seed 0: S1 against a blue wall, the right panel oblique, so the blue strip is
     narrow and its blue|yellow edge is the strongest B - R step in the spine's window.  It falls

@@ -243,6 +243,15 @@ class MarkerDetector:
             det = self._refine_all(img, kind, r, b, cls, origin)
             if det is not None:
                 return det
+        # a segment "paired" with a clutter blob of the other colour beside it (a red disc
+        # touching an S1 blue) is still a silhouette candidate once its pairs have failed
+        late = [(b.score, "S1", None, b) for b in blues if id(b) in paired_b]
+        late += [(r.score, "S2", r, None) for r in reds if id(r) in paired_r]
+        late.sort(key=lambda c: -c[0])
+        for _, kind, r, b in late[:2]:
+            det = self._refine_all(img, kind, r, b, cls, origin)
+            if det is not None:
+                return det
         return Detection(Features.none())
 
     def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, origin) -> Optional[Detection]:

@@ -180,6 +180,23 @@ def median(a: np.ndarray) -> float:
     return float(a[n // 2]) if n % 2 else 0.5 * float(a[n // 2 - 1] + a[n // 2])
 
 
+def _agree(values: list, tol: float, wide_px: float = 6.0) -> Optional[list]:
+    """The band-edge rows of a junction's two sides, (row, segment width) each, if they agree.
+
+    They meet at the junction: sides more than ``tol`` apart are not the same
+    border's (a clutter blob of the other colour beside a silhouette) unless one
+    side's segment is narrower than ``wide_px``, whose few columns sit in the
+    blur of the border; then the wide side's rows are kept.
+    """
+    rows = [v for v, _ in values]
+    if max(rows) - min(rows) <= tol:
+        return rows
+    wide = [v for v, w in values if w >= wide_px]
+    if len(wide) == len(values):
+        return None
+    return wide or rows
+
+
 class JunctionRefiner:
     """Batched subpixel refinement of junction jobs in one frame."""
 
@@ -264,7 +281,7 @@ class JunctionRefiner:
                         cols.append(c)
                         r0s.append(r0)
                 if cols:
-                    out.append((gi, b if side == "left" else a, cols, r0s, rv, table[colour]))
+                    out.append((gi, b if side == "left" else a, cols, r0s, rv, table[colour], seg.w))
         return out
 
     # ---------------------------------------------------------------- public
@@ -280,7 +297,7 @@ class JunctionRefiner:
         setups = [self._border_setup(job, H) for job in jobs]
         # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t
         r0l, c0l, drl, knl, gl, wl, rwl, mcl, sgl = [], [], [], [], [], [], [], [], []
-        groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows)
+        groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows or segment width)
         for j, (job, st) in enumerate(zip(jobs, setups)):
             if st is None:
                 continue
@@ -301,10 +318,10 @@ class JunctionRefiner:
             rwl += [st["sil"]] * m
             mcl += [20.0] * m  # a window on one colour (a seed that missed) has no edge
             sgl += st["signs"]
-            for gi, vb, cols, r0s, rv, wt in self._band_groups(job, st, lambda v, u=u0: u, W, H):
+            for gi, vb, cols, r0s, rv, wt, sw in self._band_groups(job, st, lambda v, u=u0: u, W, H):
                 g = len(groups)
                 m = len(cols)
-                groups.append((j, gi, vb, None))
+                groups.append((j, gi, vb, sw))
                 r0l += r0s
                 c0l += cols
                 drl += [1] * m
@@ -386,26 +403,31 @@ class JunctionRefiner:
         for k, (j, kind, vb, _) in enumerate(groups):
             if kind == "border" and cnt[k] >= 1 and rms[k] <= self.max_rms_px:
                 lines[j] = (fa[k], fb[k], rms[k], band_rows.get(k, 0))
-        for k, (j, kind, vb, _) in enumerate(groups):
+        for k, (j, kind, vb, vb_w) in enumerate(groups):
             if kind == "border" or cnt[k] < 1 or j not in lines:
                 continue
             a_u, b_u = lines[j][:2]
             ub = a_u + b_u * vb
             v = fa[k] + fb[k] * ub
             v = fa[k] + fb[k] * (a_u + b_u * v)  # one fixed-point step onto the border
-            tops.setdefault((j, kind), []).append(v)
+            tops.setdefault((j, kind), []).append((v, vb_w))
         out: list[Optional[VertexFit]] = []
         for j, job in enumerate(jobs):
             vt = tops.get((j, 0))
             if j not in lines or not vt:
                 out.append(None)
                 continue
+            vbt = tops.get((j, 1)) if job.need_bottom else None
+            if job.need_bottom and not vbt:
+                out.append(None)
+                continue
+            tol = max(2.5, 0.2 * setups[j]["h"])
+            vt, vbt = _agree(vt, tol), _agree(vbt, tol) if vbt else None
+            if vt is None or (job.need_bottom and vbt is None):
+                out.append(None)
+                continue
             v_top = sum(vt) / len(vt)
             if job.need_bottom:
-                vbt = tops.get((j, 1))
-                if not vbt:
-                    out.append(None)
-                    continue
                 v_bot = sum(vbt) / len(vbt)
             else:
                 v_bot = setups[j]["mid"] + 0.5 * setups[j]["h"]  # L and R: only the junction is a feature
