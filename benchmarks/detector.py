@@ -106,6 +106,21 @@ def tracking_times(cfg: Config, det: MarkerDetector, n_seq: int) -> tuple[np.nda
     return np.array(ts), held, tried
 
 
+def pipeline_times(cfg: Config, n_seq: int) -> np.ndarray:
+    """ms per frame of the vision pipeline (tracking, window search every track_frames + 1
+    frames, full frame when lost) on the panning sequences, their first frames left out."""
+    from vdock.vision.pipeline import VisionPipeline
+    ts = []
+    for seq in sequences(cfg, n_seq):
+        pipe = VisionPipeline(cfg)
+        pipe.detect(seq[0], 1 / 30, math.radians(15.0))
+        for img in seq[1:]:
+            t0 = time.perf_counter()
+            pipe.detect(img, 1 / 30, math.radians(15.0))
+            ts.append((time.perf_counter() - t0) * 1e3)
+    return np.array(ts)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=200)
@@ -148,6 +163,7 @@ def main() -> None:
     t = in_rounds(methods, items, args.rounds)
     tr, held, tried = tracking_times(cfg, det, max(10, args.frames // 10))
     t["vdock tracking"] = tr
+    t["vdock pipeline, per tracked frame"] = pipeline_times(cfg, max(10, args.frames // 10))
     print(f"{len(imgs)} frames 640x480, noise and clutter, 1 thread, {args.rounds} rounds "
           f"(B found in {sum(d.features.B_f for d in dets)})")
     full = np.median(t["vdock full frame"])

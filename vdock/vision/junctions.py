@@ -140,6 +140,7 @@ class _Profiles:
         n, kmax = len(kn), int(kn.max())
         self.kmax = kmax
         self.ib = np.arange(n) * kmax + kn - 2  # flat index of the first of the last two samples
+        self.ib1 = self.ib + 1
         self.pad = np.arange(kmax)[None, :] >= kn[:, None] if kmax > kn.min() else None
         self.kn_h = kn - 0.5
         self.g = g
@@ -154,7 +155,7 @@ class _Profiles:
         """Edge position in each row, in samples from the window start."""
         flat = prof.reshape(-1)
         a = prof[:, 0] + prof[:, 1]
-        b = flat[self.ib] + flat[self.ib + 1]
+        b = flat[self.ib] + flat[self.ib1]
         if self.rowwise is not True:
             a = np.where(self.rowwise, a, (self.mean_op @ a)[self.g])
             b = np.where(self.rowwise, b, (self.mean_op @ b)[self.g])
@@ -230,25 +231,18 @@ class JunctionRefiner:
         nrow = min(12, max(2, int(0.4 * h)))  # spacing >= 1 px
         step = (0.4 * h) / (nrow - 1)
         rows = [round(top0 + 0.3 * h + step * i) for i in range(nrow)]
-        wts = [BORDER[pair]] * nrow
-        signs = [BORDER_SIGN[pair]] * nrow
         sil = "bg" in pair
         if sil:
             nb = min(6, max(1, int(0.3 * h)))
             f = [i / (nb - 1) for i in range(nb)] if nb > 1 else [0.0]
             rows += [round(top0 - 0.6 * h + 0.4 * h * x) for x in f]
             rows += [round(bot0 + 0.2 * h + 0.4 * h * x) for x in f]
-            wts = wts + [_LUM] * (2 * nb)
-            signs = signs + [0] * (2 * nb)  # black and white against an unknown background
         keep = [0 <= r < H for r in rows]
-        colour = np.array([i < nrow for i, k in enumerate(keep) if k])
+        colour = np.array([i < nrow for i, k in enumerate(keep) if k]) if sil else None
         rows = [r for r, k in zip(rows, keep) if k]
-        wts = [w for w, k in zip(wts, keep) if k]
-        signs = [x for x, k in zip(signs, keep) if k]
         if len(rows) < 2:
             return None
-        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, wts=wts, signs=signs, sil=sil,
-                    colour=colour)
+        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, sil=sil, colour=colour)
 
     # ---------------------------------------------------------------- band edges
     def _band_groups(self, job: JunctionJob, st: dict, u_at, W: int, H: int) -> list:
@@ -295,9 +289,13 @@ class JunctionRefiner:
         """
         H, W = img.shape[:2]
         setups = [self._border_setup(job, H) for job in jobs]
-        # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t
-        r0l, c0l, drl, knl, gl, wl, rwl, mcl, sgl = [], [], [], [], [], [], [], [], []
+        # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t,
+        # where e runs along the profile (from ``start``) and t across it.  Per profile only start
+        # and t; the rest is per group, expanded by the group label: at these sizes the numbers
+        # converted and the numpy calls are the cost
+        stl, tl, counts, gtab = [], [], [], []  # gtab: dr, window, half, rowwise, sign, weights
         groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows or segment width)
+        sil_fix = []  # (group, colour-row mask) of silhouettes: their band rows differ from the colour rows
         for j, (job, st) in enumerate(zip(jobs, setups)):
             if st is None:
                 continue
@@ -306,45 +304,41 @@ class JunctionRefiner:
             if c0 < 0 or c0 + 2 * r + 1 > W:
                 setups[j] = None
                 continue
-            g = len(groups)
             m = len(st["rows"])
-            groups.append((j, "border", None, slice(len(r0l), len(r0l) + m)))
-            r0l += st["rows"]
-            c0l += [c0] * m
-            drl += [0] * m
-            knl += [2 * r + 1] * m
-            gl += [g] * m
-            wl += st["wts"]
-            rwl += [st["sil"]] * m
-            mcl += [20.0] * m  # a window on one colour (a seed that missed) has no edge
-            sgl += st["signs"]
+            groups.append((j, "border", None, slice(len(stl), len(stl) + m)))
+            if st["sil"]:
+                sil_fix.append((len(groups) - 1, st["colour"]))
+            stl += [c0] * m
+            tl += st["rows"]
+            counts.append(m)
+            gtab.append((0, 2 * r + 1, r, int(st["sil"]), BORDER_SIGN[job.pair]) + BORDER[job.pair])
             for gi, vb, cols, r0s, rv, wt, sw in self._band_groups(job, st, lambda v, u=u0: u, W, H):
-                g = len(groups)
-                m = len(cols)
                 groups.append((j, gi, vb, sw))
-                r0l += r0s
-                c0l += cols
-                drl += [1] * m
-                knl += [2 * rv + 1] * m
-                gl += [g] * m
-                wl += [wt] * m
-                rwl += [True] * m
-                mcl += [8.0] * m
-                sgl += [1] * m
+                stl += r0s
+                tl += cols
+                counts.append(len(cols))
+                gtab.append((1, 2 * rv + 1, rv, 1, 1) + tuple(wt))
         if not groups:
             return [None] * len(jobs)
-        r0, c0, dr = np.array(r0l), np.array(c0l), np.array(drl, bool)
-        kn, g = np.array(knl), np.array(gl)
-        wts = np.array(wl, np.float32)
         ng = len(groups)
+        g = np.repeat(np.arange(ng), counts)
+        start, ti = np.array([stl, tl], np.intp)
+        gt = np.array(gtab)[g]  # (N, 8) float64
+        dr = gt[:, 0] > 0
+        kn, half = gt[:, 1].astype(np.intp), gt[:, 2].astype(np.intp)
+        sg, wts = gt[:, 4], gt[:, 5:].astype(np.float32)
+        for k, colour in sil_fix:  # a silhouette's black and white band rows: luminance, either way
+            band = groups[k][3].start + np.flatnonzero(~colour)
+            sg[band] = 0.0
+            wts[band] = _LUM
+        r0, c0 = np.where(dr, start, ti), np.where(dr, ti, start)
+        t = ti.astype(np.float64)
         onehot = group_onehot(g, ng)
-        pr = _Profiles(kn, g, onehot, np.array(rwl), np.array(mcl), np.array(sgl))
+        # borders need contrast too: a window on one colour (a seed that missed) has no edge
+        pr = _Profiles(kn, g, onehot, gt[:, 3] > 0, np.where(dr, 8.0, 20.0), sg)
         ar = np.arange(pr.kmax)[None, :]
         border_groups = [(k, grp[3], setups[grp[0]]) for k, grp in enumerate(groups) if grp[1] == "border"]
         sil_rows = [(k, sl, st["colour"]) for k, sl, st in border_groups if st["sil"]]
-        start = np.where(dr, r0, c0)  # coordinate of sample 0 along the profile
-        t = np.where(dr, c0, r0).astype(np.float64)  # the other coordinate
-        half = (kn - 1) // 2
         # the border's slope: a MAP estimate around the lens model's slope of a vertical line
         bk = [k for k, _, _ in border_groups]
         ridge, mean = np.zeros(ng), np.zeros(ng)
@@ -355,7 +349,7 @@ class JunctionRefiner:
         prior = (mean, ridge)
         flat_img = img.reshape(-1, 3)
         last = H * W - 1
-        stride = np.where(dr, W, 1)[:, None] * ar  # sample offsets in flat pixels
+        stride = np.where(dr, W, 1)[:, None] * ar  # sample offsets in flat pixels: down W, across 1
         for it in range(2):
             idx = np.minimum((r0 * W + c0)[:, None] + stride, last)  # padding samples clipped in
             e = pr.edges(np.einsum("nkc,nc->nk", flat_img[idx].astype(np.float32), wts)) + start
