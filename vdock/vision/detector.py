@@ -18,6 +18,7 @@ Two stages:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -41,8 +42,15 @@ class Detection:
     kind: str = ""  # "pair" (S3), "S1" or "S2" silhouette
     bbox: Optional[tuple[int, int, int, int]] = None  # raw pixels x0, y0, x1, y1 of the marker
     window: Optional[tuple[int, int, int, int]] = None  # search window used (None = full frame)
-    seeds: Optional[tuple] = None  # (red, blue) Segments refined from the fits: the next frame's start
+    segments: Optional[tuple] = None  # (red, blue) Segments the fits were refined from
     tracked: bool = False  # refined from the previous frame's seeds, without a coarse search
+
+    @property
+    def seeds(self) -> Optional[tuple]:
+        """(red, blue) Segments moved onto the refined borders: the next frame's start (tracking)."""
+        if self.segments is None or "B" not in self.raw:
+            return None
+        return seeds_from_fits(self.kind, self.segments[0], self.segments[1], self.raw)
 
 
 def _hue_lut(cfg) -> np.ndarray:
@@ -156,21 +164,22 @@ class MarkerDetector:
         k = (ln >= 3).astype(np.intp)  # skip the anti-aliased row next to the run
         ra, rb = sr - 1 - k, er + k
         ok = same & (v > 0) & (ln >= 2) & (ra >= 0) & (rb < H)
-        if not ok.any():
+        # the band test on every run (indices clipped into the image), then one selection
+        rac, rbc = np.maximum(ra, 0), np.minimum(rb, H - 1)
+        vr = vch[(sr + er) >> 1, sc].astype(np.float32)
+        ok &= ((vch[rac, sc] < 1.5 * d.black_ratio * vr) & (sch[rbc, sc] < d.white_sat_max)
+               & (vch[rbc, sc] > d.white_ratio * vr))
+        sel = np.flatnonzero(ok)
+        if not len(sel):
             return out
-        sc, sr, er, ra, rb, ln, v = sc[ok], sr[ok], er[ok], ra[ok], rb[ok], ln[ok], v[ok]
-        vr = vch[(sr + er) // 2, sc].astype(np.float32)
-        good = ((vch[ra, sc] < 1.5 * d.black_ratio * vr) & (sch[rb, sc] < d.white_sat_max)
-                & (vch[rb, sc] > d.white_ratio * vr))
-        if not good.any():
-            return out
-        # paint the good runs: +class at each run's first row, -class below its last, summed
-        # down the columns (a run's end and the next run's start may share a row: two arrays)
-        sc, sr, er, v = sc[good], sr[good], er[good], v[good].astype(np.int8)
-        up, down = np.zeros((H + 1, W), np.int8), np.zeros((H + 1, W), np.int8)
-        up[sr, sc] = v
-        down[er, sc] = v
-        lab = np.cumsum(up - down, axis=0, dtype=np.int8)[:H]
+        # paint the good runs: +class at each run's first row, -class below its last, summed down
+        # the columns (a run's end may be the next run's start: the subtraction reads what is there)
+        sc, sr, er, v = sc[sel], sr[sel], er[sel], v[sel].astype(np.int8)
+        lab = np.zeros((H + 1, W), np.int8)
+        lab[sr, sc] = v
+        lab[er, sc] -= v
+        np.cumsum(lab, axis=0, dtype=np.int8, out=lab)
+        lab = lab[:H]
         for cid in (1, 4):
             m = lab == cid
             if m.any():
@@ -282,16 +291,17 @@ class MarkerDetector:
         segs = [s for s in (r, b) if s is not None]
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
                 int(np.ceil(max(s.y + s.h for s in segs))))
-        return Detection(self._features(fits), fits, kind, bbox, seeds=seeds_from_fits(kind, r, b, fits))
+        return Detection(self._features(fits), fits, kind, bbox, segments=(r, b))
 
     def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
         with no coarse search: the same vertices as ``prev``, or None when they do not hold
         (the caller searches then).  It holds when B refines with its banding, within
         ``track_gate`` of where it is predicted, with dl within 25 % of the last."""
-        if prev.seeds is None or "B" not in prev.raw:
+        seeds = prev.seeds
+        if seeds is None:
             return None
-        r, b = (None if s is None else shifted(s, shift_px) for s in prev.seeds)
+        r, b = (None if s is None else shifted(s, shift_px) for s in seeds)
         det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw)
         if det is None or sorted(det.raw) != sorted(prev.raw):
             return None
@@ -322,8 +332,9 @@ class MarkerDetector:
         m = max(1, int(round(0.55 * dl)))
         side = {"pair": 0, "S1": 2, "S2": -2}[kind]
         c = int(round(f.u)) + side + (1 if side == 0 else 0)
-        t0, t1 = int(np.floor(f.v)) - 1 - m, int(np.floor(f.v)) - 1
-        b0, b1 = int(np.ceil(f.v_bottom)) + 2, int(np.ceil(f.v_bottom)) + 2 + m
+        t1 = math.floor(f.v) - 1
+        b0 = math.ceil(f.v_bottom) + 2
+        t0, b1 = t1 - m, b0 + m
         # near the dock the black band leaves the top of the frame: check what is left of it
         t0, b1 = max(0, t0), min(H, b1)
         if not (0 <= c < W) or t1 - t0 < min(3, m) or b1 - b0 < min(3, m):
