@@ -49,6 +49,9 @@ def test_sim_rendered_docks_and_writes_video(tmp_path, capsys):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["camera"] == "rendered" and s["docked"]
     assert abs(s["final_pose"]["x_cm"]) <= 1 and abs(s["final_pose"]["heading_deg"] - 90) <= 2
+    v = s["vision"]  # frames read by tracking, window searches and full-frame searches
+    assert v["tracked"] > 0 and v["window"] > 0 and v["tracked"] + v["window"] + v["full_frame"] == s["cycles"]
+    assert "frames tracked from the last" in capsys.readouterr().out
     cap = cv2.VideoCapture(str(tmp_path / "v.mp4"))
     n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     ok, frame = cap.read()

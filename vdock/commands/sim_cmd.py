@@ -62,8 +62,16 @@ def run(args) -> int:
         if recorder is not None:
             recorder.close()
     write_rows(out / "log.csv", res.rows, LOG_FIELDS)
-    write_json(out / "summary.json", res.summary())
+    summary = res.summary()
+    if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
+        p = source.pipeline
+        summary["vision"] = {"tracked": p.tracked, "window": p.windowed, "full_frame": p.full}
+    write_json(out / "summary.json", summary)
     print_timeline(res)
+    if source is not None:
+        v = summary["vision"]
+        print(f"vision: {v['tracked']} frames tracked from the last, {v['window']} window searches, "
+              f"{v['full_frame']} full-frame searches")
     if not args.no_plots:
         from vdock.plots import run_plots
 
