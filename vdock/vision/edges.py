@@ -34,53 +34,6 @@ def step_positions(profiles: np.ndarray, start: float, a: Optional[float] = None
     return (start + k - 0.5) - f.sum(axis=1)
 
 
-def step_positions_rowwise(profiles: np.ndarray, start: float, plateau: int = 2,
-                           min_contrast: float = 20.0) -> np.ndarray:
-    """As :func:`step_positions` with plateaus estimated per row (unknown background)."""
-    p = profiles.astype(np.float32)
-    k = p.shape[1]
-    a = p[:, :plateau].mean(axis=1, keepdims=True)
-    b = p[:, -plateau:].mean(axis=1, keepdims=True)
-    d = b - a
-    ok = np.abs(d[:, 0]) >= min_contrast
-    d = np.where(np.abs(d) < 1e-6, 1.0, d)
-    f = np.clip((p - a) / d, 0.0, 1.0)
-    out = (start + k - 0.5) - f.sum(axis=1)
-    out[~ok] = np.nan
-    return out
-
-
-def _lsq(t: np.ndarray, e: np.ndarray) -> tuple[float, float]:
-    tm, em = t.mean(), e.mean()
-    dt = t - tm
-    var = float(np.dot(dt, dt))
-    if var <= 1e-12:
-        return float(em), 0.0
-    c1 = float(np.dot(dt, e - em)) / var
-    return float(em - c1 * tm), c1
-
-
-def fit_line(t: np.ndarray, e: np.ndarray, k: float = 3.0) -> Optional[tuple[float, float, float]]:
-    """Least-squares e = c0 + c1 t, refitted once without points beyond k sigma; (c0, c1, rms) or None."""
-    ok = np.isfinite(e)
-    if not ok.all():
-        t, e = t[ok], e[ok]
-    n = len(t)
-    if n == 0:
-        return None
-    if n == 1:
-        return float(e[0]), 0.0, 0.0
-    c0, c1 = _lsq(t, e)
-    r = e - (c0 + c1 * t)
-    s = float(np.sqrt(np.dot(r, r) / n))
-    keep = np.abs(r) <= max(k * s, 0.15)
-    if 2 <= keep.sum() < n:
-        t, e = t[keep], e[keep]
-        c0, c1 = _lsq(t, e)
-        r = e - (c0 + c1 * t)
-    return c0, c1, float(np.sqrt(np.dot(r, r) / len(r)))
-
-
 def _solve_sums(S: np.ndarray, ridge=None, prior=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lines from the per-group sums (n, t, e, tt, te), shape (G, 5); with a slope prior (see
     :func:`fit_lines_grouped`) the slope is the MAP estimate."""
@@ -109,8 +62,8 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
     """Least-squares lines e = c0 + c1 t for each group label in ``g``, one k-sigma refit.
 
     Returns (c0, c1, count, rms) per group, count and rms over the points kept;
-    groups with no finite points have count 0.  Per group the same as
-    :func:`fit_line`; all groups' sums come from one product with the group
+    groups with no finite points have count 0.  Per group: least squares, then
+    once more without the points beyond k sigma; all groups' sums come from one product with the group
     indicator ``onehot`` (see :func:`group_onehot`), which a caller fitting the
     same groups again can pass in.  ``slope_prior`` = (mean, ridge) arrays per group
     makes the slope a MAP estimate under a Gaussian prior: ridge = (point noise /
@@ -130,7 +83,11 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
     c0, c1, n = _solve_sums(oh @ M, ridge, prior)
     r = (e0 - (c0[g] + c1[g] * t)) * w
     r2 = r * r
-    lim = np.maximum(k * np.sqrt((oh @ r2) / np.maximum(n, 1)), 0.15)
+    # the scale without each group's worst point: with it, one outlier among n points can never
+    # stand out by more than (n - 1) / sqrt(n) sigma (under 3 for n <= 10)
+    worst = (oh * r2).max(axis=1)
+    scale = np.sqrt(np.maximum(oh @ r2 - worst, 0.0) / np.maximum(n - 1, 1))
+    lim = np.maximum(k * scale, 0.15)
     out = np.abs(r) > lim[g]
     if out.any():
         w2 = w.copy()
