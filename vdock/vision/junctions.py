@@ -350,6 +350,7 @@ class JunctionRefiner:
         flat_img = img.reshape(-1, 3)
         last = H * W - 1
         stride = np.where(dr, W, 1)[:, None] * ar  # sample offsets in flat pixels: down W, across 1
+        slack = np.maximum(half - 3, 0)  # band windows: plateau samples stay clear of a 1-px blur
         for it in range(2):
             idx = np.minimum((r0 * W + c0)[:, None] + stride, last)  # padding samples clipped in
             e = pr.edges(np.einsum("nkc,nc->nk", flat_img[idx].astype(np.float32), wts)) + start
@@ -372,11 +373,7 @@ class JunctionRefiner:
             # a second pass re-centres the windows found off-centre: a border whose line is
             # far from the window's centre for its width; band windows whose edge is so near an
             # end that a plateau sample may be mixed
-            ok = np.isfinite(e)
-            new_start = np.where(ok, np.rint(np.where(ok, e, 0)).astype(np.intp) - half, start)
-            shift = np.abs(new_start - start)
-            move = dr & ok & (shift > 0) & (shift > half - 3)
-            new_start = np.where(dr, np.minimum(np.maximum(new_start, 0), H - kn), new_start)
+            move_b = []
             for k, sl, st in border_groups:
                 if cnt[k] < 1:
                     continue
@@ -384,10 +381,17 @@ class JunctionRefiner:
                 cu = int(round(u_new)) - st["r"]
                 centre = int(start[sl.start]) + st["r"]
                 if abs(u_new - centre) >= max(0.75, st["r"] - 2.5) and 0 <= cu <= W - (2 * st["r"] + 1):
-                    new_start[sl] = cu
-                    move[sl] = True
-            if not move.any():
+                    move_b.append((sl, cu))
+            with np.errstate(invalid="ignore"):  # NaN (no edge): no move
+                off = np.rint(e - (start + half))  # the edge's whole-pixel offset from the window centre
+                move = dr & (np.abs(off) > slack)
+            if not move_b and not move.any():
                 break
+            new_start = np.where(move, np.minimum(np.maximum(start + np.nan_to_num(off).astype(np.intp), 0),
+                                                  H - kn), start)
+            for sl, cu in move_b:
+                new_start[sl] = cu
+                move[sl] = True
             start = np.where(move, new_start, start)
             r0 = np.where(dr, start, r0)
             c0 = np.where(dr, c0, start)
