@@ -85,9 +85,10 @@ def fit_lines_grouped(t: np.ndarray, e: np.ndarray, g: np.ndarray, n_groups: int
     r2 = r * r
     # the scale without each group's worst point: with it, one outlier among n points can never
     # stand out by more than (n - 1) / sqrt(n) sigma (under 3 for n <= 10)
+    # (and a line through 3 points or fewer has no residual left to judge an outlier by)
     worst = (oh * r2).max(axis=1)
-    scale = np.sqrt(np.maximum(oh @ r2 - worst, 0.0) / np.maximum(n - 1, 1))
-    lim = np.maximum(k * scale, 0.15)
+    scale = np.sqrt(np.maximum(oh @ r2 - worst, 0.0) / np.maximum(n - 3, 1))
+    lim = np.where(n >= 4, np.maximum(k * scale, 0.15), np.inf)
     out = np.abs(r) > lim[g]
     if out.any():
         w2 = w.copy()
