@@ -200,3 +200,16 @@ def test_tracking_refuses_a_wrong_prediction(cfg):
     assert good is not None and good.tracked and good.features.u_B == pytest.approx(tb.u_B, abs=0.2)
     assert det.track(b, prev, shift_px=0.0) is None
     assert det.track(b, prev, shift_px=-(tb.u_B - prev.features.u_B)) is None
+
+
+def test_refinement_uses_the_lens_slope(cfg):
+    """B near the image edge under strong distortion: with the lens model's slope as the border's
+    prior, u_B is within 0.06 px; with a vertical prior it is off by more than 0.1 px."""
+    cfg.camera.distortion = [-0.3, 0.1, 0.001, -0.001, 0.0]
+    x, y = 40, -120
+    h = math.atan2(-y, -x) + 0.35
+    img, t = Renderer(cfg, seed=7).render(x, y, h, 0), VirtualCamera(cfg).observe(x, y, h, 0)
+    lens, vertical = MarkerDetector(cfg), MarkerDetector(cfg)
+    vertical._refiner.vertical_slope = None
+    assert abs(lens.detect(img).features.u_B - t.u_B) < 0.06
+    assert abs(vertical.detect(img).features.u_B - t.u_B) > 0.1

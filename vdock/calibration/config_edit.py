@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import os
 from pathlib import Path
 from typing import Any
 
@@ -41,10 +43,20 @@ def set_keys(path: str | Path, values: dict[str, Any]) -> None:
             node = child
         node[leaf] = value.item() if hasattr(value, "item") else value  # numpy scalars as plain numbers
     # dump in memory first, then replace the file: a failure leaves the old file whole
-    import io
-    import os
     buf = io.StringIO()
     y.dump(data, buf)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(buf.getvalue())
     os.replace(tmp, p)
+
+
+def nested(values: dict[str, Any]) -> dict:
+    """Dotted keys -> the nested mapping ``config.from_dict`` takes."""
+    out: dict = {}
+    for key, value in values.items():
+        *parents, leaf = key.split(".")
+        node = out
+        for name in parents:
+            node = node.setdefault(name, {})
+        node[leaf] = value
+    return out

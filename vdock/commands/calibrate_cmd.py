@@ -169,7 +169,7 @@ def _colours(args, cfg) -> int:
     import copy
 
     from vdock.calibration.colours import CLASSES, collect, config_values, fit_classes, floors
-    from vdock.calibration.config_edit import set_keys
+    from vdock.calibration.config_edit import nested, set_keys
     from vdock.vision.detector import MarkerDetector
 
     if args.margin < 0:
@@ -189,13 +189,7 @@ def _colours(args, cfg) -> int:
               f"{old.hue_lo:5.1f}-{old.hue_hi:5.1f}  {f.sat_p2:5.0f}  {f.val_p2:5.0f}")
     if levels is not None:
         print("  " + ", ".join(f"{k} {getattr(cfg.detector, k):g} -> {v:g}" for k, v in levels.items()))
-    new = copy.deepcopy(cfg)
-    for key, value in config_values(fits, levels).items():
-        _, *path, leaf = key.split(".")
-        node = new.detector
-        for name in path:
-            node = getattr(node, name)
-        setattr(node, leaf, value)
+    new = config.from_dict(nested(config_values(fits, levels)), base=copy.deepcopy(cfg))
     again = sum(MarkerDetector(new).detect(img).features.B_f for _, img in views)
     print(f"with the new classes the marker is found in {again} of {s.seen} views")
     if args.write:

@@ -297,7 +297,7 @@ class MarkerDetector:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
         with no coarse search: the same vertices as ``prev``, or None when they do not hold
         (the caller searches then).  It holds when B refines with its banding, within
-        ``track_gate`` of where it is predicted, with dl within 25 % of the last."""
+        max(3 px, dl / 4) of where it is predicted, with dl within 25 % of the last."""
         seeds = prev.seeds
         if seeds is None:
             return None

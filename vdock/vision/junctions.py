@@ -34,7 +34,6 @@ BORDER = {("red", "blue"): (-1.0, 0, 1.0), ("green", "red"): (0, -1.0, 1.0), ("b
 BORDER_SIGN = {("red", "blue"): -1, ("green", "red"): 1, ("blue", "yellow"): 1, ("bg", "blue"): 1, ("red", "bg"): -1}
 _LUM = (1.0, 1.0, 1.0)
 EDGE_NOISE_PX = 0.25  # nominal sd of one row's edge position, for the slope prior's weight
-PLATEAU = 2  # samples at each end of a window that estimate the levels on either side
 
 
 @dataclass
@@ -128,15 +127,15 @@ class _Profiles:
     """Constants of one batch of 1-D profiles for the area-method edge location.
 
     Row n of a profile matrix (N, Kmax) uses its first ``kn[n]`` samples.  The
-    levels either side of the edge are the means of the first and last
-    PLATEAU (2) samples: per row where ``rowwise`` (an unknown background;
-    ``True`` for all rows), else pooled over the rows of the same group.  Rows
+    levels either side of the edge are the means of the first and last two
+    samples: per row where ``rowwise`` (an unknown background), else pooled
+    over the rows of the same group.  Rows
     whose levels differ by less than ``min_contrast`` in the direction ``sign``
     (+1 rising, -1 falling, 0 either) come back NaN.
     """
 
-    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise, min_contrast,
-                 sign: np.ndarray):
+    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise: np.ndarray,
+                 min_contrast: np.ndarray, sign: np.ndarray):
         n, kmax = len(kn), int(kn.max())
         self.kmax = kmax
         self.ib = np.arange(n) * kmax + kn - 2  # flat index of the first of the last two samples
@@ -148,17 +147,15 @@ class _Profiles:
         self.min_contrast = min_contrast
         self.sign = sign.astype(np.float64)
         self.either = sign == 0
-        if rowwise is not True:
-            self.mean_op = onehot / np.maximum(onehot.sum(axis=1), 1)[:, None]  # (G, N): group means
+        self.mean_op = onehot / np.maximum(onehot.sum(axis=1), 1)[:, None]  # (G, N): group means
 
     def edges(self, prof: np.ndarray) -> np.ndarray:
         """Edge position in each row, in samples from the window start."""
         flat = prof.reshape(-1)
         a = prof[:, 0] + prof[:, 1]
         b = flat[self.ib] + flat[self.ib1]
-        if self.rowwise is not True:
-            a = np.where(self.rowwise, a, (self.mean_op @ a)[self.g])
-            b = np.where(self.rowwise, b, (self.mean_op @ b)[self.g])
+        a = np.where(self.rowwise, a, (self.mean_op @ a)[self.g])
+        b = np.where(self.rowwise, b, (self.mean_op @ b)[self.g])
         a *= 0.5
         b *= 0.5
         d = b - a
@@ -245,11 +242,13 @@ class JunctionRefiner:
         return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, sil=sil, colour=colour)
 
     # ---------------------------------------------------------------- band edges
-    def _band_groups(self, job: JunctionJob, st: dict, u_at, W: int, H: int) -> list:
+    def _band_groups(self, job: JunctionJob, st: dict, W: int, H: int) -> list:
         """Columns near the border on each side with a known colour, for the top (and bottom) edge.
 
-        Each is a vertical window centred on the coarse band row interpolated at its column.
-        Returns (edge index, u at which to evaluate, cols, window starts, rv, weights) per group.
+        Columns are placed from the coarse border ``st["u"]``; each is a vertical window centred
+        on the coarse band row interpolated at its column.  Returns, per group: edge index (0 top,
+        1 bottom), the coarse band row at the border end of the segment, cols, window starts,
+        rv, channel weights, the segment's width.
         """
         rv = int(max(2, min(self.r_cfg, 0.35 * st["h"])))
         K = 2 * rv + 1
@@ -265,7 +264,7 @@ class JunctionRefiner:
             edges = (("top", TOP), ("bottom", BOTTOM))[:2 if job.need_bottom else 1]
             for gi, (which, table) in enumerate(edges):
                 a, b = (seg.top_l, seg.top_r) if which == "top" else (seg.bot_l, seg.bot_r)
-                ub = u_at(b if side == "left" else a)
+                ub = st["u"]
                 cols, r0s = [], []
                 for i in range(n):
                     c = round(ub + sgn * (2.0 + i * stp))
@@ -312,7 +311,7 @@ class JunctionRefiner:
             tl += st["rows"]
             counts.append(m)
             gtab.append((0, 2 * r + 1, r, int(st["sil"]), BORDER_SIGN[job.pair]) + BORDER[job.pair])
-            for gi, vb, cols, r0s, rv, wt, sw in self._band_groups(job, st, lambda v, u=u0: u, W, H):
+            for gi, vb, cols, r0s, rv, wt, sw in self._band_groups(job, st, W, H):
                 groups.append((j, gi, vb, sw))
                 stl += r0s
                 tl += cols
@@ -331,7 +330,6 @@ class JunctionRefiner:
             band = groups[k][3].start + np.flatnonzero(~colour)
             sg[band] = 0.0
             wts[band] = _LUM
-        r0, c0 = np.where(dr, start, ti), np.where(dr, ti, start)
         t = ti.astype(np.float64)
         onehot = group_onehot(g, ng)
         # borders need contrast too: a window on one colour (a seed that missed) has no edge
@@ -349,10 +347,12 @@ class JunctionRefiner:
         prior = (mean, ridge)
         flat_img = img.reshape(-1, 3)
         last = H * W - 1
-        stride = np.where(dr, W, 1)[:, None] * ar  # sample offsets in flat pixels: down W, across 1
+        step = np.where(dr, W, 1)  # flat pixels per sample: down a column, or along a row
+        across = np.where(dr, 1, W) * ti  # the fixed coordinate of each profile, in flat pixels
+        stride = step[:, None] * ar
         slack = np.maximum(half - 3, 0)  # band windows: plateau samples stay clear of a 1-px blur
         for it in range(2):
-            idx = np.minimum((r0 * W + c0)[:, None] + stride, last)  # padding samples clipped in
+            idx = np.minimum((start * step + across)[:, None] + stride, last)  # padding samples clipped in
             e = pr.edges(np.einsum("nkc,nc->nk", flat_img[idx].astype(np.float32), wts)) + start
             # a silhouette's band rows may see another panel's edge (a near edge-on left panel
             # in S3): they count only when they agree with the colour band's edge
@@ -393,8 +393,6 @@ class JunctionRefiner:
                 new_start[sl] = cu
                 move[sl] = True
             start = np.where(move, new_start, start)
-            r0 = np.where(dr, start, r0)
-            c0 = np.where(dr, c0, start)
         # assemble
         lines: dict = {}
         tops: dict = {}
