@@ -28,6 +28,7 @@ import numpy as np
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
+from vdock.vision.kernels import banded_runs
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 
 _CLASSES = ("red", "yellow", "green", "blue")
@@ -75,8 +76,6 @@ class MarkerDetector:
         self._undistort = cfg.camera.has_distortion()
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
                                         vertical_slope=self._vertical_slope if self._undistort else None)
-        self._keep_rb = np.zeros(256, np.uint8)
-        self._keep_rb[[1, 4]] = [1, 4]
 
     def _vertical_slope(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """du/dv at raw pixels (u, v) of the distorted image of a vertical line (lens model)."""
@@ -148,43 +147,8 @@ class MarkerDetector:
         behind it: the wall's runs are not bounded by black and white.
         """
         d = self.d
-        H, W = cls.shape
-        # one row per image column, padded with a zero at both ends (OpenCV does this fast)
-        cp = cv2.copyMakeBorder(cv2.transpose(cv2.LUT(cls, self._keep_rb)), 0, 0, 1, 1, cv2.BORDER_CONSTANT, value=0)
-        ch = cp[:, 1:] != cp[:, :-1]  # (W, H+1): value changes between rows r-1 and r
-        idx = np.flatnonzero(ch)
-        out: dict[int, np.ndarray] = {}
-        if len(idx) < 2:
-            return out
-        col, row = np.divmod(idx, H + 1)
-        val = cp[col, row + 1]
-        same = col[:-1] == col[1:]
-        sc, sr, er, v = col[:-1], row[:-1], row[1:], val[:-1]
-        ln = er - sr
-        k = (ln >= 3).astype(np.intp)  # skip the anti-aliased row next to the run
-        ra, rb = sr - 1 - k, er + k
-        ok = same & (v > 0) & (ln >= 2) & (ra >= 0) & (rb < H)
-        # the band test on every run (indices clipped into the image), then one selection
-        rac, rbc = np.maximum(ra, 0), np.minimum(rb, H - 1)
-        vr = vch[(sr + er) >> 1, sc].astype(np.float32)
-        ok &= ((vch[rac, sc] < 1.5 * d.black_ratio * vr) & (sch[rbc, sc] < d.white_sat_max)
-               & (vch[rbc, sc] > d.white_ratio * vr))
-        sel = np.flatnonzero(ok)
-        if not len(sel):
-            return out
-        # paint the good runs: +class at each run's first row, -class below its last, summed down
-        # the columns (a run's end may be the next run's start: the subtraction reads what is there)
-        sc, sr, er, v = sc[sel], sr[sel], er[sel], v[sel].astype(np.int8)
-        lab = np.zeros((H + 1, W), np.int8)
-        lab[sr, sc] = v
-        lab[er, sc] -= v
-        np.cumsum(lab, axis=0, dtype=np.int8, out=lab)
-        lab = lab[:H]
-        for cid in (1, 4):
-            m = lab == cid
-            if m.any():
-                out[cid] = m.view(np.uint8)
-        return out
+        red, blue = banded_runs(cls, sch, vch, 1.5 * d.black_ratio, float(d.white_sat_max), d.white_ratio)
+        return {cid: m for cid, m in ((1, red), (4, blue)) if cv2.countNonZero(m)}
 
     @staticmethod
     def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:

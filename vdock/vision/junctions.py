@@ -19,7 +19,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from vdock.vision.edges import fit_lines_grouped, group_onehot
+from vdock.vision.kernels import refine_profiles
 
 # BGR channel weights of the scalar used across each kind of edge.
 _B, _G, _R = (1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)
@@ -121,54 +121,6 @@ class JunctionJob:
     right: Optional[Segment]
     pair: tuple[str, str]
     need_bottom: bool = True
-
-
-class _Profiles:
-    """Constants of one batch of 1-D profiles for the area-method edge location.
-
-    Row n of a profile matrix (N, Kmax) uses its first ``kn[n]`` samples.  The
-    levels either side of the edge are the means of the first and last two
-    samples: per row where ``rowwise`` (an unknown background), else pooled
-    over the rows of the same group.  Rows
-    whose levels differ by less than ``min_contrast`` in the direction ``sign``
-    (+1 rising, -1 falling, 0 either) come back NaN.
-    """
-
-    def __init__(self, kn: np.ndarray, g: np.ndarray, onehot: np.ndarray, rowwise: np.ndarray,
-                 min_contrast: np.ndarray, sign: np.ndarray):
-        n, kmax = len(kn), int(kn.max())
-        self.kmax = kmax
-        self.ib = np.arange(n) * kmax + kn - 2  # flat index of the first of the last two samples
-        self.ib1 = self.ib + 1
-        self.pad = np.arange(kmax)[None, :] >= kn[:, None] if kmax > kn.min() else None
-        self.kn_h = kn - 0.5
-        self.g = g
-        self.rowwise = rowwise
-        self.min_contrast = min_contrast
-        self.sign = sign.astype(np.float64)
-        self.either = sign == 0
-        self.mean_op = onehot / np.maximum(onehot.sum(axis=1), 1)[:, None]  # (G, N): group means
-
-    def edges(self, prof: np.ndarray) -> np.ndarray:
-        """Edge position in each row, in samples from the window start."""
-        flat = prof.reshape(-1)
-        a = prof[:, 0] + prof[:, 1]
-        b = flat[self.ib] + flat[self.ib1]
-        a = np.where(self.rowwise, a, (self.mean_op @ a)[self.g])
-        b = np.where(self.rowwise, b, (self.mean_op @ b)[self.g])
-        a *= 0.5
-        b *= 0.5
-        d = b - a
-        ok = np.where(self.either, np.abs(d), d * self.sign) >= self.min_contrast
-        d[~ok] = 1.0
-        f = (prof - a[:, None]) / d[:, None]
-        np.maximum(f, 0.0, out=f)
-        np.minimum(f, 1.0, out=f)
-        if self.pad is not None:
-            f[self.pad] = 0.0
-        out = self.kn_h - f.sum(axis=1)
-        out[~ok] = np.nan
-        return out
 
 
 def median(a: np.ndarray) -> float:
@@ -321,78 +273,34 @@ class JunctionRefiner:
             return [None] * len(jobs)
         ng = len(groups)
         g = np.repeat(np.arange(ng), counts)
-        start, ti = np.array([stl, tl], np.intp)
+        start, ti = np.array([stl, tl], np.int64)
         gt = np.array(gtab)[g]  # (N, 8) float64
-        dr = gt[:, 0] > 0
-        kn, half = gt[:, 1].astype(np.intp), gt[:, 2].astype(np.intp)
-        sg, wts = gt[:, 4], gt[:, 5:].astype(np.float32)
+        vertical = gt[:, 0] > 0  # band-edge profiles run down a column, border profiles along a row
+        kn, half = gt[:, 1].astype(np.int64), gt[:, 2].astype(np.int64)
+        sg, wts = gt[:, 4].copy(), gt[:, 5:].copy()
+        role = np.zeros(len(g), np.int64)
         for k, colour in sil_fix:  # a silhouette's black and white band rows: luminance, either way
-            band = groups[k][3].start + np.flatnonzero(~colour)
+            sl = groups[k][3]
+            role[sl] = np.where(colour, 1, 2)
+            band = sl.start + np.flatnonzero(~colour)
             sg[band] = 0.0
             wts[band] = _LUM
-        t = ti.astype(np.float64)
-        onehot = group_onehot(g, ng)
-        # borders need contrast too: a window on one colour (a seed that missed) has no edge
-        pr = _Profiles(kn, g, onehot, gt[:, 3] > 0, np.where(dr, 8.0, 20.0), sg)
-        ar = np.arange(pr.kmax)[None, :]
         border_groups = [(k, grp[3], setups[grp[0]]) for k, grp in enumerate(groups) if grp[1] == "border"]
-        sil_rows = [(k, sl, st["colour"]) for k, sl, st in border_groups if st["sil"]]
         # the border's slope: a MAP estimate around the lens model's slope of a vertical line
         bk = [k for k, _, _ in border_groups]
-        ridge, mean = np.zeros(ng), np.zeros(ng)
+        ridge, mean, mid, rad = np.zeros(ng), np.zeros(ng), np.zeros(ng), np.zeros(ng, np.int64)
+        is_border = np.zeros(ng, np.bool_)
+        is_border[bk] = True
         ridge[bk] = self.ridge
+        mid[bk] = [st["mid"] for _, _, st in border_groups]
+        rad[bk] = [st["r"] for _, _, st in border_groups]
         if self.vertical_slope is not None:
-            mean[bk] = self.vertical_slope(np.array([st["u"] for _, _, st in border_groups]),
-                                           np.array([st["mid"] for _, _, st in border_groups]))
-        prior = (mean, ridge)
-        flat_img = img.reshape(-1, 3)
-        last = H * W - 1
-        step = np.where(dr, W, 1)  # flat pixels per sample: down a column, or along a row
-        across = np.where(dr, 1, W) * ti  # the fixed coordinate of each profile, in flat pixels
-        stride = step[:, None] * ar
-        slack = np.maximum(half - 3, 0)  # band windows: plateau samples stay clear of a 1-px blur
-        for it in range(2):
-            idx = np.minimum((start * step + across)[:, None] + stride, last)  # padding samples clipped in
-            e = pr.edges(np.einsum("nkc,nc->nk", flat_img[idx].astype(np.float32), wts)) + start
-            # a silhouette's band rows may see another panel's edge (a near edge-on left panel
-            # in S3): they count only when they agree with the colour band's edge
-            band_rows = {}
-            for k, sl, col in sil_rows:
-                es = e[sl]  # a view: writes go to e
-                ec, eb = es[col], es[~col]
-                ec, eb = ec[np.isfinite(ec)], eb[np.isfinite(eb)]
-                if len(ec) >= 2 and len(eb) and abs(median(ec) - median(eb)) > 0.5:
-                    es[~col] = np.nan
-                    band_rows[k] = 0
-                else:
-                    band_rows[k] = len(eb)
-            fa, fb, cnt, rms = (x.tolist() for x in fit_lines_grouped(t, e, g, ng, onehot=onehot,
-                                                                       slope_prior=prior))
-            if it == 1:
-                break
-            # a second pass re-centres the windows found off-centre: a border whose line is
-            # far from the window's centre for its width; band windows whose edge is so near an
-            # end that a plateau sample may be mixed
-            move_b = []
-            for k, sl, st in border_groups:
-                if cnt[k] < 1:
-                    continue
-                u_new = fa[k] + fb[k] * st["mid"]
-                cu = int(round(u_new)) - st["r"]
-                centre = int(start[sl.start]) + st["r"]
-                if abs(u_new - centre) >= max(0.75, st["r"] - 2.5) and 0 <= cu <= W - (2 * st["r"] + 1):
-                    move_b.append((sl, cu))
-            with np.errstate(invalid="ignore"):  # NaN (no edge): no move
-                off = np.rint(e - (start + half))  # the edge's whole-pixel offset from the window centre
-                move = dr & (np.abs(off) > slack)
-            if not move_b and not move.any():
-                break
-            new_start = np.where(move, np.minimum(np.maximum(start + np.nan_to_num(off).astype(np.intp), 0),
-                                                  H - kn), start)
-            for sl, cu in move_b:
-                new_start[sl] = cu
-                move[sl] = True
-            start = np.where(move, new_start, start)
+            mean[bk] = self.vertical_slope(np.array([st["u"] for _, _, st in border_groups]), mid[bk])
+        # borders need contrast too: a window on one colour (a seed that missed) has no edge
+        fa, fb, cnt, rms, nbr = (x.tolist() for x in refine_profiles(
+            np.ascontiguousarray(img), start, ti, g, ng, vertical, kn, half, gt[:, 3] <= 0, sg, wts,
+            np.where(vertical, 8.0, 20.0), role, is_border, mid, rad, mean, ridge, 3.0))
+        band_rows = {k: nbr[k] for k, _, st in border_groups if st["sil"]}
         # assemble
         lines: dict = {}
         tops: dict = {}

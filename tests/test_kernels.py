@@ -1,0 +1,51 @@
+"""The compiled banding test of the coarse stage, on hand-made columns."""
+
+import numpy as np
+
+from vdock.vision.kernels import banded_runs
+
+
+def _column(top_v: int, run: tuple[int, int], cid: int, below_s: int = 10, H: int = 14):
+    """One-column class/saturation/value images: rows above the run at value ``top_v``, the run
+    (rows run[0]..run[1]-1) of class ``cid`` at value 200, white (value 240) below."""
+    cls = np.zeros((H, 1), np.uint8)
+    s = np.full((H, 1), below_s, np.uint8)
+    v = np.full((H, 1), 240, np.uint8)
+    v[:run[0]] = top_v
+    cls[run[0]:run[1]] = cid
+    s[run[0]:run[1]] = 200
+    v[run[0]:run[1]] = 200
+    return cls, s, v
+
+
+def _runs(cls, s, v):
+    return banded_runs(cls, s, v, 0.75, 90.0, 0.7)
+
+
+def test_a_banded_run_is_kept_in_its_colour_mask():
+    for cid in (1, 4):
+        red, blue = _runs(*_column(20, (3, 9), cid))
+        keep, other = (red, blue) if cid == 1 else (blue, red)
+        assert keep[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0]
+        assert not other.any()
+
+
+def test_runs_without_the_banding_are_dropped():
+    assert not _runs(*_column(200, (3, 9), 1))[0].any()  # a wall of the colour above: no black band
+    assert not _runs(*_column(20, (3, 9), 1, below_s=150))[0].any()  # colour below: no white band
+    assert not _runs(*_column(20, (0, 9), 1))[0].any()  # the run starts at the frame's edge
+    assert not _runs(*_column(20, (3, 4), 1))[0].any()  # one row: too short
+    assert not _runs(*_column(20, (3, 9), 2))[0].any()  # yellow and green are not searched
+
+
+def test_columns_are_independent_and_runs_of_two_colours_split():
+    a = _column(20, (3, 9), 1)
+    b = _column(200, (3, 9), 4)
+    cls, s, v = (np.hstack([x, y]) for x, y in zip(a, b))
+    red, blue = _runs(cls, s, v)
+    assert red[:, 0].sum() == 6 and not red[:, 1].any() and not blue.any()
+    # red directly above blue in one column: the blue run has no black band above it
+    cls, s, v = _column(20, (3, 9), 1)
+    cls[6:9] = 4
+    red, blue = _runs(cls, s, v)
+    assert not red.any() and not blue.any()
