@@ -28,8 +28,8 @@ import numpy as np
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
-from vdock.vision.kernels import banded_runs
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
+from vdock.vision.kernels import banded_runs
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
