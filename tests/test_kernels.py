@@ -49,3 +49,21 @@ def test_columns_are_independent_and_runs_of_two_colours_split():
     cls[6:9] = 4
     red, blue = _runs(cls, s, v)
     assert not red.any() and not blue.any()
+
+
+def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
+    """A detection after the detector's warm-up compiles nothing more: no first-frame stall."""
+    from vdock.config import Config
+    from vdock.sim.renderer import Renderer
+    from vdock.vision import kernels
+    from vdock.vision.detector import MarkerDetector
+
+    cfg = Config()
+    det = MarkerDetector(cfg)
+    names = ("banded_runs", "refine_profiles")
+    before = {k: list(getattr(kernels, k).signatures) for k in names}
+    assert all(before.values())
+    det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0))
+    det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0), window=(200, 100, 440, 300))
+    assert det.detect(Renderer(cfg).render(30.0, -150.0, 1.77, 0.0)).features.B_f
+    assert {k: list(getattr(kernels, k).signatures) for k in names} == before

@@ -29,7 +29,7 @@ from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs
+from vdock.vision.kernels import banded_runs, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
@@ -74,6 +74,7 @@ class MarkerDetector:
         self._K = cfg.camera.matrix()
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
+        warm_up()  # load the compiled kernels now, not in the first frame
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
                                         vertical_slope=self._vertical_slope if self._undistort else None)
 

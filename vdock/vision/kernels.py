@@ -243,3 +243,24 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
         if not moved:
             break
     return c0, c1, cnt, rms, band_rows
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel for the argument types the detector passes, once per
+    process: the first call of a numba function costs ~0.5 s even from the disk cache, which
+    must not land in the first cycle of a control loop."""
+    global _warm
+    if _warm:
+        return
+    u8 = np.zeros((8, 8), np.uint8)
+    banded_runs(u8, u8, u8, 0.75, 90.0, 0.7)
+    i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
+    one = np.ones(1, np.bool_)
+    refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
+                    np.full(2, 2, np.int64), yes, f64, np.zeros((2, 3)), np.ones(2), i64, one, np.zeros(1),
+                    np.zeros(1, np.int64), np.zeros(1), np.zeros(1), 3.0)
+    fit_lines(f64, f64, i64, 1, 3.0, np.zeros(1), np.zeros(1))
+    _warm = True
