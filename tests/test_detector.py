@@ -8,26 +8,12 @@ from vdock.sim.virtual_camera import VirtualCamera
 from vdock.vision.detector import MarkerDetector
 
 
-KEEP = (219,)  # views of seed 0 that tests below look at again
-
-
 @pytest.fixture(scope="module")
-def seed0():
-    """The 300 seeded views of seed 0 scored (the report), keeping the views in KEEP."""
+def report():
+    """The 300 seeded views of seed 0, scored."""
     from vdock.config import Config
-    from vdock.vision.evaluate import Score, sample_views
-    cfg = Config()
-    det, sc, kept = MarkerDetector(cfg), Score(), {}
-    for i, v in enumerate(sample_views(cfg, 300, 0)):
-        sc.add(i, v, det.detect(v.image).features)
-        if i in KEEP:
-            kept[i] = v
-    return sc.report(), kept
-
-
-@pytest.fixture(scope="module")
-def report(seed0):
-    return seed0[0]
+    from vdock.vision.evaluate import evaluate
+    return evaluate(Config(), 300, 0).report()
 
 
 def test_accuracy_on_300_seeded_views(report):
@@ -128,16 +114,67 @@ def test_a_clutter_blob_beside_a_silhouette_does_not_hide_it(cfg):
     assert d.kind == "S1" and d.features.u_B == pytest.approx(299.5, abs=0.1)
 
 
-def test_border_step_direction_names_the_edge(cfg, seed0, monkeypatch):
-    """View 219 of seed 0: S1 against a blue wall, the right panel oblique, so the blue strip is
-    narrow and its blue|yellow edge is the strongest B - R step in the spine's window.  It falls
-    where the spine's step rises (BORDER_SIGN), so it is not taken for B."""
+def _edge_on_strip(colour, wall, x=300):
+    """A panel seen edge-on: a 2-px strip of black over ``colour`` over white, on ``wall``."""
+    import numpy as np
+    img = np.full((480, 640, 3), wall, np.uint8)
+    cv2.rectangle(img, (x, 160), (x + 1, 219), (10, 10, 10), -1)
+    cv2.rectangle(img, (x, 220), (x + 1, 259), colour, -1)
+    cv2.rectangle(img, (x, 260), (x + 1, 319), (235, 235, 235), -1)
+    return img
+
+
+@pytest.mark.parametrize("kind", ["S1", "S2"])
+@pytest.mark.parametrize("wall", ["grey", "own colour"])
+def test_a_panel_seen_edge_on_is_a_silhouette(cfg, kind, wall):
+    """A one-coarse-column strip with no other colour beside it: B at the spine, on a grey wall
+    (the edge is in the colour band) and on a wall of the strip's own colour (only in the black
+    and white bands).  The S1 spine is the strip's left edge, the S2 spine its right edge."""
+    colour = (200, 60, 30) if kind == "S1" else (30, 30, 220)
+    d = MarkerDetector(cfg).detect(_edge_on_strip(colour, (128, 128, 128) if wall == "grey" else colour))
+    assert d.kind == kind
+    assert d.features.u_B == pytest.approx(299.5 if kind == "S1" else 301.5, abs=0.05)
+    assert d.features.dl == pytest.approx(40.0, abs=0.1)
+
+
+@pytest.mark.parametrize("name, offset", [("false_b_edge_on_s2.png", (284, 182)),
+                                          ("false_b_edge_on_s1.png", (370, 60))])
+def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, offset):
+    """Rendered empty scenes (crops, put back where they were in the frame) in which a patch of
+    background, one coarse column under a dark blob and over a light one, passed for an edge-on
+    silhouette: the S2 one shows the "spine" in no band, the S1 one only in the black band.
+    Both gave a B before the rule; the S2 kind led a docking run away from the dock."""
+    from pathlib import Path
+    crop = cv2.imread(str(Path(__file__).parent / "data" / name))
+    h, w = crop.shape[:2]
+    x, y = offset
+    img = cv2.copyMakeBorder(crop, y, 480 - h - y, x, 640 - w - x, cv2.BORDER_REPLICATE)
+    assert not MarkerDetector(cfg).detect(img).features.B_f
+
+
+def test_border_step_direction_names_the_edge(monkeypatch):
+    """S1 against a blue wall: the spine shows only in the black and white bands, while the
+    blue|yellow edge of the panel is the only step in its colour band.  That step falls in
+    B - R where the spine's rises (BORDER_SIGN), so a window put on it (a seed off by the blue's
+    width) finds no spine there instead of taking the far edge for B."""
+    import numpy as np
+
     import vdock.vision.junctions as junctions
-    v = seed0[1][219]
-    assert v.area == "S1" and v.b_visible
-    assert MarkerDetector(cfg).detect(v.image).features.u_B == pytest.approx(v.truth.u_B, abs=0.5)
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    blue, yellow = (200, 60, 30), (30, 200, 220)
+    img = np.full((480, 640, 3), blue, np.uint8)
+    cv2.rectangle(img, (300, 160), (311, 219), (10, 10, 10), -1)
+    cv2.rectangle(img, (306, 220), (311, 259), yellow, -1)
+    cv2.rectangle(img, (300, 260), (311, 319), (235, 235, 235), -1)
+
+    def spine(x):
+        seg = Segment("blue", x, 220, 6, 40, 219.5, 219.5, 259.5, 259.5, 1.0)
+        return JunctionRefiner(4).refine(img, [JunctionJob(None, seg, ("bg", "blue"))])[0]
+
+    assert spine(300).u == pytest.approx(299.5, abs=0.01)
+    assert spine(306) is None
     monkeypatch.setattr(junctions, "BORDER_SIGN", {k: 0 for k in junctions.BORDER_SIGN})
-    assert abs(MarkerDetector(cfg).detect(v.image).features.u_B - v.truth.u_B) > 2.0  # the strip's far edge
+    assert spine(306).u == pytest.approx(305.5, abs=0.01)  # the far edge
 
 
 def test_border_slope_prior_follows_the_lens(cfg):

@@ -252,6 +252,9 @@ class MarkerDetector:
         fb = res[0]
         if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
             return None
+        if kind != "pair" and not self._edge_on_spine_seen(kind, r if kind == "S2" else b,
+                                                           want_l if kind == "S2" else want_r, fb):
+            return None
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
         segs = [s for s in (r, b) if s is not None]
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
@@ -288,6 +291,17 @@ class MarkerDetector:
         W = img.shape[1]
         return seg.x + seg.w >= W - ds if kind == "S1" else seg.x <= ds
 
+    def _edge_on_spine_seen(self, kind: str, seg: Segment, other_colour: bool, fb: VertexFit) -> bool:
+        """A silhouette strip one coarse column wide with no other colour beside it (a panel seen
+        near edge-on) shows the spine's edge in its colour band (2 rows or more), or, against a
+        wall of its own colour, in both the black and the white band (2 rows or more each).  A
+        patch of background under the corner of a dark blob, above a light one, shows neither:
+        such patches passed for B in 2 of 900 empty scenes, and in a docking run one led the
+        robot away from the dock."""
+        if other_colour or seg.w > self.d.downsample + 0.5:
+            return True
+        return fb.colour_rows >= 2 or (fb.black_rows >= 2 and fb.white_rows >= 2)
+
     # ------------------------------------------------------------------ fine
     def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
         """Full-resolution check of B's banding: a black band at least ~half as tall as the
@@ -295,8 +309,14 @@ class MarkerDetector:
         H, W = img.shape[:2]
         dl = f.v_bottom - f.v
         m = max(1, int(round(0.55 * dl)))
-        side = {"pair": 0, "S1": 2, "S2": -2}[kind]
-        c = int(round(f.u)) + side + (1 if side == 0 else 0)
+        # a column inside the segment (right of B in S3 and S1, left in S2); a border on a pixel
+        # boundary rounds towards the segment, so that a 2-px strip (a panel seen edge-on) holds it
+        if kind == "pair":
+            c = int(round(f.u)) + 1
+        elif kind == "S1":
+            c = math.ceil(f.u - 0.5) + 2
+        else:
+            c = math.floor(f.u + 0.5) - 2
         t1 = math.floor(f.v) - 1
         b0 = math.ceil(f.v_bottom) + 2
         t0, b1 = t1 - m, b0 + m

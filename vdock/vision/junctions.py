@@ -14,6 +14,7 @@ the cost is the number of numpy calls, not the pixels.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Callable, Optional, Sequence
 
@@ -67,7 +68,11 @@ class VertexFit:
     v_bottom: float  # where the border line ends at the band's bottom edge
     u_bottom: float
     rms: float  # of the border line fit, px
-    band_rows: int = 0  # silhouettes: rows of the black and white bands whose edge agreed with the border
+    # silhouettes: rows of the colour band in which the border was found, and rows of the black
+    # and white bands whose edge agreed with it
+    colour_rows: int = 0
+    black_rows: int = 0
+    white_rows: int = 0
 
 
 def shifted(seg: Segment, du: float) -> Segment:
@@ -187,11 +192,13 @@ class JunctionRefiner:
             rows += [round(top0 - 0.6 * h + 0.4 * h * x) for x in f]
             rows += [round(bot0 + 0.2 * h + 0.4 * h * x) for x in f]
         keep = [0 <= r < H for r in rows]
-        colour = np.array([i < nrow for i, k in enumerate(keep) if k]) if sil else None
+        # each row's role: 1 the colour band, 2 the black band, 3 the white band
+        roles = [1] * nrow + ([2] * nb + [3] * nb if sil else [])
+        roles = np.array([ro for ro, k in zip(roles, keep) if k]) if sil else None
         rows = [r for r, k in zip(rows, keep) if k]
         if len(rows) < 2:
             return None
-        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, sil=sil, colour=colour)
+        return dict(u=u0, mid=0.5 * (top0 + bot0), h=h, r=r, rows=rows, sil=sil, roles=roles)
 
     # ---------------------------------------------------------------- band edges
     def _band_groups(self, job: JunctionJob, st: dict, W: int, H: int) -> list:
@@ -218,8 +225,9 @@ class JunctionRefiner:
                 a, b = (seg.top_l, seg.top_r) if which == "top" else (seg.bot_l, seg.bot_r)
                 ub = st["u"]
                 cols, r0s = [], []
+                first = min(2.0, 0.5 * span)  # a strip of 2 px (a panel seen edge-on): its middle
                 for i in range(n):
-                    c = round(ub + sgn * (2.0 + i * stp))
+                    c = round(ub + sgn * (first + i * stp))
                     t = min(max((c - s_left) / den, 0.0), 1.0)
                     r0 = round(a + (b - a) * t) - rv
                     if 0 <= c < W and r0 >= 0 and r0 + K <= H:
@@ -246,19 +254,26 @@ class JunctionRefiner:
         # converted and the numpy calls are the cost
         stl, tl, counts, gtab = [], [], [], []  # gtab: dr, window, half, rowwise, sign, weights
         groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows or segment width)
-        sil_fix = []  # (group, colour-row mask) of silhouettes: their band rows differ from the colour rows
+        sil_fix = []  # (group, row roles) of silhouettes: their band rows differ from the colour rows
         for j, (job, st) in enumerate(zip(jobs, setups)):
             if st is None:
                 continue
             u0, r = st["u"], st["r"]
-            c0 = int(round(u0)) - r
+            # a silhouette strip of 2 px (a panel seen edge-on): the window is centred on the
+            # background side's pixel, so that the strip side's two plateau samples are the strip
+            seg = job.right if job.pair[0] == "bg" else job.left if job.pair[1] == "bg" else None
+            if seg is not None and seg.w < 4:
+                centre = math.floor(u0) if job.pair[0] == "bg" else math.ceil(u0)
+            else:
+                centre = round(u0)
+            c0 = int(centre) - r
             if c0 < 0 or c0 + 2 * r + 1 > W:
                 setups[j] = None
                 continue
             m = len(st["rows"])
             groups.append((j, "border", None, slice(len(stl), len(stl) + m)))
             if st["sil"]:
-                sil_fix.append((len(groups) - 1, st["colour"]))
+                sil_fix.append((len(groups) - 1, st["roles"]))
             stl += [c0] * m
             tl += st["rows"]
             counts.append(m)
@@ -279,10 +294,10 @@ class JunctionRefiner:
         kn, half = gt[:, 1].astype(np.int64), gt[:, 2].astype(np.int64)
         sg, wts = gt[:, 4].copy(), gt[:, 5:].copy()
         role = np.zeros(len(g), np.int64)
-        for k, colour in sil_fix:  # a silhouette's black and white band rows: luminance, either way
+        for k, roles in sil_fix:  # a silhouette's black and white band rows: luminance, either way
             sl = groups[k][3]
-            role[sl] = np.where(colour, 1, 2)
-            band = sl.start + np.flatnonzero(~colour)
+            role[sl] = roles
+            band = sl.start + np.flatnonzero(roles != 1)
             sg[band] = 0.0
             wts[band] = _LUM
         border_groups = [(k, grp[3], setups[grp[0]]) for k, grp in enumerate(groups) if grp[1] == "border"]
@@ -297,16 +312,16 @@ class JunctionRefiner:
         if self.vertical_slope is not None:
             mean[bk] = self.vertical_slope(np.array([st["u"] for _, _, st in border_groups]), mid[bk])
         # borders need contrast too: a window on one colour (a seed that missed) has no edge
-        fa, fb, cnt, rms, nbr = (x.tolist() for x in refine_profiles(
+        fa, fb, cnt, rms, nrows = (x.tolist() for x in refine_profiles(
             np.ascontiguousarray(img), start, ti, g, ng, vertical, kn, half, gt[:, 3] <= 0, sg, wts,
             np.where(vertical, 8.0, 20.0), role, is_border, mid, rad, mean, ridge, 3.0))
-        band_rows = {k: nbr[k] for k, _, st in border_groups if st["sil"]}
+        band_rows = {k: tuple(nrows[k]) for k, _, st in border_groups if st["sil"]}
         # assemble
         lines: dict = {}
         tops: dict = {}
         for k, (j, kind, vb, _) in enumerate(groups):
             if kind == "border" and cnt[k] >= 1 and rms[k] <= self.max_rms_px:
-                lines[j] = (fa[k], fb[k], rms[k], band_rows.get(k, 0))
+                lines[j] = (fa[k], fb[k], rms[k], band_rows.get(k, (0, 0, 0)))
         for k, (j, kind, vb, vb_w) in enumerate(groups):
             if kind == "border" or cnt[k] < 1 or j not in lines:
                 continue
@@ -338,6 +353,6 @@ class JunctionRefiner:
             if v_bot - v_top < 2:
                 out.append(None)
                 continue
-            a_u, b_u, rms_j, nb = lines[j]
-            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms_j, nb))
+            a_u, b_u, rms_j, (nc, nk, nw) = lines[j]
+            out.append(VertexFit(a_u + b_u * v_top, v_top, v_bot, a_u + b_u * v_bot, rms_j, nc, nk, nw))
         return out

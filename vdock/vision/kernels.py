@@ -178,12 +178,13 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     """Edges and grouped line fits of one frame's profiles, in up to two passes.
 
     ``role`` per profile: 0 ordinary, 1 a silhouette border's colour-band row, 2 its black
-    or white band row.  A silhouette's band rows count only when their median edge is within
+    band row, 3 its white band row.  A silhouette's band rows count only when their median edge is within
     0.5 px of the colour rows'.  After the first pass, windows found off-centre are moved
     (a border group whose line at ``border_mid`` is far from its window's centre for its
     half-width ``border_r``; a band profile whose edge is so near an end that a plateau
     sample may be mixed) and everything is run once more.  ``start`` is updated in place.
-    Returns per group (c0, c1, count, rms, band_rows).
+    Returns per group (c0, c1, count, rms) and, (n_groups, 3), a silhouette border's rows with
+    an edge in the colour band and, where they agree with it, in the black and white bands.
     """
     H, W = img.shape[0], img.shape[1]
     N = start.shape[0]
@@ -192,7 +193,7 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
         if first[g[n]] < 0:
             first[g[n]] = n
     e = np.empty(N)
-    band_rows = np.zeros(n_groups, np.int64)
+    rows = np.zeros((n_groups, 3), np.int64)  # per group: colour, black and white rows with an edge
     tf = t.astype(np.float64)
     c0 = c1 = cnt = rms = np.zeros(0)
     for it in range(2):
@@ -206,17 +207,22 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                     break
                 if role[n] == 1 and np.isfinite(e[n]):
                     ec.append(e[n])
-                elif role[n] == 2 and np.isfinite(e[n]):
+                elif role[n] >= 2 and np.isfinite(e[n]):
                     eb.append(e[n])
+            rows[j, :] = 0
+            rows[j, 0] = len(ec)
             if len(ec) >= 2 and len(eb) > 0 and abs(np.median(np.array(ec)) - np.median(np.array(eb))) > 0.5:
                 for n in range(first[j], N):
                     if g[n] != j:
                         break
-                    if role[n] == 2:
+                    if role[n] >= 2:
                         e[n] = np.nan
-                band_rows[j] = 0
             else:
-                band_rows[j] = len(eb)
+                for n in range(first[j], N):
+                    if g[n] != j:
+                        break
+                    if role[n] >= 2 and np.isfinite(e[n]):
+                        rows[j, role[n] - 1] += 1
         c0, c1, cnt, rms = fit_lines(tf, e, g, n_groups, k, mean, ridge)
         if it == 1:
             break
@@ -242,7 +248,7 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                     moved = True
         if not moved:
             break
-    return c0, c1, cnt, rms, band_rows
+    return c0, c1, cnt, rms, rows
 
 
 _warm = False
