@@ -152,6 +152,21 @@ def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, of
     assert not MarkerDetector(cfg).detect(img).features.B_f
 
 
+def test_a_bright_blue_blob_beside_the_spine_is_not_taken_into_the_segment(cfg):
+    """Rendered close S1 view (40 cm, run 146 of the rendered evaluation): a light-blue clutter
+    box touches the spine.  Its columns have a mid-grey wall above and below, which passed the
+    coarse banding test when "black" meant below 0.75 of the run's value, so the box joined
+    the marker's blue and the spine was looked for at the box's far edge.  Black now means below
+    ``detector.black_ratio`` (0.5) of it, as the config says."""
+    from pathlib import Path
+    crop = cv2.imread(str(Path(__file__).parent / "data" / "s1_beside_blue_clutter.png"))
+    img = cv2.copyMakeBorder(crop, 0, 480 - crop.shape[0], 250, 640 - 250 - crop.shape[1], cv2.BORDER_REPLICATE)
+    t = VirtualCamera(cfg).observe(38.7, -10.5, math.radians(164.8), 0.0)
+    d = MarkerDetector(cfg).detect(img)
+    assert d.kind == "S1"
+    assert d.features.u_B == pytest.approx(t.u_B, abs=0.2) and d.features.dl == pytest.approx(t.dl, rel=0.01)
+
+
 def test_border_step_direction_names_the_edge(monkeypatch):
     """S1 against a blue wall: the spine shows only in the black and white bands, while the
     blue|yellow edge of the panel is the only step in its colour band.  That step falls in

@@ -148,7 +148,7 @@ class MarkerDetector:
         behind it: the wall's runs are not bounded by black and white.
         """
         d = self.d
-        red, blue = banded_runs(cls, sch, vch, 1.5 * d.black_ratio, float(d.white_sat_max), d.white_ratio)
+        red, blue = banded_runs(cls, sch, vch, d.black_ratio, float(d.white_sat_max), d.white_ratio)
         return {cid: m for cid, m in ((1, red), (4, blue)) if cv2.countNonZero(m)}
 
     @staticmethod
