@@ -137,6 +137,24 @@ def test_a_panel_seen_edge_on_is_a_silhouette(cfg, kind, wall):
     assert d.features.dl == pytest.approx(40.0, abs=0.1)
 
 
+def _crop_in_frame(name: str, offset: tuple[int, int]):
+    """A stored crop of a rendered frame put back at ``offset`` in a 640x480 frame."""
+    from pathlib import Path
+    crop = cv2.imread(str(Path(__file__).parent / "data" / name))
+    h, w = crop.shape[:2]
+    x, y = offset
+    return cv2.copyMakeBorder(crop, y, 480 - h - y, x, 640 - w - x, cv2.BORDER_REPLICATE)
+
+
+def test_a_wide_yellow_box_without_bands_does_not_make_a_blue_box_a_silhouette(cfg):
+    """Rendered clutter (seed-1 run 93 of the rendered evaluation, which it led 50 m away): a
+    dark-blue box under a black one, over a mauve wall, with a yellow box right of it.  The
+    yellow has no black above it and no white below, so it is not a panel's yellow, and the
+    blue is no S1 silhouette.  (A yellow sliver, one coarse column, need not show the bands.)"""
+    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_s1_beside_unbanded_yellow.png",
+                                                         (270, 180))).features.B_f
+
+
 @pytest.mark.parametrize("name, offset", [("false_b_edge_on_s2.png", (284, 182)),
                                           ("false_b_edge_on_s1.png", (370, 60))])
 def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, offset):
@@ -144,12 +162,7 @@ def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, of
     background, one coarse column under a dark blob and over a light one, passed for an edge-on
     silhouette: the S2 one shows the "spine" in no band, the S1 one only in the black band.
     Both gave a B before the rule; the S2 kind led a docking run away from the dock."""
-    from pathlib import Path
-    crop = cv2.imread(str(Path(__file__).parent / "data" / name))
-    h, w = crop.shape[:2]
-    x, y = offset
-    img = cv2.copyMakeBorder(crop, y, 480 - h - y, x, 640 - w - x, cv2.BORDER_REPLICATE)
-    assert not MarkerDetector(cfg).detect(img).features.B_f
+    assert not MarkerDetector(cfg).detect(_crop_in_frame(name, offset)).features.B_f
 
 
 def test_a_bright_blue_blob_beside_the_spine_is_not_taken_into_the_segment(cfg):
@@ -158,9 +171,7 @@ def test_a_bright_blue_blob_beside_the_spine_is_not_taken_into_the_segment(cfg):
     coarse banding test when "black" meant below 0.75 of the run's value, so the box joined
     the marker's blue and the spine was looked for at the box's far edge.  Black now means below
     ``detector.black_ratio`` (0.5) of it, as the config says."""
-    from pathlib import Path
-    crop = cv2.imread(str(Path(__file__).parent / "data" / "s1_beside_blue_clutter.png"))
-    img = cv2.copyMakeBorder(crop, 0, 480 - crop.shape[0], 250, 640 - 250 - crop.shape[1], cv2.BORDER_REPLICATE)
+    img = _crop_in_frame("s1_beside_blue_clutter.png", (250, 0))
     t = VirtualCamera(cfg).observe(38.7, -10.5, math.radians(164.8), 0.0)
     d = MarkerDetector(cfg).detect(img)
     assert d.kind == "S1"

@@ -1,4 +1,4 @@
-"""The compiled banding test of the coarse stage, on hand-made columns."""
+"""The compiled banding test of the coarse stage, on hand-made columns; the warm-up."""
 
 import numpy as np
 
@@ -19,15 +19,15 @@ def _column(top_v: int, run: tuple[int, int], cid: int, below_s: int = 10, H: in
 
 
 def _runs(cls, s, v):
-    return banded_runs(cls, s, v, 0.75, 90.0, 0.7)
+    """(red, blue) masks of the banded runs."""
+    lab = banded_runs(cls, s, v, 0.75, 90.0, 0.7)
+    return lab == 1, lab == 4
 
 
-def test_a_banded_run_is_kept_in_its_colour_mask():
-    for cid in (1, 4):
-        red, blue = _runs(*_column(20, (3, 9), cid))
-        keep, other = (red, blue) if cid == 1 else (blue, red)
-        assert keep[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0]
-        assert not other.any()
+def test_a_banded_run_keeps_its_class():
+    for cid in (1, 2, 3, 4):
+        lab = banded_runs(*_column(20, (3, 9), cid), 0.75, 90.0, 0.7)
+        assert lab[:, 0].tolist() == [0, 0, 0] + [cid] * 6 + [0] * 5
 
 
 def test_runs_without_the_banding_are_dropped():
@@ -35,7 +35,7 @@ def test_runs_without_the_banding_are_dropped():
     assert not _runs(*_column(20, (3, 9), 1, below_s=150))[0].any()  # colour below: no white band
     assert not _runs(*_column(20, (0, 9), 1))[0].any()  # the run starts at the frame's edge
     assert not _runs(*_column(20, (3, 4), 1))[0].any()  # one row: too short
-    assert not _runs(*_column(20, (3, 9), 2))[0].any()  # yellow and green are not searched
+
 
 
 def test_columns_are_independent_and_runs_of_two_colours_split():

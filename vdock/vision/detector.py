@@ -104,13 +104,14 @@ class MarkerDetector:
                 window = None
         if window is None:
             x0, y0, x1, y1 = 0, 0, W // ds * ds, H // ds * ds
-        segs, cls = self._coarse(img[y0:y1, x0:x1], x0, y0)
-        det = self._assemble(img, segs, cls, (x0, y0))
+        segs, cls, lab = self._coarse(img[y0:y1, x0:x1], x0, y0)
+        det = self._assemble(img, segs, cls, lab, (x0, y0))
         det.window = None if window is None else (x0, y0, x1, y1)
         return det
 
     # ------------------------------------------------------------------ coarse
-    def _coarse(self, roi: np.ndarray, ox: int, oy: int) -> tuple[list[Segment], np.ndarray]:
+    def _coarse(self, roi: np.ndarray, ox: int, oy: int) -> tuple[list[Segment], np.ndarray, np.ndarray]:
+        """Segments, and the coarse colour classes: all of them, and those with the banding."""
         d = self.d
         ds = d.downsample
         h, w = roi.shape[0] // ds, roi.shape[1] // ds
@@ -122,10 +123,13 @@ class MarkerDetector:
         cls = cv2.bitwise_and(cls, ok)
         segs: list[Segment] = []
         H, W = vch.shape
-        masks = self._banded_runs(cls, sch, vch)
+        # per column, a run of one colour class counts when the pixel above it is dark (the black
+        # band) and the pixel below bright and grey (the white band): this separates a segment
+        # from a wall of its hue behind it, whose runs are not bounded by black and white
+        lab = banded_runs(cls, sch, vch, d.black_ratio, float(d.white_sat_max), d.white_ratio)
         for cid, name in ((1, "red"), (4, "blue")):
-            mask = masks.get(cid)
-            if mask is None:
+            mask = (lab == cid).view(np.uint8)
+            if not cv2.countNonZero(mask):
                 continue
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             for c in contours:
@@ -137,19 +141,7 @@ class MarkerDetector:
                 seg = self._segment(name, mask[y:y + bh, x:x + bw], x, y, bw, bh, ds, ox, oy)
                 if seg is not None:
                     segs.append(seg)
-        return segs, cls
-
-    def _banded_runs(self, cls: np.ndarray, sch: np.ndarray, vch: np.ndarray) -> dict[int, np.ndarray]:
-        """Masks of the red (1) and blue (4) pixels whose vertical run has the marker's banding.
-
-        Per column, a run of one colour class survives when the pixel above it
-        is dark (the black band) and the pixel below is bright and grey (the
-        white band).  This separates a segment from a wall of the same hue
-        behind it: the wall's runs are not bounded by black and white.
-        """
-        d = self.d
-        red, blue = banded_runs(cls, sch, vch, d.black_ratio, float(d.white_sat_max), d.white_ratio)
-        return {cid: m for cid, m in ((1, red), (4, blue)) if cv2.countNonZero(m)}
+        return segs, cls, lab
 
     @staticmethod
     def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:
@@ -174,8 +166,10 @@ class MarkerDetector:
                        score=min(1.0, bw * bh / 50.0))
 
     # ------------------------------------------------------------------ assembly
-    def _neighbour(self, cls: np.ndarray, seg: Segment, side: str, cid: int, origin: tuple[int, int]) -> bool:
-        """Is the colour class ``cid`` just beside ``seg`` (left or right) at mid-band?"""
+    def _neighbour(self, lab: np.ndarray, seg: Segment, side: str, cid: int, origin: tuple[int, int],
+                   columns: slice = slice(0, 3)) -> bool:
+        """Is colour class ``cid`` of the coarse class image ``lab`` just beside ``seg`` (left or
+        right) at mid-band, in the ``columns`` counted outwards from it?"""
         ds = self.d.downsample
         ox, oy = origin
         x0 = (seg.x - ox) // ds
@@ -186,13 +180,13 @@ class MarkerDetector:
         # three columns: the one next to the segment is often a mixed colour (green+red
         # anti-aliases to yellow)
         if side == "left":
-            xs = slice(max(0, x0 - 3), x0)
+            xs = slice(max(0, x0 - columns.stop), max(0, x0 - columns.start))
         else:
-            xs = slice(x1, min(cls.shape[1], x1 + 3))
-        patch = cls[max(0, yt):max(0, yb), xs]
+            xs = slice(min(lab.shape[1], x1 + columns.start), min(lab.shape[1], x1 + columns.stop))
+        patch = lab[max(0, yt):max(0, yb), xs]
         return patch.size > 0 and np.count_nonzero(patch == cid) > 0.25 * patch.size
 
-    def _assemble(self, img, segs: list[Segment], cls, origin) -> Detection:
+    def _assemble(self, img, segs: list[Segment], cls, lab, origin) -> Detection:
         reds = [s for s in segs if s.colour == "red"]
         blues = [s for s in segs if s.colour == "blue"]
         cands = []  # (score, kind, red, blue)
@@ -206,15 +200,15 @@ class MarkerDetector:
         paired_b = {id(c[3]) for c in cands}
         for b in blues:
             if id(b) not in paired_b:
-                bonus = 1.0 if self._neighbour(cls, b, "right", 2, origin) else 0.0
+                bonus = 1.0 if self._neighbour(lab, b, "right", 2, origin) else 0.0
                 cands.append((b.score + bonus, "S1", None, b))
         for r in reds:
             if id(r) not in paired_r:
-                bonus = 1.0 if self._neighbour(cls, r, "left", 3, origin) else 0.0
+                bonus = 1.0 if self._neighbour(lab, r, "left", 3, origin) else 0.0
                 cands.append((r.score + bonus, "S2", r, None))
         cands.sort(key=lambda c: -c[0])
         for _, kind, r, b in cands[:4]:
-            det = self._refine_all(img, kind, r, b, cls, origin)
+            det = self._refine_all(img, kind, r, b, cls, lab, origin)
             if det is not None:
                 return det
         # a segment "paired" with a clutter blob of the other colour beside it (a red disc
@@ -223,18 +217,28 @@ class MarkerDetector:
         late += [(r.score, "S2", r, None) for r in reds if id(r) in paired_r]
         late.sort(key=lambda c: -c[0])
         for _, kind, r, b in late[:2]:
-            det = self._refine_all(img, kind, r, b, cls, origin)
+            det = self._refine_all(img, kind, r, b, cls, lab, origin)
             if det is not None:
                 return det
         return Detection(Features.none())
 
-    def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, origin) -> Optional[Detection]:
-        """B of one candidate and, with their neighbour colours in place, L and R, in one batch."""
+    def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, lab,
+                    origin) -> Optional[Detection]:
+        """B of one candidate and, with their neighbour colours in place, L and R, in one batch.
+
+        A silhouette's other colour must have the banding too (``lab``) unless it is a sliver
+        (not in the third coarse column out): the black and white bands run over both segments
+        of a panel, so a wide yellow (green) box beside a blue (red) one, without them, is
+        clutter."""
         want_l = r is not None and self._neighbour(cls, r, "left", 3, origin)
         want_r = b is not None and self._neighbour(cls, b, "right", 2, origin)
-        if kind != "pair" and not self._silhouette_plausible(img, kind, r if kind == "S2" else b,
-                                                             want_r if kind == "S1" else want_l):
-            return None
+        if kind != "pair":
+            seg, side, cid = (r, "left", 3) if kind == "S2" else (b, "right", 2)
+            other = (want_l if kind == "S2" else want_r) and (
+                self._neighbour(lab, seg, side, cid, origin)
+                or not self._neighbour(cls, seg, side, cid, origin, columns=slice(2, 3)))
+            if not self._silhouette_plausible(img, kind, seg, other):
+                return None
         return self._refine_candidate(img, kind, r, b, want_l, want_r)
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,

@@ -15,21 +15,18 @@ from numba import njit
 
 @njit(cache=True)
 def banded_runs(cls, sch, vch, black_k, white_sat_max, white_ratio):
-    """Masks (red, blue) of the pixels of class 1 (red) and 4 (blue) whose vertical run has
-    the marker's banding: the pixel above the run dark (value < ``black_k`` times the run's
-    mid value), the pixel below bright (> ``white_ratio`` times it) and grey (saturation <
+    """The colour classes (1-4) of the pixels whose vertical run has the marker's banding, 0
+    elsewhere: the pixel above the run dark (value < ``black_k`` times the run's mid value),
+    the pixel below bright (> ``white_ratio`` times it) and grey (saturation <
     ``white_sat_max``).  A run of 3 rows or more is judged one row further out, past its
     anti-aliased ends.  Runs must be at least 2 rows long and end inside the image."""
     H, W = cls.shape
-    red = np.zeros((H, W), np.uint8)
-    blue = np.zeros((H, W), np.uint8)
+    lab = np.zeros((H, W), np.uint8)
     cur = np.zeros(W, np.uint8)  # class of the open run in each column (0: none)
     beg = np.zeros(W, np.int64)
     for r in range(H + 1):
         for c in range(W):
             v = cls[r, c] if r < H else 0
-            if v != 1 and v != 4:
-                v = 0
             if v == cur[c]:
                 continue
             u = cur[c]
@@ -42,12 +39,11 @@ def banded_runs(cls, sch, vch, black_k, white_sat_max, white_ratio):
                     vr = np.float32(vch[(s + r) >> 1, c])
                     if (vch[ra, c] < black_k * vr and sch[rb, c] < white_sat_max
                             and vch[rb, c] > white_ratio * vr):
-                        m = red if u == 1 else blue
                         for i in range(s, r):
-                            m[i, c] = 1
+                            lab[i, c] = u
             cur[c] = v
             beg[c] = r
-    return red, blue
+    return lab
 
 
 @njit(cache=True)
