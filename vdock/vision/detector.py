@@ -234,8 +234,9 @@ class MarkerDetector:
         want_r = b is not None and self._neighbour(cls, b, "right", 2, origin)
         if kind != "pair":
             seg, side, cid = (r, "left", 3) if kind == "S2" else (b, "right", 2)
+            # (near the dock the black band leaves the top of the frame: no banding to judge)
             other = (want_l if kind == "S2" else want_r) and (
-                self._neighbour(lab, seg, side, cid, origin)
+                seg.y <= 2 * self.d.downsample or self._neighbour(lab, seg, side, cid, origin)
                 or not self._neighbour(cls, seg, side, cid, origin, columns=slice(2, 3)))
             if not self._silhouette_plausible(img, kind, seg, other):
                 return None
