@@ -45,6 +45,7 @@ class Detection:
     window: Optional[tuple[int, int, int, int]] = None  # search window used (None = full frame)
     segments: Optional[tuple] = None  # (red, blue) Segments the fits were refined from
     tracked: bool = False  # refined from the previous frame's seeds, without a coarse search
+    edge_on: bool = False  # a silhouette let through as a panel seen edge-on (its spine was checked)
 
     @property
     def seeds(self) -> Optional[tuple]:
@@ -122,7 +123,6 @@ class MarkerDetector:
         ok = cv2.inRange(hsv, (0, d.sat_min, d.val_min), (255, 255, 255))
         cls = cv2.bitwise_and(cls, ok)
         segs: list[Segment] = []
-        H, W = vch.shape
         # per column, a run of one colour class counts when the pixel above it is dark (the black
         # band) and the pixel below bright and grey (the white band): this separates a segment
         # from a wall of its hue behind it, whose runs are not bounded by black and white
@@ -240,10 +240,13 @@ class MarkerDetector:
                 or not self._neighbour(cls, seg, side, cid, origin, columns=slice(2, 3)))
             if not self._silhouette_plausible(img, kind, seg, other):
                 return None
-        return self._refine_candidate(img, kind, r, b, want_l, want_r)
+            edge_on = not other and self._one_column(seg)
+        else:
+            edge_on = False
+        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on)
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
-                          want_r: bool) -> Optional[Detection]:
+                          want_r: bool, edge_on: bool) -> Optional[Detection]:
         b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
         jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
         names = ["B"]
@@ -257,14 +260,13 @@ class MarkerDetector:
         fb = res[0]
         if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
             return None
-        if kind != "pair" and not self._edge_on_spine_seen(kind, r if kind == "S2" else b,
-                                                           want_l if kind == "S2" else want_r, fb):
+        if edge_on and not self._edge_on_spine_seen(fb):
             return None
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
         segs = [s for s in (r, b) if s is not None]
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
                 int(np.ceil(max(s.y + s.h for s in segs))))
-        return Detection(self._features(fits), fits, kind, bbox, segments=(r, b))
+        return Detection(self._features(fits), fits, kind, bbox, segments=(r, b), edge_on=edge_on)
 
     def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
@@ -275,7 +277,7 @@ class MarkerDetector:
         if seeds is None:
             return None
         r, b = (None if s is None else shifted(s, shift_px) for s in seeds)
-        det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw)
+        det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw, prev.edge_on)
         if det is None or sorted(det.raw) != sorted(prev.raw):
             return None
         pb, fb = prev.raw["B"], det.raw["B"]
@@ -291,20 +293,24 @@ class MarkerDetector:
         near edge-on (one coarse column) that the other colour is a sub-pixel sliver.  A lone
         red or blue blob under something dark, above something light, is clutter."""
         ds = self.d.downsample
-        if other_colour or seg.w <= ds:
+        if other_colour or self._one_column(seg):
             return True
         W = img.shape[1]
         return seg.x + seg.w >= W - ds if kind == "S1" else seg.x <= ds
 
-    def _edge_on_spine_seen(self, kind: str, seg: Segment, other_colour: bool, fb: VertexFit) -> bool:
-        """A silhouette strip one coarse column wide with no other colour beside it (a panel seen
-        near edge-on) shows the spine's edge in its colour band (2 rows or more), or, against a
-        wall of its own colour, in both the black and the white band (2 rows or more each).  A
-        patch of background under the corner of a dark blob, above a light one, shows neither:
-        such patches passed for B in 2 of 900 empty scenes, and in a docking run one led the
-        robot away from the dock."""
-        if other_colour or seg.w > self.d.downsample + 0.5:
-            return True
+    def _one_column(self, seg: Segment) -> bool:
+        """Is ``seg`` one coarse column wide (a panel seen near edge-on)?  Refined seeds are
+        fractional, hence the half pixel."""
+        return seg.w <= self.d.downsample + 0.5
+
+    @staticmethod
+    def _edge_on_spine_seen(fb: VertexFit) -> bool:
+        """A silhouette let through as a panel seen edge-on (one coarse column, no other colour
+        beside it) shows the spine's edge in its colour band (2 rows or more), or, against a wall
+        of its own colour, in both the black and the white band (2 rows or more each).  A patch
+        of background under the corner of a dark blob, above a light one, shows neither: such
+        patches passed for B in 2 of 900 empty scenes, and in a docking run one led the robot
+        away from the dock."""
         return fb.colour_rows >= 2 or (fb.black_rows >= 2 and fb.white_rows >= 2)
 
     # ------------------------------------------------------------------ fine

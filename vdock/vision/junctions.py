@@ -248,10 +248,9 @@ class JunctionRefiner:
         """
         H, W = img.shape[:2]
         setups = [self._border_setup(job, H) for job in jobs]
-        # profile k: samples at (r0 + i*dr, c0 + i*dc), i < kn; group g; fitted as e = a + b t,
-        # where e runs along the profile (from ``start``) and t across it.  Per profile only start
-        # and t; the rest is per group, expanded by the group label: at these sizes the numbers
-        # converted and the numpy calls are the cost
+        # profile k: kn samples from ``start`` along a row (border) or down a column (band edge) at
+        # the fixed coordinate t; group g; fitted as e = a + b t, e the edge along the profile.
+        # Per profile only start and t; the rest is per group, expanded by the group label
         stl, tl, counts, gtab = [], [], [], []  # gtab: dr, window, half, rowwise, sign, weights
         groups = []  # (job, "border" or edge index, v at which a band group takes ub, border rows or segment width)
         sil_fix = []  # (group, row roles) of silhouettes: their band rows differ from the colour rows
@@ -315,13 +314,13 @@ class JunctionRefiner:
         fa, fb, cnt, rms, nrows = (x.tolist() for x in refine_profiles(
             np.ascontiguousarray(img), start, ti, g, ng, vertical, kn, half, gt[:, 3] <= 0, sg, wts,
             np.where(vertical, 8.0, 20.0), role, is_border, mid, rad, mean, ridge, 3.0))
-        band_rows = {k: tuple(nrows[k]) for k, _, st in border_groups if st["sil"]}
+        sil_rows = {k: tuple(nrows[k]) for k, _, st in border_groups if st["sil"]}  # colour, black, white
         # assemble
         lines: dict = {}
         tops: dict = {}
         for k, (j, kind, vb, _) in enumerate(groups):
             if kind == "border" and cnt[k] >= 1 and rms[k] <= self.max_rms_px:
-                lines[j] = (fa[k], fb[k], rms[k], band_rows.get(k, (0, 0, 0)))
+                lines[j] = (fa[k], fb[k], rms[k], sil_rows.get(k, (0, 0, 0)))
         for k, (j, kind, vb, vb_w) in enumerate(groups):
             if kind == "border" or cnt[k] < 1 or j not in lines:
                 continue
