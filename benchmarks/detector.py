@@ -5,9 +5,12 @@ window, and, on the same frames with an AprilTag pasted in, pupil-apriltags
 (tag36h11, quad_decimate 2) and cv2.aruco as baselines with the ratios.  Then
 tracking on rendered sequences (the camera panning at 15 deg/s, 30 Hz): the
 refinement from the previous frame's segments that the pipeline runs between
-searches.  Also prints the accuracy report of the 300 seeded views.
+searches.  The frames have real light (``--light``, default 1: a faded print under
+a partly balanced warm lamp, shade, glare, blur, noise, JPEG; 0: ideal colours).
+Then the accuracy report of 300 seeded views per seed, ideal colours and real
+light, and the real-light effects one group at a time (seed 0).
 
-    python3 benchmarks/detector.py [--frames 200] [--no-accuracy]
+    python3 benchmarks/detector.py [--frames 200] [--light 1] [--seeds 0,1,2,3,4,5] [--no-accuracy]
 """
 
 from __future__ import annotations
@@ -22,23 +25,32 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.sim.nuisance import Nuisance
+from vdock.sim.real_light import SiteCamera
 from vdock.sim.renderer import Renderer
 from vdock.vision.detector import MarkerDetector
 
 
+LIGHT = 1.0  # set from --light
+
+
 def _views(cfg: Config, n: int, seed: int, heading_deg: float, length: int) -> list[list[np.ndarray]]:
     """``n`` seeded starts 40-350 cm out, +-70 deg around the entrance, each rendered ``length``
-    times with the servo panning 0.5 deg per frame (15 deg/s at 30 Hz), centred on 0."""
+    times with the servo panning 0.5 deg per frame (15 deg/s at 30 Hz), centred on 0.  With real
+    light, every 20 starts are a new site (print and light); a sequence's blur is the pan's."""
     rng = np.random.default_rng(seed)
-    r = Renderer(cfg, seed=seed, clutter=180)
     out = []
-    for _ in range(n):
+    for i in range(n):
+        if i % 20 == 0:
+            site = SiteCamera.of(cfg, seed * 1000 + i, LIGHT)
+            r = Renderer(site.cfg, seed=seed + i, clutter=180)
         d = rng.uniform(40, 350)
         phi = math.radians(rng.uniform(-70, 70))
         x, y = d * math.sin(phi), -d * math.cos(phi)
         h = math.atan2(-y, -x) + math.radians(rng.uniform(-heading_deg, heading_deg))
         nz = Nuisance(gain=rng.uniform(0.7, 1.2), noise_sigma=rng.uniform(1, 4), seed=int(rng.integers(1 << 30)))
-        out.append([r.render(x, y, h, 0.5 * (k - (length - 1) / 2), nz) for k in range(length)])
+        blur = None if length == 1 else site.blur_px(math.radians(15.0), cfg.camera.kx_px)
+        out.append([r.render(x, y, h, 0.5 * (k - (length - 1) / 2), nz, light=site.light, blur_px=blur)
+                    for k in range(length)])
     return out
 
 
@@ -50,6 +62,26 @@ def frames(cfg: Config, n: int, seed: int = 0) -> list[np.ndarray]:
 def sequences(cfg: Config, n: int, length: int = 10, seed: int = 2) -> list[list[np.ndarray]]:
     """``n`` panning sequences of ``length`` frames."""
     return _views(cfg, n, seed, 10.0, length)
+
+
+def accuracy(cfg: Config, seeds: list[int]) -> None:
+    """The accuracy report per seed, ideal colours and full real light; the effects one at a time."""
+    from vdock.sim.accuracy import evaluate
+    from vdock.sim.real_light import EFFECTS
+
+    keys = ("B_rate", "L_rate", "R_rate", "u_B_err_median_px", "u_B_err_p95_px", "dl_rel_err_median", "swaps",
+            "false_B_rate")
+    print("accuracy, 300 seeded views per seed (targets: B 0.98, L/R 0.95, u_B 0.2/0.6 px, dl 0.01, 0 swaps, "
+          "false B 0.01)")
+    print("  light  seed   " + "  ".join(f"{k:>17s}" for k in keys))
+    for light in (0.0, 1.0):
+        for sd in seeds:
+            r = evaluate(cfg, 300, sd, light=light).report()
+            print(f"  {light:4.1f}  {sd:4d}   " + "  ".join(f"{r[k]:17.4g}" for k in keys))
+    print("  real light one group of effects at a time, seed 0:")
+    for eff in sorted(EFFECTS):
+        r = evaluate(cfg, 300, 0, light=1.0, effects=frozenset([eff])).report()
+        print(f"  {eff:>10s}   " + "  ".join(f"{r[k]:17.4g}" for k in keys))
 
 
 def paste_tag(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -125,8 +157,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--rounds", type=int, default=3, help="passes of every method over the frames")
+    ap.add_argument("--light", type=float, default=1.0, help="real-light severity of the timed frames, 0-1")
+    ap.add_argument("--seeds", default="0,1,2,3,4,5", help="accuracy seeds")
     ap.add_argument("--no-accuracy", action="store_true")
     args = ap.parse_args()
+    global LIGHT
+    LIGHT = args.light
     cv2.setNumThreads(1)
     cfg = Config()
     det = MarkerDetector(cfg)
@@ -164,7 +200,7 @@ def main() -> None:
     tr, held, tried = tracking_times(cfg, det, max(10, args.frames // 10))
     t["vdock tracking"] = tr
     t["vdock pipeline, per tracked frame"] = pipeline_times(cfg, max(10, args.frames // 10))
-    print(f"{len(imgs)} frames 640x480, noise and clutter, 1 thread, {args.rounds} rounds "
+    print(f"{len(imgs)} frames 640x480, clutter, real light {args.light:g}, 1 thread, {args.rounds} rounds "
           f"(B found in {sum(d.features.B_f for d in dets)})")
     full = np.median(t["vdock full frame"])
     for name, v in t.items():
@@ -176,9 +212,7 @@ def main() -> None:
         print(line)
     print("  targets: full <= 1.5 ms median and <= 3 ms p95, tracked window <= 0.5 ms median")
     if not args.no_accuracy:
-        from vdock.vision.evaluate import evaluate
-        print("accuracy, 300 seeded views:", json.dumps({k: (round(v, 4) if isinstance(v, float) else v)
-                                                        for k, v in evaluate(cfg, 300, 0).report().items()}))
+        accuracy(cfg, [int(x) for x in args.seeds.split(",")])
 
 
 if __name__ == "__main__":

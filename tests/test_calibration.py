@@ -119,27 +119,58 @@ def _cast_views(cfg, cast):
     return out
 
 
-def test_colour_classes_follow_the_light(cfg, tmp_path, capsys):
-    """Calibrated on views under a bluish light, the classes (and the white band's saturation
-    ceiling) find the marker under a stronger tint of it, where the defaults find nothing."""
+def test_the_colour_model_needs_no_calibration_for_a_tinted_light(cfg):
+    """Under a strong bluish cast (the old HSV floors found nothing there) the default classes
+    find the marker with L and R: colours are judged against the marker's own bands."""
     from vdock.vision.detector import MarkerDetector
+    found = [MarkerDetector(cfg).detect(img).features for img in _cast_views(cfg, (1.45, 1.0, 0.7))]
+    assert all(f.B_f and f.u_L is not None and f.u_R is not None for f in found)
+
+
+def _odd_print_views(cfg):
+    """Views of a print whose red came out magenta (hue 314 deg, outside the default red class)."""
+    import copy
+    c2 = copy.deepcopy(cfg)
+    c2.benchmark.colours.red = [200.0, 30.0, 160.0]
+    return _cast_views(c2, (1.0, 1.0, 1.0))
+
+
+def test_colour_classes_for_an_odd_print_found_by_its_bands(cfg, tmp_path, capsys):
+    """The default classes find no red, so no L and only the S1 silhouette of B, on this print;
+    calibrate colours finds the marker by its band structure, fits the classes, and the config
+    it writes finds B, L and R in every view."""
+    from vdock.vision.detector import MarkerDetector
+    views = _odd_print_views(cfg)
+    dets = [MarkerDetector(cfg).detect(img) for img in views]
+    assert not any(d.features.u_L is not None or d.kind == "pair" for d in dets)
     d = tmp_path / "views"
     d.mkdir()
-    for i, img in enumerate(_cast_views(cfg, (1.3, 1.0, 0.8))):
+    for i, img in enumerate(views):
         cv2.imwrite(str(d / f"v{i}.png"), img)
     conf = tmp_path / "robot.yaml"
     conf.write_text("# my robot\ndetector:\n  downsample: 2   # keep\n")
     assert main(["calibrate", "colours", "--images", str(d), "--write", str(conf)]) == 0
     out = capsys.readouterr().out
-    assert "marker found in 8 of 8 views" in out and "found in 8 of 8 views" in out.splitlines()[-2]
+    assert "more by its bands" in out, out
     text = conf.read_text()
     assert "# my robot" in text and "# keep" in text
     tuned = config.load(conf)
-    assert tuned.detector.white_sat_max > cfg.detector.white_sat_max
-    stronger = _cast_views(cfg, (1.45, 1.0, 0.7))
-    assert sum(MarkerDetector(cfg).detect(img).features.B_f for img in stronger) == 0
-    found = [MarkerDetector(tuned).detect(img).features for img in stronger]
+    found = [MarkerDetector(tuned).detect(img).features for img in views]
     assert all(f.B_f and f.u_L is not None and f.u_R is not None for f in found)
+
+
+@pytest.mark.parametrize("margin", ["90", "1000", "-1", "nan"])
+def test_colours_margin_out_of_range_is_refused_and_nothing_written(cfg, tmp_path, margin):
+    d = tmp_path / "views"
+    d.mkdir()
+    for i, img in enumerate(_cast_views(cfg, (1.0, 1.0, 1.0))[:3]):
+        cv2.imwrite(str(d / f"v{i}.png"), img)
+    conf = tmp_path / "robot.yaml"
+    conf.write_text("detector:\n  downsample: 2\n")
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d),
+                        f"--margin={margin}", "--write", str(conf)], capture_output=True, text=True)
+    assert r.returncode == 2 and "--margin" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert conf.read_text() == "detector:\n  downsample: 2\n"
 
 
 def test_colour_class_fit():
@@ -150,9 +181,7 @@ def test_colour_class_fit():
     def samples(hues):
         s = ColourSamples()
         for c, h in hues.items():
-            s.hue[c].append(np.round(rng.normal(h, 2.0, 500)) % 180)
-            s.sat[c].append(np.full(500, 200))
-            s.val[c].append(np.full(500, 180))
+            s.add(c, np.round(rng.normal(h, 2.0, 500)) % 180, np.full(500, 0.8))
         return s
 
     f = fit_classes(samples({"red": 178, "yellow": 22, "green": 60, "blue": 115}), margin=8)
@@ -172,3 +201,16 @@ def test_colours_without_the_marker(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "found in none" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_find_by_bands_names_the_four_segments(cfg):
+    """The class-free finder, on a face-on rendered view: four pieces in face order, each around
+    its segment (the virtual camera's L, B, R columns lie between them)."""
+    from vdock.calibration.colours import FACE_ORDER, find_by_bands
+    from vdock.camera_model import VirtualCamera
+    img = Renderer(cfg, seed=2).render(0, -80, math.pi / 2, 0)
+    t = VirtualCamera(cfg).observe(0, -80, math.pi / 2, 0)
+    p = find_by_bands(img, cfg)
+    assert p is not None and list(p) == list(FACE_ORDER)
+    assert p["green"][1] <= t.u_L + 3 <= p["red"][1] + 6 and p["red"][1] <= t.u_B + 3
+    assert p["blue"][0] <= t.u_B + 3 and p["blue"][1] <= t.u_R + 3 <= p["yellow"][1]

@@ -12,7 +12,7 @@ from vdock.vision.detector import MarkerDetector
 def report():
     """The 300 seeded views of seed 0, scored."""
     from vdock.config import Config
-    from vdock.vision.evaluate import evaluate
+    from vdock.sim.accuracy import evaluate
     return evaluate(Config(), 300, 0).report()
 
 

@@ -5,50 +5,63 @@ import numpy as np
 from vdock.vision.kernels import banded_runs
 
 
-def _column(top_v: int, run: tuple[int, int], cid: int, below_s: int = 10, H: int = 14):
-    """One-column class/saturation/value images: rows above the run at value ``top_v``, the run
-    (rows run[0]..run[1]-1) of class ``cid`` at value 200, white (value 240) below."""
-    cls = np.zeros((H, 1), np.uint8)
-    s = np.full((H, 1), below_s, np.uint8)
-    v = np.full((H, 1), 240, np.uint8)
-    v[:run[0]] = top_v
-    cls[run[0]:run[1]] = cid
-    s[run[0]:run[1]] = 200
-    v[run[0]:run[1]] = 200
-    return cls, s, v
+BLACK, WHITE = (20, 20, 20), (240, 240, 240)
+COLOUR = {1: (30, 30, 220), 2: (20, 200, 240), 3: (60, 170, 30), 4: (200, 60, 30)}  # BGR of classes 1-4
 
 
-def _runs(cls, s, v):
-    """(red, blue) masks of the banded runs."""
-    lab = banded_runs(cls, s, v, 0.75, 90.0, 0.7)
-    return lab == 1, lab == 4
+def _lut():
+    from vdock.config import Config
+    from vdock.vision.detector import _hue_lut
+    return _hue_lut(Config().detector)
+
+
+def _column(run: tuple[int, int], cid: int, above=BLACK, below=WHITE, H: int = 14):
+    """One BGR column: ``above`` over the run (rows run[0]..run[1]-1) of class ``cid``'s colour,
+    ``below`` under it."""
+    col = np.empty((H, 1, 3), np.uint8)
+    col[:run[0]] = above
+    col[run[0]:run[1]] = COLOUR[cid]
+    col[run[1]:] = below
+    return col
+
+
+def _lab(img):
+    lab, kref, wref = banded_runs(img, _lut(), 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.25, 0.5)
+    return lab
 
 
 def test_a_banded_run_keeps_its_class():
     for cid in (1, 2, 3, 4):
-        lab = banded_runs(*_column(20, (3, 9), cid), 0.75, 90.0, 0.7)
+        lab = _lab(_column((3, 9), cid))
         assert lab[:, 0].tolist() == [0, 0, 0] + [cid] * 6 + [0] * 5
 
 
-def test_runs_without_the_banding_are_dropped():
-    assert not _runs(*_column(200, (3, 9), 1))[0].any()  # a wall of the colour above: no black band
-    assert not _runs(*_column(20, (3, 9), 1, below_s=150))[0].any()  # colour below: no white band
-    assert not _runs(*_column(20, (0, 9), 1))[0].any()  # the run starts at the frame's edge
-    assert not _runs(*_column(20, (3, 4), 1))[0].any()  # one row: too short
+def test_the_class_is_judged_against_the_bands_whatever_the_light():
+    """The same column under a dim warm light (the camera balancing it only partly): every
+    channel scaled, blue most; the raw blue is barely saturated, the normalised one is blue."""
+    gain = np.array([0.45, 0.55, 0.65])  # BGR
+    for cid in (1, 2, 3, 4):
+        img = np.clip(_column((3, 9), cid).astype(float) * gain, 0, 255).astype(np.uint8)
+        assert _lab(img)[3:9, 0].tolist() == [cid] * 6
 
+
+def test_runs_without_the_banding_are_dropped():
+    assert not _lab(_column((3, 9), 1, above=COLOUR[1])).any()  # a wall of the colour above: no black band
+    assert not _lab(_column((3, 9), 1, above=(150, 150, 150))).any()  # grey above: not darker than the colour
+    assert not _lab(_column((3, 9), 1, below=COLOUR[4])).any()  # colour below: no white band
+    assert not _lab(_column((3, 9), 4, below=(120, 230, 120))).any()  # a mint wall below is no lit paper
+    assert not _lab(_column((0, 9), 1)).any()  # the run starts at the frame's edge
+    assert not _lab(_column((3, 4), 1)).any()  # one row: too short
 
 
 def test_columns_are_independent_and_runs_of_two_colours_split():
-    a = _column(20, (3, 9), 1)
-    b = _column(200, (3, 9), 4)
-    cls, s, v = (np.hstack([x, y]) for x, y in zip(a, b))
-    red, blue = _runs(cls, s, v)
-    assert red[:, 0].sum() == 6 and not red[:, 1].any() and not blue.any()
+    img = np.hstack([_column((3, 9), 1), _column((3, 9), 4, above=COLOUR[4])])
+    lab = _lab(img)
+    assert (lab[:, 0] == 1).sum() == 6 and not lab[:, 1].any()
     # red directly above blue in one column: the blue run has no black band above it
-    cls, s, v = _column(20, (3, 9), 1)
-    cls[6:9] = 4
-    red, blue = _runs(cls, s, v)
-    assert not red.any() and not blue.any()
+    img = _column((3, 9), 1)
+    img[6:9] = COLOUR[4]
+    assert not _lab(img).any()
 
 
 def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():

@@ -39,6 +39,23 @@ def triple(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
+def severity(text: str) -> float:
+    """Parse a real-light severity: a finite number from 0 to 1."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1, got {text!r}") from None
+    if not 0.0 <= v <= 1.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1, got {text!r}")
+    return v
+
+
+def add_light(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--light", type=severity, metavar="S",
+                   help="real light of the rendered camera, 0 (ideal colours) to 1 (faded print, warm lamp, "
+                        "shade, glare, blur, noise, JPEG); default sim.real_light")
+
+
 def _add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="F", help="YAML file overriding the built-in config")
 
@@ -59,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
     p.add_argument("--record", metavar="DIR", help="with --camera rendered: record frames and cycles for replay")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_light(p)
     _add_config(p)
 
     p = sub.add_parser("view", help="what the virtual camera sees from a pose")

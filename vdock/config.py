@@ -163,15 +163,22 @@ class DetectorConfig:
     """Colour classes and thresholds of the marker detector (vision/detector.py)."""
 
     downsample: int = _f(2, lo=1, hi=4)  # coarse search runs at 1/downsample resolution
-    sat_min: float = _f(110.0, lo=0, hi=255)  # a colour pixel's HSV saturation at least
-    val_min: float = _f(35.0, lo=0, hi=255)  # ...and value at least
-    red: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(170.0, 10.0))
-    yellow: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(15.0, 36.0))
+    # hue ranges (OpenCV hue, 0-180) of the colours normalised to their bands: the design hues
+    # plus a print's +-10 deg and the normalisation's error
+    red: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(160.0, 12.0))
+    yellow: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(14.0, 38.0))
     green: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(42.0, 92.0))
-    blue: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(98.0, 138.0))
-    black_ratio: float = _f(0.5, gt=0, hi=1)  # black band: value below this times the segment's
-    white_sat_max: float = _f(90.0, lo=0, hi=255)  # white band: saturation below this...
-    white_ratio: float = _f(0.7, gt=0, hi=2)  # ...and value above this times the segment's
+    blue: ColourClassConfig = field(default_factory=lambda: ColourClassConfig(96.0, 140.0))
+    # The colour model relates each segment to its own black band above and white band below
+    # (vision/kernels.py band_class), so no absolute level or saturation floor is needed:
+    chroma_min: float = _f(8.0, lo=0, hi=255)  # a pixel with max - min channel below this is grey (noise floor)
+    run_jump: float = _f(1.35, gt=1, hi=4)  # a vertical run splits where a channel extreme changes by this factor
+    black_ratio: float = _f(0.9, gt=0, hi=1)  # black band: brightest channel below this times the colour's...
+    black_white_ratio: float = _f(0.55, gt=0, hi=1)  # ...and its sum below this times the white band's
+    white_ratio: float = _f(0.85, gt=0, hi=2)  # white band: every channel at least this times the colour's...
+    white_sat_max: float = _f(0.25, lo=0, hi=1)  # ...grey (saturation 0..1 up to this)...
+    white_cast_sat_max: float = _f(0.5, lo=0, hi=1)  # ...or up to this when tinted like a light (warm or cool)
+    norm_sat_min: float = _f(0.3, gt=0, hi=1)  # saturation of the colour normalised to the black and white bands
     min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
     min_dl_px: float = _f(7.0, gt=0)  # shortest border line accepted (B at 4 m: 8.7 px)
     edge_halfwidth_px: int = _f(5, lo=2, hi=20)  # subpixel edge windows, full-res pixels
@@ -269,6 +276,10 @@ class SimConfig:
     t_w_s: float = _f(0.1, gt=0)  # T_w
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
     t_max_s: float = _f(300.0, gt=0)
+    # the rendered camera's real light (sim/real_light.py): a printed marker under room light seen
+    # by a real camera, 0 (ideal colours, the simple nuisances) to 1 (at least as harsh as a
+    # faded print, a 2700 K lamp balanced only partly, half exposure, shade, glare, blur, noise, JPEG)
+    real_light: float = _f(0.0, lo=0, hi=1)
     park_line_y_cm: float = _f(0.0)  # contact (docked) when the robot origin reaches this y_g
     entrance_half_width_cm: float = _f(15.0, gt=0)  # outside it, y_g = park line is the mother's hull
     contact_lateral_cm: float = _f(3.0, gt=0)  # the charging contact closes only this well aligned

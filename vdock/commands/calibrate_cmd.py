@@ -31,14 +31,28 @@ def add_parser(sub, add_config, triple) -> None:
     _sources(b)
     b.add_argument("--write", metavar="CONFIG", help="set decision.l_set_px in this config file")
     add_config(b)
-    c = cs.add_parser("colours", help="the detector's hue ranges (and S/V floors) from views of the marker "
-                                      "in this light")
+    c = cs.add_parser("colours", help="the detector's hue ranges (and saturation floors) from views of the "
+                                      "marker in this light; finds the marker by its bands when the classes do not")
     _sources(c)
-    c.add_argument("--margin", type=float, default=8.0, help="hue units added each side of the seen span (default 8)")
+    c.add_argument("--margin", type=float, default=8.0,
+                   help="OpenCV hue units (0-180 a full turn) added each side of the seen span, 0-20 (default 8)")
+    c.add_argument("--region", type=_region, metavar="X0,Y0,X1,Y1",
+                   help="where the marker is in the views (pixels), for finding it by its bands")
     c.add_argument("--hues-only", action="store_true",
-                   help="leave detector.sat_min, val_min and white_sat_max as they are")
+                   help="leave detector.norm_sat_min and white_cast_sat_max as they are")
     c.add_argument("--write", metavar="CONFIG", help="set the detector's colour keys in this config file")
     add_config(c)
+
+
+def _region(text: str) -> tuple[int, int, int, int]:
+    import argparse
+    try:
+        x0, y0, x1, y1 = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X0,Y0,X1,Y1 in pixels, got {text!r}") from None
+    if not (0 <= x0 < x1 <= 100000 and 0 <= y0 < y1 <= 100000):
+        raise argparse.ArgumentTypeError(f"region {text!r}: need 0 <= X0 < X1 and 0 <= Y0 < Y1")
+    return x0, y0, x1, y1
 
 
 def _sources(p) -> None:
@@ -172,26 +186,32 @@ def _colours(args, cfg) -> int:
     from vdock.calibration.config_edit import nested, set_keys
     from vdock.vision.detector import MarkerDetector
 
-    if args.margin < 0:
-        raise InputError(f"--margin must be at least 0, got {args.margin}")
+    if not 0 <= args.margin <= 20:
+        raise InputError(f"--margin {args.margin}: must be 0-20 hue units (OpenCV hue, 0-180 for a full turn)")
     views = list(frames(args, cfg))
-    s = collect(views, MarkerDetector(cfg))
-    if s.views == 0:
-        raise InputError(f"the marker was found in none of the {s.seen} views with the current colour classes: "
-                         f"widen detector.<colour>.hue_lo/hue_hi or lower sat_min/val_min in the config")
+    s = collect(views, MarkerDetector(cfg), cfg, args.region)
+    if s.views == 0 and s.found_by_bands == 0:
+        raise InputError(f"the marker was found in none of the {s.seen} views, neither with the current colour "
+                         f"classes nor by its black and white bands: show it face-on (L and R in view), or give "
+                         f"--region X0,Y0,X1,Y1 around it")
     fits = fit_classes(s, args.margin)
     levels = None if args.hues_only else floors(fits, s)
-    print(f"marker found in {s.views} of {s.seen} views")
-    print("  colour   pixels  hue median  range now     was          S p2   V p2")
+    print(f"marker found in {s.views} of {s.seen} views with the current classes"
+          + (f", in {s.found_by_bands} more by its bands" if s.found_by_bands else ""))
+    print("  colour   pixels  hue median  range now     was          S p2")
     for c in CLASSES:
         f, old = fits[c], getattr(cfg.detector, c)
         print(f"  {c:7s} {f.samples:7d}  {f.hue_median:9.1f}   {f.hue_lo:5.1f}-{f.hue_hi:5.1f}   "
-              f"{old.hue_lo:5.1f}-{old.hue_hi:5.1f}  {f.sat_p2:5.0f}  {f.val_p2:5.0f}")
+              f"{old.hue_lo:5.1f}-{old.hue_hi:5.1f}  {f.sat_p2:5.2f}")
     if levels is not None:
         print("  " + ", ".join(f"{k} {getattr(cfg.detector, k):g} -> {v:g}" for k, v in levels.items()))
     new = config.from_dict(nested(config_values(fits, levels)), base=copy.deepcopy(cfg))
+    before = sum(MarkerDetector(cfg).detect(img).features.B_f for _, img in views)
     again = sum(MarkerDetector(new).detect(img).features.B_f for _, img in views)
-    print(f"with the new classes the marker is found in {again} of {s.seen} views")
+    print(f"with the new classes the marker is found in {again} of {s.seen} views (now {before})")
+    if again < before or again == 0:
+        raise InputError(f"the fitted classes find the marker in {again} of {s.seen} views, the current ones in "
+                         f"{before}: nothing written" + (f" to {args.write}" if args.write else ""))
     if args.write:
         set_keys(args.write, config_values(fits, levels))
         print(f"wrote the detector's colour classes to {args.write}")

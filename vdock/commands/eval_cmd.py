@@ -17,6 +17,8 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--runs", type=int, default=200, help="number of dockings (default 200)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
+    from vdock.cli import add_light
+    add_light(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/eval", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
@@ -44,6 +46,10 @@ def run(args) -> int:
     from vdock.sim.evaluation import EvalSettings, report, run_many
 
     cfg = config.load(args.config)
+    if args.light is not None:
+        if args.camera != "rendered":
+            raise InputError("--light needs --camera rendered")
+        cfg.sim.real_light = args.light
     if args.runs < 1:
         raise InputError(f"--runs must be at least 1, got {args.runs}")
     if args.jobs < 1:

@@ -32,6 +32,8 @@ def print_timeline(res: SimResult, out=None) -> None:
 
 def run(args) -> int:
     cfg = config.load(args.config)
+    if args.light is not None:
+        cfg.sim.real_light = args.light
     sc = scen.load(args.scenario)
     if args.start is not None:
         sc.start = tuple(args.start)

@@ -7,7 +7,7 @@ import math
 
 from vdock import config
 from vdock.benchmark import Marker
-from vdock.sim.virtual_camera import VirtualCamera
+from vdock.camera_model import VirtualCamera
 
 
 def run(args) -> int:

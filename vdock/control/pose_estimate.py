@@ -17,7 +17,7 @@ from typing import Optional
 from vdock.config import Config
 from vdock.control.side import side_metric
 from vdock.features import Features
-from vdock.sim.virtual_camera import VirtualCamera
+from vdock.camera_model import VirtualCamera
 
 
 @dataclass

@@ -14,6 +14,7 @@ from vdock.errors import InputError
 from vdock.features import Features
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.pose_refresher import RobotState
+from vdock.sim.real_light import SiteCamera
 from vdock.sim.renderer import Renderer
 from vdock.vision.annotate import annotate
 from vdock.vision.pipeline import VisionPipeline
@@ -41,10 +42,15 @@ class VideoOut:
 
 
 class RenderedSource:
+    """Renderer -> detector -> tracker for the closed-loop sim.  With ``cfg.sim.real_light`` > 0
+    the run has one print and one light (:class:`vdock.sim.real_light.SiteCamera`) and each
+    frame's motion blur comes from the camera's actual turn rate during the exposure."""
+
     def __init__(self, cfg: Config, seed: int = 0, nuisance: float = 0.5, video_path: Optional[str] = None,
                  clutter: int = 120):
         self.cfg = cfg
-        self.renderer = Renderer(cfg, seed=seed, clutter=clutter)
+        self.site = SiteCamera.of(cfg, seed)
+        self.renderer = Renderer(self.site.cfg, seed=seed, clutter=clutter)
         self.pipeline = VisionPipeline(cfg)
         self.rng = np.random.default_rng(seed + 1)
         self.nuisance_strength = nuisance
@@ -57,6 +63,9 @@ class RenderedSource:
         self.last_rate = 0.0
 
     def frame(self, robot: RobotState, servo_deg: float, rate: float, dt: float) -> np.ndarray:
+        if self.site.light.severity > 0:
+            return self.renderer.render(robot.x_cm, robot.y_cm, robot.heading_rad, servo_deg, light=self.site.light,
+                                        blur_px=self.site.blur_px(rate, self.cfg.camera.kx_px))
         nz = Nuisance(**{**self.base.__dict__})
         nz.seed = int(self.rng.integers(1 << 31))
         # motion blur from the camera's turn over a ~10 ms exposure

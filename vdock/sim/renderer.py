@@ -26,6 +26,7 @@ from vdock.config import Config
 from vdock.geometry import CameraPose
 from vdock.sim.lens import project_camera_points
 from vdock.sim.nuisance import Nuisance
+from vdock.sim.real_light import Light
 
 _SHIFT = 6  # fillPoly fractional bits
 _NEAR_CM = 1.0
@@ -188,19 +189,24 @@ class Renderer:
     def render_clean(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
                      marker: bool = True) -> np.ndarray:
         """The noiseless view: background plus anti-aliased marker (uint8 BGR)."""
+        return self.render_layers(x_cm, y_cm, heading_rad, servo_deg, marker)[0]
+
+    def render_layers(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
+                      marker: bool = True) -> tuple[np.ndarray, Optional[np.ndarray]]:
+        """The noiseless view and the marker's coverage (H x W float32 0..1, None when not drawn)."""
         cam = self.cam
         pose = CameraPose.of(x_cm, y_cm, heading_rad, servo_deg, cam.height_cm)
         img = self._background_view(pose.bearing_rad)
         polys = self._polygons(pose) if marker else []
         if not polys:
-            return img
+            return img, None
         allpts = np.concatenate([p for p, _ in polys])
         x0 = max(0, int(math.floor(allpts[:, 0].min())) - 2)
         y0 = max(0, int(math.floor(allpts[:, 1].min())) - 2)
         x1 = min(cam.width_px, int(math.ceil(allpts[:, 0].max())) + 3)
         y1 = min(cam.height_px, int(math.ceil(allpts[:, 1].max())) + 3)
         if x1 <= x0 or y1 <= y0:
-            return img
+            return img, None
         s = self.ss
         w, h = x1 - x0, y1 - y0
         while s > 2 and w * h * s * s > 6_000_000:
@@ -224,7 +230,9 @@ class Renderer:
         roi = img[y0:y1, x0:x1].astype(np.float32)
         # canvas is premultiplied (black where empty), so composite = bg * (1 - a) + col
         img[y0:y1, x0:x1] = np.clip(roi * (1.0 - a) + col + 0.5, 0, 255).astype(np.uint8)
-        return img
+        alpha = np.zeros((cam.height_px, cam.width_px), np.float32)
+        alpha[y0:y1, x0:x1] = a[:, :, 0]
+        return img, alpha
 
     def _background_view(self, bearing_rad: float) -> np.ndarray:
         bg = self.background
@@ -235,6 +243,12 @@ class Renderer:
         return bg[:, cols].copy()
 
     def render(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
-               nuisance: Optional[Nuisance] = None, marker: bool = True) -> np.ndarray:
+               nuisance: Optional[Nuisance] = None, marker: bool = True, light: Optional[Light] = None,
+               blur_px: Optional[float] = None) -> np.ndarray:
+        """A camera frame: the clean view, then either the real-light camera model (``light``,
+        with ``blur_px`` of motion blur, None = drawn at random) or the simple ``nuisance``."""
+        if light is not None and light.severity > 0:
+            img, alpha = self.render_layers(x_cm, y_cm, heading_rad, servo_deg, marker)
+            return light.apply(img, alpha, blur_px)
         img = self.render_clean(x_cm, y_cm, heading_rad, servo_deg, marker)
         return nuisance.apply(img) if nuisance is not None else img

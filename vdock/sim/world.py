@@ -16,6 +16,7 @@ from vdock.config import Config
 from vdock.drivers.interfaces import Base, BaseFeedback, CameraSource, PanServo, StampedFrame
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.pose_refresher import RobotState, refresh
+from vdock.sim.real_light import SiteCamera
 from vdock.sim.renderer import Renderer
 from vdock.sim.scenario import Scenario
 
@@ -76,7 +77,8 @@ class SimCamera(CameraSource):
 
     def __init__(self, world: World, seed: int = 0, noise_sigma: float = 1.5):
         self.world = world
-        self.renderer = Renderer(world.cfg, seed=seed)
+        self.site = SiteCamera.of(world.cfg, seed)  # real light when cfg.sim.real_light > 0
+        self.renderer = Renderer(self.site.cfg, seed=seed)
         self.rng = np.random.default_rng(seed + 11)
         self.noise = noise_sigma
         self.seq = 0
@@ -93,8 +95,12 @@ class SimCamera(CameraSource):
         w = self.world
         with w.lock:
             r, servo = RobotState(**w.robot.__dict__), w.servo_deg
-        nz = Nuisance(noise_sigma=self.noise, seed=int(self.rng.integers(1 << 31)))
-        img = self.renderer.render(r.x_cm, r.y_cm, r.heading_rad, servo, nz)
+        if self.site.light.severity > 0:
+            img = self.renderer.render(r.x_cm, r.y_cm, r.heading_rad, servo, light=self.site.light,
+                                       blur_px=self.site.blur_px(r.w_rad_s, w.cfg.camera.kx_px))
+        else:
+            nz = Nuisance(noise_sigma=self.noise, seed=int(self.rng.integers(1 << 31)))
+            img = self.renderer.render(r.x_cm, r.y_cm, r.heading_rad, servo, nz)
         self.seq += 1
         stamp = self.clock.now() if self.clock is not None else w.t
         self._last = StampedFrame(img, stamp, self.seq)

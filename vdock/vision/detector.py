@@ -29,7 +29,7 @@ from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs, warm_up
+from vdock.vision.kernels import band_class, banded_runs, classify_patch, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
@@ -46,6 +46,9 @@ class Detection:
     segments: Optional[tuple] = None  # (red, blue) Segments the fits were refined from
     tracked: bool = False  # refined from the previous frame's seeds, without a coarse search
     edge_on: bool = False  # a silhouette let through as a panel seen edge-on (its spine was checked)
+    # with ``explain``: one line per candidate the detector judged, naming the stage that
+    # rejected it (or "accepted"), and the coarse colour-class counts
+    explain: Optional[list] = None
 
     @property
     def seeds(self) -> Optional[tuple]:
@@ -72,6 +75,14 @@ class MarkerDetector:
         self.d = cfg.detector
         self.cam = cfg.camera
         self._lut = _hue_lut(self.d)
+        self._why: Optional[list] = None
+        self._close = np.ones((1, 3), np.uint8)
+        self.last_masks = None
+        d = self.d
+        # the colour model's parameters, in the kernels' order (chroma_min and run_jump first)
+        self._model = (float(d.chroma_min), float(d.run_jump), float(d.black_ratio), float(d.black_white_ratio),
+                       float(d.white_ratio), float(d.norm_sat_min), float(d.white_sat_max),
+                       float(d.white_cast_sat_max))
         self._K = cfg.camera.matrix()
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
@@ -90,8 +101,13 @@ class MarkerDetector:
         return (ud[1::2] - ud[::2]) / (vd[1::2] - vd[::2])
 
     # ------------------------------------------------------------------ public
-    def detect(self, img: np.ndarray, window: Optional[tuple[int, int, int, int]] = None) -> Detection:
-        """Find the marker in ``img`` (BGR uint8); restrict the search to ``window`` if given."""
+    def detect(self, img: np.ndarray, window: Optional[tuple[int, int, int, int]] = None,
+               explain: bool = False) -> Detection:
+        """Find the marker in ``img`` (BGR uint8); restrict the search to ``window`` if given.
+
+        ``explain``: record why each candidate was rejected (``Detection.explain``) and keep the
+        coarse class images (``last_masks``) for ``vdock detect --explain``."""
+        self._why = [] if explain else None
         if img is None or img.ndim != 3 or img.shape[2] != 3:
             raise ValueError("expected a BGR image")
         H, W = img.shape[:2]
@@ -108,29 +124,45 @@ class MarkerDetector:
         segs, cls, lab = self._coarse(img[y0:y1, x0:x1], x0, y0)
         det = self._assemble(img, segs, cls, lab, (x0, y0))
         det.window = None if window is None else (x0, y0, x1, y1)
+        if explain:
+            counts = {n: int(np.count_nonzero(lab == i)) for i, n in enumerate(_CLASSES, start=1)}
+            self._why.insert(0, "coarse pixels with the banding: " + ", ".join(f"{k} {v}" for k, v in counts.items())
+                             + f"; {sum(s.colour == 'red' for s in segs)} red and "
+                               f"{sum(s.colour == 'blue' for s in segs)} blue segments")
+            if not segs:
+                self._why.append("no red or blue segment with a black band above and a white band below")
+            det.explain = self._why
+            self.last_masks = (cls, lab)
+            self._why = None
         return det
+
+    def _reject(self, kind: str, r: Optional[Segment], b: Optional[Segment], stage: str) -> None:
+        """Note why a candidate failed (explain mode only)."""
+        if self._why is not None:
+            seg = r if r is not None else b
+            self._why.append(f"{kind} candidate at x={seg.x:.0f}..{seg.x + seg.w:.0f}, y={seg.y:.0f}..{seg.y + seg.h:.0f}: "
+                             f"{stage}")
 
     # ------------------------------------------------------------------ coarse
     def _coarse(self, roi: np.ndarray, ox: int, oy: int) -> tuple[list[Segment], np.ndarray, np.ndarray]:
-        """Segments, and the coarse colour classes: all of them, and those with the banding."""
+        """Segments, the coarse image and the classes of its pixels that have the banding."""
         d = self.d
         ds = d.downsample
         h, w = roi.shape[0] // ds, roi.shape[1] // ds
         small = roi if ds == 1 else cv2.resize(roi, (w, h), interpolation=cv2.INTER_AREA)
-        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
-        hch, sch, vch = cv2.split(hsv)
-        cls = cv2.LUT(hch, self._lut)
-        ok = cv2.inRange(hsv, (0, d.sat_min, d.val_min), (255, 255, 255))
-        cls = cv2.bitwise_and(cls, ok)
+        small = np.ascontiguousarray(small)
         segs: list[Segment] = []
-        # per column, a run of one colour class counts when the pixel above it is dark (the black
-        # band) and the pixel below bright and grey (the white band): this separates a segment
-        # from a wall of its hue behind it, whose runs are not bounded by black and white
-        lab = banded_runs(cls, sch, vch, d.black_ratio, float(d.white_sat_max), d.white_ratio)
+        # per column, a run of one colour counts when the pixel above it is the marker's black
+        # and the pixel below its white (vision/kernels.band_class): this separates a segment
+        # from a wall of its hue behind it, whose runs are not bounded by black and white, and
+        # classifies it against its own bands, whatever the light
+        lab, kref, wref = banded_runs(small, self._lut, *self._model)
         for cid, name in ((1, "red"), (4, "blue")):
             mask = (lab == cid).view(np.uint8)
             if not cv2.countNonZero(mask):
                 continue
+            # a column lost to noise must not cut a segment in two (a piece's edge is no border)
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             for c in contours:
                 x, y, bw, bh = cv2.boundingRect(c)
@@ -138,10 +170,14 @@ class MarkerDetector:
                 # (one coarse column is enough: a panel seen near edge-on is a thin strip)
                 if bh < 3 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
                     continue
-                seg = self._segment(name, mask[y:y + bh, x:x + bw], x, y, bw, bh, ds, ox, oy)
+                sub = mask[y:y + bh, x:x + bw]
+                seg = self._segment(name, sub, x, y, bw, bh, ds, ox, oy)
                 if seg is not None:
+                    sel = sub.astype(bool)
+                    seg.kref = tuple(np.median(kref[y:y + bh, x:x + bw][sel], axis=0).tolist())
+                    seg.wref = tuple(np.median(wref[y:y + bh, x:x + bw][sel], axis=0).tolist())
                     segs.append(seg)
-        return segs, cls, lab
+        return segs, small, lab
 
     @staticmethod
     def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:
@@ -168,8 +204,10 @@ class MarkerDetector:
     # ------------------------------------------------------------------ assembly
     def _neighbour(self, lab: np.ndarray, seg: Segment, side: str, cid: int, origin: tuple[int, int],
                    columns: slice = slice(0, 3)) -> bool:
-        """Is colour class ``cid`` of the coarse class image ``lab`` just beside ``seg`` (left or
-        right) at mid-band, in the ``columns`` counted outwards from it?"""
+        """Is colour class ``cid`` just beside ``seg`` (left or right) at mid-band, in the
+        ``columns`` counted outwards from it?  ``lab`` is the coarse class image (2-D), or the
+        coarse image itself (3-D), whose pixels are then classified against the segment's own
+        black and white references."""
         ds = self.d.downsample
         ox, oy = origin
         x0 = (seg.x - ox) // ds
@@ -184,6 +222,11 @@ class MarkerDetector:
         else:
             xs = slice(min(lab.shape[1], x1 + columns.start), min(lab.shape[1], x1 + columns.stop))
         patch = lab[max(0, yt):max(0, yb), xs]
+        if patch.ndim == 3:
+            if seg.kref is None or not patch.size:
+                return False
+            patch = classify_patch(np.ascontiguousarray(patch), np.array(seg.kref), np.array(seg.wref), self._lut,
+                                   self.d.norm_sat_min)
         return patch.size > 0 and np.count_nonzero(patch == cid) > 0.25 * patch.size
 
     def _assemble(self, img, segs: list[Segment], cls, lab, origin) -> Detection:
@@ -194,7 +237,10 @@ class MarkerDetector:
             for b in blues:
                 gap = b.left - r.right
                 ov = min(r.y + r.h, b.y + b.h) - max(r.y, b.y)
-                if -2 * self.d.downsample <= gap <= 2 * self.d.downsample + 1 and ov > 0.4 * min(r.h, b.h):
+                # the spine between them; a horizontal motion blur mixes red and blue into a purple
+                # of neither class, as wide as the blur, which the band height bounds
+                if -2 * self.d.downsample <= gap <= 2 * self.d.downsample + 1 + 0.6 * min(r.h, b.h) \
+                        and ov > 0.4 * min(r.h, b.h):
                     cands.append((r.score + b.score + 2.0, "pair", r, b))
         paired_r = {id(c[2]) for c in cands}
         paired_b = {id(c[3]) for c in cands}
@@ -239,6 +285,8 @@ class MarkerDetector:
                 seg.y <= 2 * self.d.downsample or self._neighbour(lab, seg, side, cid, origin)
                 or not self._neighbour(cls, seg, side, cid, origin, columns=slice(2, 3)))
             if not self._silhouette_plausible(img, kind, seg, other):
+                self._reject(kind, r, b, "silhouette without its panel's other colour ("
+                             + ("green" if kind == "S2" else "yellow") + ") beside it")
                 return None
             edge_on = not other and self._one_column(seg)
         else:
@@ -258,10 +306,20 @@ class MarkerDetector:
             names.append("R")
         res = self._refiner.refine(img, jobs)
         fb = res[0]
-        if fb is None or fb.v_bottom - fb.v < self.d.min_dl_px or not self._bands_ok(img, fb, kind):
+        if fb is None:
+            self._reject(kind, r, b, "no subpixel border and band edges (junction refinement)")
+            return None
+        if fb.v_bottom - fb.v < self.d.min_dl_px:
+            self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
+            return None
+        if not self._bands_ok(img, fb, kind):
+            self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
+            self._reject(kind, r, b, "edge-on strip whose spine edge is not seen")
             return None
+        if self._why is not None:
+            self._reject(kind, r, b, "accepted")
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
         segs = [s for s in (r, b) if s is not None]
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
@@ -316,7 +374,8 @@ class MarkerDetector:
     # ------------------------------------------------------------------ fine
     def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
         """Full-resolution check of B's banding: a black band at least ~half as tall as the
-        border line above it, a white one below, black much darker than white."""
+        border line above it and a white one below, with the colour model's relations
+        (vision/kernels.band_class) to the colour band between them."""
         H, W = img.shape[:2]
         dl = f.v_bottom - f.v
         m = max(1, int(round(0.55 * dl)))
@@ -335,12 +394,13 @@ class MarkerDetector:
         t0, b1 = max(0, t0), min(H, b1)
         if not (0 <= c < W) or t1 - t0 < min(3, m) or b1 - b0 < min(3, m):
             return False
-        above = img[t0:t1, c].astype(np.float32)
-        below = img[b0:b1, c].astype(np.float32)
-        va, vb = above.max(axis=1), below.max(axis=1)
-        sb = (vb - below.min(axis=1)) / np.maximum(vb, 1.0)
-        white = median(vb)
-        return median(va) < 0.3 * white and median(sb) * 255 < self.d.white_sat_max and white > self.d.val_min
+        v0, v1 = math.ceil(f.v) + 1, math.floor(f.v_bottom)
+        if v1 <= v0:
+            v0, v1 = int(round(0.5 * (f.v + f.v_bottom))), int(round(0.5 * (f.v + f.v_bottom))) + 1
+        k = np.median(img[t0:t1, c].astype(np.float64), axis=0)
+        w = np.median(img[b0:b1, c].astype(np.float64), axis=0)
+        col = np.median(img[v0:v1, c].astype(np.float64), axis=0)
+        return band_class(k, col, w, self._lut, *self._model[2:]) > 0
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:

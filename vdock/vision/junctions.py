@@ -51,6 +51,10 @@ class Segment:
     bot_l: float
     bot_r: float
     score: float
+    # BGR black and white references of the segment's band (coarse search only): the colour
+    # model classifies what lies beside the segment against them (same panel, same light)
+    kref: Optional[tuple] = None
+    wref: Optional[tuple] = None
 
     @property
     def left(self) -> float:
@@ -179,6 +183,8 @@ class JunctionRefiner:
             return None
         widths = [s.w for s in (left, right) if s is not None]
         r = int(max(2, min(self.r_cfg, min(widths) // 2 - 1)))
+        if left is not None and right is not None:  # a gap (a blurred spine): the window spans it
+            r = max(r, min(int(math.ceil(0.5 * (right.left - left.right))) + 2, self.r_cfg + int(h // 2)))
         # rows in the middle of the colour band; for a silhouette also rows of the black and
         # white bands (the spine is their edge too), which keep the edge visible against a
         # wall of the segment's own colour (plain Python: a dozen numbers)
@@ -258,13 +264,12 @@ class JunctionRefiner:
             if st is None:
                 continue
             u0, r = st["u"], st["r"]
-            # a silhouette strip of 2 px (a panel seen edge-on): the window is centred on the
-            # background side's pixel, so that the strip side's two plateau samples are the strip
-            seg = job.right if job.pair[0] == "bg" else job.left if job.pair[1] == "bg" else None
-            if seg is not None and seg.w < 4:
-                centre = math.floor(u0) if job.pair[0] == "bg" else math.ceil(u0)
-            else:
-                centre = round(u0)
+            # a strip of 2 px on one side (a panel seen edge-on, in a silhouette or beside the
+            # other panel): the window is centred on the other side's pixel, so that the strip
+            # side's two plateau samples are the strip
+            narrow_r = job.right is not None and job.right.w < 4 and (job.left is None or job.left.w >= 4)
+            narrow_l = job.left is not None and job.left.w < 4 and (job.right is None or job.right.w >= 4)
+            centre = math.floor(u0) if narrow_r else math.ceil(u0) if narrow_l else round(u0)
             c0 = int(centre) - r
             if c0 < 0 or c0 + 2 * r + 1 > W:
                 setups[j] = None

@@ -14,36 +14,183 @@ from numba import njit
 
 
 @njit(cache=True)
-def banded_runs(cls, sch, vch, black_k, white_sat_max, white_ratio):
+def hue_class(b, g, r, lut, sat_min):
+    """Colour class (1-4, 0 none) of a BGR triple by its hue (``lut``: class of each OpenCV hue
+    0-180), or 0 when its saturation (max - min) / max is below ``sat_min`` (0..1)."""
+    h, sat = hue_sat(b, g, r)
+    if sat <= 0 or sat < sat_min:
+        return 0
+    return lut[int(h * 0.5 + 0.5) % 180]
+
+
+@njit(cache=True)
+def hue_sat(b, g, r):
+    """HSV hue (degrees) and saturation (0..1) of a BGR triple."""
+    mx = max(b, max(g, r))
+    mn = min(b, min(g, r))
+    c = mx - mn
+    if mx <= 0 or c <= 0:
+        return 0.0, 0.0
+    if mx == r:
+        h = 60.0 * (g - b) / c
+        if h < 0:
+            h += 360.0
+    elif mx == g:
+        h = 60.0 * (b - r) / c + 120.0
+    else:
+        h = 60.0 * (r - g) / c + 240.0
+    return h, c / mx
+
+
+@njit(cache=True)
+def lit_paper(w, sat_max, cast_sat_max):
+    """Can ``w`` (BGR) be white paper under some light?  Grey (saturation up to ``sat_max``), or
+    tinted along the light's own colours, the blackbody locus: warm (hue 10-60 deg, from a
+    camera that balances a tungsten lamp only partly) or cool (190-240 deg), up to
+    ``cast_sat_max``.  A light never turns paper green, magenta or cyan, a painted wall may."""
+    h, sat = hue_sat(w[0], w[1], w[2])
+    if sat <= sat_max:
+        return True
+    return sat <= cast_sat_max and ((10.0 <= h <= 60.0) or (190.0 <= h <= 240.0))
+
+
+@njit(cache=True)
+def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max):
+    """The marker's colour model: the class of colour ``c`` (BGR) between the black band ``k``
+    above and the white band ``w`` below it, or 0 when they are not the marker's banding.
+
+    Relations only, no absolute level: a print's inks never reflect more than its paper in any
+    channel, and its black less than every ink's brightest channel; so the white band is at
+    least ``white_k`` times the colour in every channel (and brighter overall), the black band's
+    brightest channel below ``black_k`` times the colour's and its sum below ``black_white_k``
+    times the white's; and the white must be paper under some light (:func:`lit_paper`).  The colour is then classified after the two-point normalisation
+    (c - k) / (w - k) per channel, which removes the light's colour and level (a camera's
+    partial white balance, exposure, shade) and the print's paper tint and black level."""
+    kmx = max(k[0], max(k[1], k[2]))
+    cmx = max(c[0], max(c[1], c[2]))
+    if kmx >= black_k * cmx or (k[0] + k[1] + k[2]) >= black_white_k * (w[0] + w[1] + w[2]):
+        return 0
+    if w[0] + w[1] + w[2] < 1.08 * (c[0] + c[1] + c[2]) or not lit_paper(w, white_sat_max, white_cast_sat_max):
+        return 0
+    for i in range(3):
+        if w[i] < white_k * c[i]:
+            return 0
+    n0 = (c[0] - k[0]) / max(w[0] - k[0], 1.0)
+    n1 = (c[1] - k[1]) / max(w[1] - k[1], 1.0)
+    n2 = (c[2] - k[2]) / max(w[2] - k[2], 1.0)
+    if max(n0, max(n1, n2)) < 0.15:
+        return 0
+    return hue_class(max(n0, 0.0), max(n1, 0.0), max(n2, 0.0), lut, sat_min)
+
+
+@njit(cache=True)
+def _differs(ref_mx, ref_mn, mx, mn, jump, slack):
+    """Has a pixel's brightest (``mx``) or darkest (``mn``) channel left the run's (a factor
+    ``jump``, plus ``slack`` levels of noise on the small darkest channel of a saturated colour)?"""
+    return (mx > jump * ref_mx + 0.25 * slack or ref_mx > jump * mx + 0.25 * slack
+            or mn > jump * ref_mn + slack or ref_mn > jump * mn + slack)
+
+
+@njit(cache=True)
+def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                white_cast_sat_max):
     """The colour classes (1-4) of the pixels whose vertical run has the marker's banding, 0
-    elsewhere: the pixel above the run dark (value < ``black_k`` times the run's mid value),
-    the pixel below bright (> ``white_ratio`` times it) and grey (saturation <
-    ``white_sat_max``).  A run of 3 rows or more is judged one row further out, past its
-    anti-aliased ends.  Runs must be at least 2 rows long and end inside the image."""
-    H, W = cls.shape
+    elsewhere; with, at those pixels, the black (``kref``) and white (``wref``) references the
+    run was judged against.
+
+    A run is a vertical stretch of chromatic pixels (max - min channel >= ``chroma_min``)
+    whose brightest and darkest channels stay within a factor ``jump`` of the run's mean: black ink, the colour and a tinted white split there even when the light makes
+    all three chromatic.  A run of 2 rows or more, ending inside the image, is judged by
+    :func:`band_class` on its interior mean, the pixel above it and the pixel below it (one row
+    further out for runs of 3 rows or more, past their anti-aliased ends)."""
+    H, W = bgr.shape[0], bgr.shape[1]
     lab = np.zeros((H, W), np.uint8)
-    cur = np.zeros(W, np.uint8)  # class of the open run in each column (0: none)
-    beg = np.zeros(W, np.int64)
-    for r in range(H + 1):
-        for c in range(W):
-            v = cls[r, c] if r < H else 0
-            if v == cur[c]:
+    kref = np.zeros((H, W, 3), np.uint8)
+    wref = np.zeros((H, W, 3), np.uint8)
+    kk = np.zeros(3)
+    ww = np.zeros(3)
+    cc = np.zeros(3)
+    slack = 2.0 * chroma_min
+    for col in range(W):
+        r = 0
+        while r < H:
+            b0, g0, r0 = float(bgr[r, col, 0]), float(bgr[r, col, 1]), float(bgr[r, col, 2])
+            mx0 = max(b0, max(g0, r0))
+            mn0 = min(b0, min(g0, r0))
+            if mx0 - mn0 < chroma_min:
+                r += 1
                 continue
-            u = cur[c]
-            if u != 0:  # close the run u in rows beg[c] .. r-1
-                s = beg[c]
-                ln = r - s
-                k = 1 if ln >= 3 else 0
-                ra, rb = s - 1 - k, r + k
-                if ln >= 2 and ra >= 0 and rb < H:
-                    vr = np.float32(vch[(s + r) >> 1, c])
-                    if (vch[ra, c] < black_k * vr and sch[rb, c] < white_sat_max
-                            and vch[rb, c] > white_ratio * vr):
-                        for i in range(s, r):
-                            lab[i, c] = u
-            cur[c] = v
-            beg[c] = r
-    return lab
+            s = r
+            r += 1
+            while r < H:
+                b1, g1, r1 = float(bgr[r, col, 0]), float(bgr[r, col, 1]), float(bgr[r, col, 2])
+                mx1 = max(b1, max(g1, r1))
+                mn1 = min(b1, min(g1, r1))
+                if mx1 - mn1 < chroma_min or _differs(mx0, mn0, mx1, mn1, jump, slack):
+                    break
+                n = r - s  # the reference is the run's running mean
+                mx0 = (mx0 * n + mx1) / (n + 1)
+                mn0 = (mn0 * n + mn1) / (n + 1)
+                r += 1
+            e = r
+            ln = e - s
+            if ln < 2:
+                continue
+            k = 1 if ln >= 3 else 0
+            ra, rb = s - 1 - k, e + k
+            if ra < 0 or rb >= H:
+                continue
+            i0, i1 = s + k, e - k
+            # the references: two rows of each band where the image has them (one noisy pixel
+            # must not decide a column)
+            ra2 = ra - 1 if ra >= 1 else ra
+            rb2 = rb + 1 if rb + 1 < H else rb
+            for ch in range(3):
+                acc = 0.0
+                for i in range(i0, i1):
+                    acc += float(bgr[i, col, ch])
+                cc[ch] = acc / (i1 - i0)
+                kk[ch] = 0.5 * (float(bgr[ra, col, ch]) + float(bgr[ra2, col, ch]))
+                ww[ch] = 0.5 * (float(bgr[rb, col, ch]) + float(bgr[rb2, col, ch]))
+            cid = band_class(kk, cc, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                             white_cast_sat_max)
+            if cid and k == 1:
+                # an anti-aliased end row that is mostly colour belongs to the band (as with a
+                # class image: the segment's first and last rows are the ones more than half
+                # covered): the brightest channel says how much black, the darkest how much white
+                kmx, cmx = max(kk[0], max(kk[1], kk[2])), max(cc[0], max(cc[1], cc[2]))
+                wmn, cmn = min(ww[0], min(ww[1], ww[2])), min(cc[0], min(cc[1], cc[2]))
+                pa = bgr[s - 1, col]
+                pb = bgr[e, col]
+                fa = (max(float(pa[0]), max(float(pa[1]), float(pa[2]))) - kmx) / max(cmx - kmx, 1.0)
+                fb = (wmn - min(float(pb[0]), min(float(pb[1]), float(pb[2])))) / max(wmn - cmn, 1.0)
+                if fa > 0.5:
+                    s -= 1
+                if fb > 0.5:
+                    e += 1
+            if cid:
+                for i in range(s, e):
+                    lab[i, col] = cid
+                    for ch in range(3):
+                        kref[i, col, ch] = np.uint8(kk[ch] + 0.5)
+                        wref[i, col, ch] = np.uint8(ww[ch] + 0.5)
+    return lab, kref, wref
+
+
+@njit(cache=True)
+def classify_patch(patch, k, w, lut, sat_min):
+    """Colour classes of a patch's pixels after the two-point normalisation against the black
+    ``k`` and white ``w`` references of the segment it lies beside (same panel, same light)."""
+    H, W = patch.shape[0], patch.shape[1]
+    out = np.zeros((H, W), np.uint8)
+    for i in range(H):
+        for j in range(W):
+            n0 = (patch[i, j, 0] - k[0]) / max(w[0] - k[0], 1.0)
+            n1 = (patch[i, j, 1] - k[1]) / max(w[1] - k[1], 1.0)
+            n2 = (patch[i, j, 2] - k[2]) / max(w[2] - k[2], 1.0)
+            if max(n0, max(n1, n2)) >= 0.15:
+                out[i, j] = hue_class(max(n0, 0.0), max(n1, 0.0), max(n2, 0.0), lut, sat_min)
+    return out
 
 
 @njit(cache=True)
@@ -133,7 +280,8 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
 
     Profile n samples ``kn[n]`` pixels from ``start[n]`` down column ``t[n]`` (``vertical``)
     or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``.  The levels either side
-    are the means of its first and last two samples, pooled over the profiles of its group
+    are the means of its first and last two samples (the end samples alone in a window of 5
+    or fewer, which a blurred edge fills), pooled over the profiles of its group
     unless ``pooled`` is False for it.  A profile whose levels differ by less than
     ``min_contrast`` in the direction ``sign`` (+1 rising, -1 falling, 0 either) has no edge."""
     H, W = img.shape[0], img.shape[1]
@@ -149,8 +297,12 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
             else:
                 rr, cc = t[n], min(max(start[n] + i, 0), W - 1)
             prof[n, i] = img[rr, cc, 0] * wts[n, 0] + img[rr, cc, 1] * wts[n, 1] + img[rr, cc, 2] * wts[n, 2]
-        a[n] = prof[n, 0] + prof[n, 1]
-        b[n] = prof[n, kn[n] - 2] + prof[n, kn[n] - 1]
+        if kn[n] <= 5:  # a window squeezed by a strip: the end samples are the nearest to a plateau
+            a[n] = 2.0 * prof[n, 0]
+            b[n] = 2.0 * prof[n, kn[n] - 1]
+        else:
+            a[n] = prof[n, 0] + prof[n, 1]
+            b[n] = prof[n, kn[n] - 2] + prof[n, kn[n] - 1]
         ga[g[n]] += a[n]
         gb[g[n]] += b[n]
         gn[g[n]] += 1.0
@@ -257,8 +409,11 @@ def warm_up() -> None:
     global _warm
     if _warm:
         return
-    u8 = np.zeros((8, 8), np.uint8)
-    banded_runs(u8, u8, u8, 0.75, 90.0, 0.7)
+    u8 = np.zeros((8, 8, 3), np.uint8)
+    lut = np.zeros(256, np.uint8)
+    banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
+    classify_patch(u8, np.zeros(3), np.ones(3), lut, 0.3)
+    band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),

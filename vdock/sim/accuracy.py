@@ -17,8 +17,9 @@ from vdock.benchmark import Marker
 from vdock.config import Config
 from vdock.features import Features
 from vdock.sim.nuisance import Nuisance
+from vdock.sim.real_light import EFFECTS, Light, PrintLook, palette_config
 from vdock.sim.renderer import Renderer
-from vdock.sim.virtual_camera import VirtualCamera
+from vdock.camera_model import VirtualCamera
 
 
 @dataclass
@@ -50,20 +51,28 @@ def _visible(cfg: Config, marker: Marker, truth: Features, x: float, y: float, h
 
 
 def sample_views(cfg: Config, n: int, seed: int = 0, empty_fraction: float = 0.15, nuisance: float = 1.0,
-                 scenes: int = 8) -> Iterator[View]:
-    """``n`` seeded views; about ``empty_fraction`` of them without the marker."""
+                 scenes: int = 8, light: float = 0.0, effects: frozenset = EFFECTS) -> Iterator[View]:
+    """``n`` seeded views; about ``empty_fraction`` of them without the marker.
+
+    ``light`` > 0: each scene is a site with its own print and light (:mod:`vdock.sim.real_light`)
+    at that severity, which replace the simple nuisances; the poses are the same as with 0."""
     rng = np.random.default_rng(seed)
-    renderers = [Renderer(cfg, seed=int(rng.integers(1 << 30)), clutter=int(rng.integers(60, 220)))
-                 for _ in range(scenes)]
+    lrng = np.random.default_rng([seed, 11])
+    looks = [PrintLook.of(cfg.benchmark.colours, lrng, light, effects) for _ in range(scenes + 2)]
+    pcfg = [palette_config(cfg, lk) if light > 0 else cfg for lk in looks]
+    renderers = [Renderer(pcfg[k], seed=int(rng.integers(1 << 30)), clutter=int(rng.integers(60, 220)))
+                 for k in range(scenes)]
     # the hard case: a wall of the marker's green (and one blue) right behind it
     from vdock.sim.renderer import panorama
     g, b = cfg.benchmark.colours.green, cfg.benchmark.colours.blue
-    renderers.append(Renderer(cfg, background=panorama(cfg, 7, 80, wall_bgr=(int(g[2]), int(g[1]), int(g[0])))))
-    renderers.append(Renderer(cfg, background=panorama(cfg, 8, 80, wall_bgr=(int(b[2]), int(b[1]), int(b[0])))))
+    renderers.append(Renderer(pcfg[-2], background=panorama(cfg, 7, 80, wall_bgr=(int(g[2]), int(g[1]), int(g[0])))))
+    renderers.append(Renderer(pcfg[-1], background=panorama(cfg, 8, 80, wall_bgr=(int(b[2]), int(b[1]), int(b[0])))))
+    lights = [Light.of(np.random.default_rng([seed, 12, k]), light, lk.gloss, effects) for k, lk in enumerate(looks)]
     vc = VirtualCamera(cfg)
     marker = Marker.of(cfg.benchmark)
     for i in range(n):
-        r = renderers[i % len(renderers)]
+        k = i % len(renderers)
+        r = renderers[k]
         empty = rng.random() < empty_fraction
         area = ("S1", "S2", "S3")[i % 3]
         d = rng.uniform(30, 380)
@@ -78,7 +87,7 @@ def sample_views(cfg: Config, n: int, seed: int = 0, empty_fraction: float = 0.1
         to_b = math.atan2(-y, -x)
         h = to_b + math.radians(rng.uniform(-18, 18))
         nz = Nuisance.random(rng, nuisance)
-        img = r.render(x, y, h, 0.0, nz, marker=not empty)
+        img = r.render(x, y, h, 0.0, nz, marker=not empty, light=lights[k] if light > 0 else None)
         truth = Features.none() if empty else vc.observe(x, y, h, 0.0)
         yield View(img, truth, (x, y, h), marker.area(x, y), empty,
                    not empty and _visible(cfg, marker, truth, x, y, h, "B"),
@@ -150,11 +159,13 @@ class Score:
         }
 
 
-def evaluate(cfg: Config, n: int = 300, seed: int = 0, detector=None) -> Score:
+def evaluate(cfg: Config, n: int = 300, seed: int = 0, detector=None, light: float = 0.0,
+             effects: frozenset = EFFECTS) -> Score:
+    """The detector's score on ``n`` seeded views (``light``: real-light severity, 0 = ideal colours)."""
     from vdock.vision.detector import MarkerDetector
 
     det = detector or MarkerDetector(cfg)
     sc = Score()
-    for i, v in enumerate(sample_views(cfg, n, seed)):
+    for i, v in enumerate(sample_views(cfg, n, seed, light=light, effects=effects)):
         sc.add(i, v, det.detect(v.image).features)
     return sc

@@ -1,0 +1,262 @@
+"""Real light for the renderer: a printed marker seen by a real camera, seeded, one severity knob.
+
+The ideal renderer paints the marker in benchmark.md's design colours.  A print on
+paper under room light never looks like that; this module models what changes,
+in the order light goes through it:
+
+- :class:`PrintLook` (one per print): each ink's hue shifted, its saturation and
+  value lowered; a black ink that is a dark, tinted grey; a paper that is not
+  white but a slightly warm light grey.  Inks are multiplied onto the paper, so no
+  ink is ever lighter than the paper in any channel (as on a real print).
+- :class:`Light` (one per site or run): an illuminant of 2700-6500 K that the
+  camera white-balances only partly, an exposure, the lens's vignetting.
+- per frame (:meth:`Light.apply`): a soft-edged shadow across part of the view in
+  about a third of the frames, a specular highlight of the glossy print on the
+  marker, horizontal motion blur (the caller passes the blur of the camera's turn
+  during the exposure), defocus, shot noise plus read noise, JPEG.
+
+Severity 0 is the ideal camera (the image is returned unchanged); severity 1 is at
+least as harsh as each effect's range above.  All randomness comes from the
+generator the caller passes, so a seed gives the same frames.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from vdock.sim.nuisance import box_kernel
+
+_INKS = ("red", "green", "blue", "yellow")
+# the groups of effects, for ablation (the accuracy table per effect): all on by default
+EFFECTS = frozenset({"ink", "illuminant", "shade", "sensor"})
+
+# sRGB <-> linear, as 8-bit lookup tables (encode through a 4096-step table)
+_DECODE = np.array([((i / 255.0) / 12.92 if i / 255.0 <= 0.04045 else ((i / 255.0 + 0.055) / 1.055) ** 2.4)
+                    for i in range(256)], np.float32)
+_ENC_N = 4096
+_ENCODE = np.array([255.0 * (x * 12.92 if x <= 0.0031308 else 1.055 * x ** (1 / 2.4) - 0.055)
+                    for x in np.linspace(0.0, 1.0, _ENC_N)], np.float32)
+_ENCODE = np.clip(_ENCODE + 0.5, 0, 255).astype(np.uint8)
+
+
+def srgb_to_linear(img: np.ndarray) -> np.ndarray:
+    """uint8 sRGB -> float32 linear in [0, 1]."""
+    return cv2.LUT(img, _DECODE) if img.ndim == 3 else _DECODE[img]
+
+
+def linear_to_srgb(lin: np.ndarray) -> np.ndarray:
+    """float32 linear (clipped to [0, 1]) -> uint8 sRGB."""
+    idx = np.clip(lin * (_ENC_N - 1) + 0.5, 0, _ENC_N - 1).astype(np.uint16)
+    return _ENCODE[idx]
+
+
+def blackbody_rgb(kelvin: float) -> np.ndarray:
+    """Linear RGB of a blackbody at ``kelvin`` relative to 6500 K (= (1, 1, 1)).
+
+    Tanner Helland's fit of the Planckian locus in sRGB, decoded to linear."""
+
+    def srgb(t: float) -> np.ndarray:
+        t = t / 100.0
+        r = 255.0 if t <= 66 else 329.698727446 * (t - 60) ** -0.1332047592
+        g = 99.4708025861 * math.log(t) - 161.1195681661 if t <= 66 else 288.1221695283 * (t - 60) ** -0.0755148492
+        b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.5177312231 * math.log(t - 10) - 305.0447927307)
+        rgb = np.clip(np.array([r, g, b]) / 255.0, 0.0, 1.0)
+        return np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+
+    return srgb(kelvin) / srgb(6500.0)
+
+
+def _rgb255(h: float, s: float, v: float) -> list[float]:
+    return [255.0 * c for c in colorsys.hsv_to_rgb(h % 1.0, min(max(s, 0.0), 1.0), min(max(v, 0.0), 1.0))]
+
+
+@dataclass
+class PrintLook:
+    """The sRGB colours (0-255, RGB order as in the config) one print shows under white light."""
+
+    colours: dict  # name -> [r, g, b] for red, green, blue, yellow, black, white
+    gloss: float = 0.0  # 0..1: strength of the glossy print's specular highlights
+
+    @staticmethod
+    def of(design, rng: np.random.Generator, severity: float, effects: frozenset = EFFECTS) -> "PrintLook":
+        """A random print of the design colours (``benchmark.colours``) at ``severity`` 0..1
+        (the design colours themselves without ``"ink"`` in ``effects``; a glossy one with "shade")."""
+        s = float(severity)
+        if s <= 0 or "ink" not in effects:
+            if s > 0 and "shade" in effects:
+                return PrintLook({k: list(getattr(design, k)) for k in (*_INKS, "black", "white")},
+                                 float(s * rng.uniform(0.0, 0.5)))
+            return PrintLook({k: list(getattr(design, k)) for k in (*_INKS, "black", "white")}, 0.0)
+        # paper: value 0.94 down to 0.74, slightly warm (hue 30-50 deg, saturation up to 0.08)
+        paper = np.array(_rgb255(rng.uniform(30, 50) / 360.0, s * rng.uniform(0.0, 0.08),
+                                 0.94 - s * rng.uniform(0.0, 0.20)))
+        white = np.array(design.white, float)
+        out = {"white": paper.tolist()}
+        for name in _INKS:
+            h, sat, val = colorsys.rgb_to_hsv(*(np.array(getattr(design, name), float) / 255.0))
+            h += s * rng.uniform(-10.0, 10.0) / 360.0
+            sat *= 1.0 - s * rng.uniform(0.0, 0.45)
+            val *= 1.0 - s * rng.uniform(0.0, 0.35)
+            ink = np.array(_rgb255(h, sat, val)) / np.maximum(white, 1.0)  # ink transmittance
+            out[name] = np.clip(ink * paper, 0, 255).tolist()
+        # black ink: value up to 0.3, tinted
+        out["black"] = _rgb255(rng.uniform(0, 1), s * rng.uniform(0.0, 0.3),
+                               float(np.asarray(design.black).max()) / 255.0 + s * rng.uniform(0.0, 0.22))
+        return PrintLook(out, float(s * rng.uniform(0.0, 0.5)) if "shade" in effects else 0.0)
+
+
+@dataclass
+class Light:
+    """One site's light and camera: illuminant, partial white balance, exposure, vignetting,
+    plus the ranges its frames draw shadows, highlights, noise and compression from."""
+
+    severity: float = 0.0
+    kelvin: float = 6500.0
+    wb_fraction: float = 1.0  # how much of the illuminant's cast the camera's white balance removes
+    exposure: float = 1.0
+    vignetting: float = 0.0  # light lost in the image corners (0.45 = 45 %)
+    gloss: float = 0.0
+    shot_full_well: float = 1e9  # photo-electrons at full scale: shot noise sd = sqrt(x / N)
+    read_sigma: float = 0.0  # read noise sd, 8-bit levels at linear full scale
+    effects: frozenset = EFFECTS
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
+    _gain: Optional[np.ndarray] = field(default=None, repr=False)
+
+    @staticmethod
+    def of(rng: np.random.Generator, severity: float, gloss: float = 0.0, effects: frozenset = EFFECTS) -> "Light":
+        """A random site's light at ``severity`` 0..1, with only the groups in ``effects``."""
+        s = float(severity)
+        if s <= 0:
+            return Light(rng=rng)
+        lt = Light(
+            severity=s,
+            kelvin=6500.0 - s * rng.uniform(0.0, 3800.0),
+            wb_fraction=1.0 - s * rng.uniform(0.1, 0.5),
+            exposure=float(np.exp(s * rng.uniform(np.log(0.5), np.log(1.4)))),
+            vignetting=s * rng.uniform(0.0, 0.45),
+            gloss=gloss,
+            shot_full_well=float(np.exp(min(rng.uniform(np.log(300.0), np.log(3000.0)) / s, np.log(1e9)))),
+            read_sigma=s * rng.uniform(0.5, 3.0),
+            effects=frozenset(effects),
+            rng=rng,
+        )
+        if "illuminant" not in effects:
+            lt.kelvin, lt.wb_fraction, lt.exposure = 6500.0, 1.0, 1.0
+        if "shade" not in effects:
+            lt.vignetting, lt.gloss = 0.0, 0.0
+        if "sensor" not in effects:
+            lt.shot_full_well, lt.read_sigma = 1e9, 0.0
+        return lt
+
+    def channel_gains(self) -> np.ndarray:
+        """BGR gain of the light after the camera's white balance, times the exposure."""
+        rgb = blackbody_rgb(self.kelvin) ** (1.0 - self.wb_fraction)
+        rgb = rgb / rgb[1]  # balance keeps green
+        return (self.exposure * rgb[::-1]).astype(np.float32)
+
+    def _vignette(self, h: int, w: int) -> np.ndarray:
+        if self._gain is None or self._gain.shape != (h, w):
+            yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+            r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
+            self._gain = (1.0 - self.vignetting * r2).astype(np.float32)
+        return self._gain
+
+    def _shadow(self, h: int, w: int) -> np.ndarray:
+        """A soft-edged half-plane of shade (down to 35 % of the light) at a random angle."""
+        rng, s = self.rng, self.severity
+        depth = 1.0 - s * rng.uniform(0.2, 0.65)
+        ang = rng.uniform(0, 2 * math.pi)
+        width = rng.uniform(4.0, 60.0)
+        cx, cy = rng.uniform(0.15, 0.85) * w, rng.uniform(0.15, 0.85) * h
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        d = (xx - cx) * math.cos(ang) + (yy - cy) * math.sin(ang)
+        t = np.clip(0.5 + d / width, 0.0, 1.0)
+        t = t * t * (3 - 2 * t)
+        return (1.0 - (1.0 - depth) * t).astype(np.float32)
+
+    def apply(self, img: np.ndarray, marker_alpha: Optional[np.ndarray] = None, blur_px: Optional[float] = None,
+              jpeg: bool = True) -> np.ndarray:
+        """The camera's uint8 BGR frame of the scene ``img`` (uint8 BGR, as under white light).
+
+        ``marker_alpha`` (H x W float32 or None): where the print is, for its highlights.
+        ``blur_px``: horizontal motion blur during the exposure; None draws one at random."""
+        if self.severity <= 0:
+            return img
+        rng, s = self.rng, self.severity
+        h, w = img.shape[:2]
+        lin = srgb_to_linear(img)
+        gain = self._vignette(h, w)
+        shade, sensor = "shade" in self.effects, "sensor" in self.effects
+        if shade and rng.random() < 1.0 / 3.0:
+            gain = gain * self._shadow(h, w)
+        lin *= gain[:, :, None]
+        lin *= self.channel_gains()[None, None, :]
+        if marker_alpha is not None and self.gloss > 0 and rng.random() < 0.4:
+            ys, xs = np.nonzero(marker_alpha > 0.5)
+            if len(xs):
+                i = int(rng.integers(len(xs)))
+                sig = rng.uniform(3.0, 25.0)
+                x0, y0 = float(xs[i]), float(ys[i])
+                r = int(3 * sig) + 1
+                ya, yb, xa, xb = max(0, int(y0) - r), min(h, int(y0) + r + 1), max(0, int(x0) - r), min(w, int(x0) + r + 1)
+                yy, xx = np.mgrid[ya:yb, xa:xb].astype(np.float32)
+                blob = np.exp(-((xx - x0) ** 2 + (yy - y0) ** 2) / (2 * sig * sig)) * marker_alpha[ya:yb, xa:xb]
+                lin[ya:yb, xa:xb] += (self.gloss * rng.uniform(0.3, 1.0) * self.exposure * blob)[:, :, None]
+        if blur_px is None:
+            blur_px = s * rng.uniform(0.0, 15.0) if sensor and rng.random() < 0.5 else 0.0
+        if blur_px >= 0.5:
+            lin = cv2.filter2D(lin, -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)
+        if sensor and rng.random() < 0.5:
+            lin = cv2.GaussianBlur(lin, (0, 0), 0.2 + s * rng.uniform(0.0, 0.7))
+        # shot noise (signal dependent) and read noise, in linear units
+        np.clip(lin, 0.0, 1.0, out=lin)
+        sd = np.sqrt(lin / self.shot_full_well + (self.read_sigma / 255.0) ** 2)
+        noise = np.empty(lin.shape, np.float32)
+        cv2.setRNGSeed(int(rng.integers(1 << 31)))
+        cv2.randn(noise.reshape(h, -1), 0.0, 1.0)
+        lin += noise * sd
+        out = linear_to_srgb(lin)
+        if jpeg and sensor and rng.random() < 0.7:
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.uniform(60, 95))])
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return out
+
+
+def palette_config(cfg, look: PrintLook):
+    """A copy of ``cfg`` whose marker colours are the print's (the renderer paints from them)."""
+    import copy
+
+    c2 = copy.deepcopy(cfg)
+    for k, v in look.colours.items():
+        setattr(c2.benchmark.colours, k, [float(x) for x in v])
+    return c2
+
+
+@dataclass
+class SiteCamera:
+    """One site's print, light and exposure time, as a closed-loop sim sees them for a whole run."""
+
+    cfg: object  # the config with the print's colours (what the renderer paints)
+    light: Light
+    exposure_s: float  # shutter time: motion blur = image speed x this
+
+    @staticmethod
+    def of(cfg, seed: int, severity: Optional[float] = None) -> "SiteCamera":
+        """``severity``: None takes ``cfg.sim.real_light``."""
+        s = float(cfg.sim.real_light if severity is None else severity)
+        rng = np.random.default_rng([int(seed), 21])
+        look = PrintLook.of(cfg.benchmark.colours, rng, s)
+        light = Light.of(np.random.default_rng([int(seed), 22]), s, look.gloss)
+        # a dimmer scene gets a longer shutter from the camera's auto exposure: 10-20 ms
+        exposure_s = 0.01 * (1.0 + s * float(rng.uniform(0.0, 1.0)))
+        return SiteCamera(palette_config(cfg, look) if s > 0 else cfg, light, exposure_s)
+
+    def blur_px(self, image_rate_rad_s: float, kx_px: float) -> float:
+        """Horizontal motion blur of a camera turning at ``image_rate_rad_s`` during the exposure."""
+        return abs(image_rate_rad_s) * kx_px * self.exposure_s
