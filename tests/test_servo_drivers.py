@@ -3,6 +3,7 @@
 import time
 
 import pytest
+import serial
 
 from vdock.drivers.interfaces import DeviceError
 from vdock.drivers.servo import protocol2 as p2
@@ -19,6 +20,16 @@ def dxl(cfg):
     emu.close()
 
 
+def _settle(s, target_deg, timeout_s=3.0):
+    """Read until the servo is at ``target_deg``; the seconds it took."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if abs(s.read_angle_deg() - target_deg) < 0.09:
+            return time.monotonic() - t0
+        time.sleep(0.005)
+    raise AssertionError(f"servo at {s.read_angle_deg():.2f}, not {target_deg}")
+
+
 def test_dynamixel_setup_and_angles(dxl):
     emu, cfg = dxl
     s = Dynamixel2Servo(cfg.servo)
@@ -28,9 +39,19 @@ def test_dynamixel_setup_and_angles(dxl):
     s.set_angle_deg(30.0)
     goal = p2.s32(emu.writes[-1][1])
     assert emu.writes[-1][0] == GOAL_POSITION and goal == round((180 + 30) / (360 / 4096))
-    assert s.read_angle_deg() == pytest.approx(30.0, abs=0.09)
+    _settle(s, 30.0)
     s.set_angle_deg(500)  # clamped to the configured limit
-    assert s.read_angle_deg() == pytest.approx(cfg.servo.max_deg, abs=0.09)
+    _settle(s, cfg.servo.max_deg)
+    s.close()
+
+
+def test_dynamixel_moves_at_profile_velocity(dxl):
+    emu, cfg = dxl
+    cfg.servo.speed_deg_s = 90.0
+    s = Dynamixel2Servo(cfg.servo)
+    s.set_angle_deg(45.0)
+    t = _settle(s, 45.0)
+    assert 0.4 < t < 0.65, t  # 45 deg at 90 deg/s (Profile Velocity 65 x 0.229 rpm = 89.3 deg/s)
     s.close()
 
 
@@ -41,7 +62,7 @@ def test_dynamixel_direction_and_offset(dxl):
     s = Dynamixel2Servo(cfg.servo)
     s.set_angle_deg(20.0)
     assert p2.s32(emu.writes[-1][1]) == round((150 - 20) / (360 / 4096))
-    assert s.read_angle_deg() == pytest.approx(20.0, abs=0.09)
+    _settle(s, 20.0)
     s.close()
 
 
@@ -75,6 +96,43 @@ def test_dynamixel_hardware_alert(dxl):
     emu.hw_error = 1 << 5
     with pytest.raises(DeviceError, match="overload"):
         s.read_angle_deg()
+    assert not emu.torque  # the overload is in the Shutdown mask: torque cleared
+    s.close()
+
+
+@pytest.mark.parametrize("allowed", [False, True])
+def test_dynamixel_in_alarm_at_start_is_rebooted_only_when_allowed(dxl, allowed):
+    emu, cfg = dxl
+    emu.trip(1 << 5)
+    cfg.servo.reboot_on_error = allowed
+    if not allowed:
+        with pytest.raises(DeviceError, match=r"in alarm \(overload\).*servo.reboot_on_error"):
+            Dynamixel2Servo(cfg.servo)
+        assert emu.reboots == 0
+        return
+    s = Dynamixel2Servo(cfg.servo)
+    assert emu.reboots == 1 and emu.torque and emu.hw_error == 0
+    assert "rebooted out of alarm (overload)" in s.describe()
+    s.set_angle_deg(10.0)
+    _settle(s, 10.0)
+    s.close()
+
+
+def test_dynamixel_reads_do_not_reconfigure_the_port(dxl):
+    """pyserial's timeout setter is a tcsetattr: once per read was the old behaviour."""
+    emu, cfg = dxl
+    s = Dynamixel2Servo(cfg.servo)
+    calls = []
+    original = s.port._reconfigure_port
+    s.port._reconfigure_port = lambda *a, **k: (calls.append(1), original(*a, **k))
+    for _ in range(20):
+        s.read_angle_deg()
+    emu.silent = True
+    t0 = time.monotonic()
+    with pytest.raises(DeviceError, match="no answer"):
+        s.read_angle_deg()
+    elapsed = time.monotonic() - t0
+    assert calls == [] and elapsed < (cfg.servo.retries + 1) * (cfg.servo.timeout_s + 0.01) + 0.05
     s.close()
 
 

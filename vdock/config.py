@@ -54,6 +54,13 @@ class CameraConfig:
     # Hardware capture: device index ("0"), video file, or GStreamer pipeline.
     source: str = _f("0")
     fps: float = _f(30.0, gt=0)
+    # Stable colours (drivers/camera): null leaves the camera's automatic control alone.  Values are
+    # the capture backend's units (V4L2: exposure_time_absolute in 100 us, gain and white balance
+    # temperature in K as the driver gives them); `vdock hw check` says which were accepted.
+    exposure: Optional[float] = _f(None)  # manual exposure (auto exposure off)
+    gain: Optional[float] = _f(None)
+    white_balance_k: Optional[float] = _f(None, gt=0)  # manual white balance (auto white balance off)
+    lock_auto: bool = _f(False)  # auto exposure and white balance off, keeping the values they settled on
 
     def matrix(self):
         import numpy as np
@@ -216,6 +223,9 @@ class ServoConfig:
     speed_deg_s: float = _f(180.0, gt=0)
     timeout_s: float = _f(0.03, gt=0)  # per attempt; a dead servo is known after (retries + 1) x this
     retries: int = _f(2, lo=0, hi=10)
+    # Dynamixel: a servo in alarm (hardware error, torque cleared) is rebooted (0x08) at start and in
+    # `vdock hw check`; false: it is reported and must be power-cycled
+    reboot_on_error: bool = _f(False)
     maestro_center_us: float = _f(1500.0, gt=0)  # pulse at eps_s = 0
     maestro_us_per_deg: float = _f(10.0, gt=0)
 
@@ -235,6 +245,14 @@ class BaseConfig:
     channel: str = _f("can0")
     bitrate: int = _f(500000, gt=0)
     command_period_s: float = _f(0.02, gt=0)  # AgileX expects 0x111 at 50 Hz
+    # the periodic command goes to zero when send() has been quiet this long (a stalled loop), and
+    # stops after zero_hold_s of zeros; well under the AgileX base's own 500 ms timeout
+    send_deadline_s: float = _f(0.2, gt=0, hi=0.45)
+    zero_hold_s: float = _f(0.5, lo=0)
+    # AgileX: which fault/warning map reads 0x211's error bytes (agilex_errors.py)
+    model: str = _f("scout", choices=("scout", "tracer", "bunker", "hunter"))
+    # AgileX: clear latched faults with 0x441 (the model's "clear all" code) when the base reports one
+    clear_errors: bool = _f(False)
     dbc_file: Optional[str] = _f(None)  # protocol dbc: the user's DBC file
     # protocol dbc: which message/signal carries what ("Message.Signal"), and scales to cm/s, rad/s
     cmd_v_signal: str = _f("")
@@ -287,6 +305,11 @@ class Config:
     base: BaseConfig = field(default_factory=BaseConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+
+    def validate(self, prefix: str, src) -> None:
+        if self.base.protocol != "sim" and self.base.send_deadline_s < 1.5 / self.runtime.rate_hz:
+            raise ConfigError("base.send_deadline_s", f"must be at least 1.5 loop periods "
+                              f"({1.5 / self.runtime.rate_hz:.3f} s at runtime.rate_hz {self.runtime.rate_hz:g})", src)
 
 
 # --------------------------------------------------------------------------- loading

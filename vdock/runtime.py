@@ -2,10 +2,12 @@
 supervisor (state machine) -> servo and base, at a fixed rate.
 
 Only this loop reads a clock.  Watchdogs: no fresh frame, a servo error or
-timeout, base feedback silent or reporting an e-stop or a fault: the base is
-commanded to zero at once, the servo holds, the cause is logged and reported,
-and the loop resumes when healthy (``runtime.on_fault: wait``) or exits.
-Every cycle is logged (flushed), with its latency and deadline misses.
+timeout, base feedback silent or reporting an e-stop or a fault (a named one:
+"RC has priority", "standby", a fault bit): the base is commanded to zero at
+once, the servo holds, the cause is logged and reported, and the loop resumes
+when healthy (``runtime.on_fault: wait``) or exits.  A base *warning* (low
+battery, RC link lost) is logged and reported and docking goes on.  Every
+cycle is logged (flushed), with its latency and deadline misses.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from vdock.runlog import CsvLog
 from vdock.vision.pipeline import VisionPipeline
 from vdock.vision.tracker import camera_rate
 
-RUN_FIELDS = ("t_s", "state", "fault", "frame_seq", "frame_age_ms", "servo_deg", "B_f", "u_L", "u_B", "u_R", "dl",
+RUN_FIELDS = ("t_s", "state", "fault", "warning", "frame_seq", "frame_age_ms", "servo_deg", "B_f", "u_L", "u_B", "u_R", "dl",
               "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg", "fb_v_cm_s", "fb_w_rad_s", "contact", "latency_ms",
               "deadline_miss")
 
@@ -60,6 +62,7 @@ class RunReport:
     detail: str = ""
     cycles: int = 0
     faults: list = field(default_factory=list)  # (t_s, cause)
+    warnings: list = field(default_factory=list)  # (t_s, warning) each time the base's warning changes to one
     latency_ms: list = field(default_factory=list)
     period_ms: list = field(default_factory=list)
     deadline_misses: int = 0
@@ -136,6 +139,7 @@ class RuntimeLoop:
         last_fb_seq, last_fb = -1, w0
         fault, fault_since, healthy_since = "", 0.0, None
         servo_prev: Optional[float] = None
+        warning = ""
         prev_now = t0
         k = 0
         try:
@@ -164,7 +168,11 @@ class RuntimeLoop:
                 except DeviceError as exc:
                     cause = cause or str(exc)
                 cause = cause or self._health(frame, last_seq, last_fresh, fb, last_fb_seq, last_fb, real)
-                row = {"t_s": round(now - t0, 4), "frame_seq": frame.seq if frame else "",
+                if fb is not None and fb.warning != warning:
+                    warning = fb.warning
+                    if warning:
+                        rep.warnings.append((round(now - t0, 3), f"base: {warning}"))
+                row = {"t_s": round(now - t0, 4), "warning": warning, "frame_seq": frame.seq if frame else "",
                        "frame_age_ms": round(1e3 * (now - frame.stamp_s), 2) if frame else "",
                        "servo_deg": servo_deg, "fb_v_cm_s": fb.v_cm_s if fb else None,
                        "fb_w_rad_s": fb.w_rad_s if fb else None, "contact": int(bool(fb and fb.contact))}

@@ -19,17 +19,23 @@ def _servo(cfg) -> str:
 
 
 def _base(cfg) -> str:
+    """OK with warnings listed; FAIL on no feedback, an e-stop or a fault (RC priority, standby included)."""
     from vdock.drivers import make_base
+    from vdock.drivers.base.can_base import state_text
     b = make_base(cfg)
+    name = getattr(b, "name", "base")
     try:
         f0 = b.feedback().seq
         time.sleep(0.5)
         f = b.feedback()
         n = f.seq - f0
         if n == 0:
-            raise DeviceError(b.name if hasattr(b, "name") else "base", "no feedback in 0.5 s")
-        state = "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")
-        return f"{b.describe()}; state {state}; feedback {n / 0.5:.0f} msg/s"
+            raise DeviceError(name, "no feedback in 0.5 s")
+        cleared = getattr(b, "clears", 0)
+        note = f"; 0x441 error clear sent {cleared}x" if cleared else ""
+        if f.estop or f.fault:
+            raise DeviceError(name, f"{state_text(f)}{note}")
+        return f"{b.describe()}; feedback {n / 0.5:.0f} msg/s{note}"
     finally:
         b.close()
 
@@ -42,7 +48,11 @@ def _camera(cfg) -> str:
         time.sleep(0.5)
         f1 = c.latest()
         fps = (f1.seq - f0.seq) / max(1e-6, f1.stamp_s - f0.stamp_s) if f1 is not None and f1.seq > f0.seq else 0.0
-        return f"camera {cfg.camera.source}: {f0.image.shape[1]}x{f0.image.shape[0]}, {fps:.1f} fps measured"
+        from vdock.drivers.camera.controls import report
+        locks = report(getattr(c, "controls", []))
+        locks = f"; {locks}" if locks else ""
+        return (f"camera {cfg.camera.source}: {f0.image.shape[1]}x{f0.image.shape[0]}, {fps:.1f} fps measured"
+                f"{locks}")
     finally:
         c.close()
 

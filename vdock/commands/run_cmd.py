@@ -64,7 +64,7 @@ def start_emulators(cfg, world) -> list:
     if cfg.base.protocol == "agilex":
         import uuid
         cfg.base.interface, cfg.base.channel = "virtual", f"vdock-hil-{uuid.uuid4().hex[:8]}"
-        emus.append(AgileXEmulator("virtual", cfg.base.channel, world))
+        emus.append(AgileXEmulator("virtual", cfg.base.channel, world, model=cfg.base.model))
     else:
         cfg.base.protocol = "sim"
     return emus
@@ -114,13 +114,16 @@ def run(args) -> int:
             d.close()
     lat = sorted(rep.latency_ms)
     summ = {"docked": rep.docked, "reason": rep.reason, "detail": rep.detail, "cycles": rep.cycles,
-            "faults": [{"t_s": t, "cause": c} for t, c in rep.faults], "deadline_misses": rep.deadline_misses,
+            "faults": [{"t_s": t, "cause": c} for t, c in rep.faults],
+            "warnings": [{"t_s": t, "warning": w} for t, w in rep.warnings], "deadline_misses": rep.deadline_misses,
             "latency_ms": {"p50": round(statistics.median(lat), 3) if lat else None,
                            "p99": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))], 3) if lat else None},
             "states": [{"state": s, "t_start_s": t} for s, t in rep.states], "interrupted": rep.interrupted}
     write_json(out / "summary.json", summ)
     for t, c in rep.faults:
         print(f"fault at {t:.2f} s: {c}", file=sys.stderr)
+    for t, w in rep.warnings:
+        print(f"warning at {t:.2f} s: {w}", file=sys.stderr)
     verdict = "docked" if rep.docked else f"NOT docked: {rep.reason} ({rep.detail})"
     print(f"{verdict}; {rep.cycles} cycles, latency p50 {summ['latency_ms']['p50']} ms, "
           f"p99 {summ['latency_ms']['p99']} ms, {rep.deadline_misses} deadline misses; wrote {out}")

@@ -77,6 +77,7 @@ class BaseFeedback:
     seq: int = 0  # increases with each feedback message
     odom_left_mm: Optional[int] = None
     odom_right_mm: Optional[int] = None
+    warning: str = ""  # non-empty when the base warns (e.g. low battery): reported, docking goes on
 
 
 class Base(abc.ABC):

@@ -9,9 +9,12 @@ import serial
 from vdock.drivers.interfaces import DeviceError, PanServo
 
 
-def open_port(device: str, port: str, baudrate: int, timeout_s: float) -> serial.Serial:
+def open_port(device: str, port: str, baudrate: int, timeout_s: float,
+              read_timeout_s: Optional[float] = None) -> serial.Serial:
+    """``timeout_s`` for writes (and reads, unless ``read_timeout_s`` is given)."""
+    read_timeout = timeout_s if read_timeout_s is None else read_timeout_s
     try:
-        return serial.serial_for_url(port, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
+        return serial.serial_for_url(port, baudrate=baudrate, timeout=read_timeout, write_timeout=timeout_s)
     except (serial.SerialException, ValueError, OSError) as exc:
         raise DeviceError(device, f"cannot open {port}: {exc}") from None
 

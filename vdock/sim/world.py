@@ -29,6 +29,7 @@ class World:
         self.robot = RobotState(x, y, math.radians(h))
         self.servo_deg = scenario.servo_deg
         self.servo_goal_deg = scenario.servo_deg
+        self.servo_speed_deg_s: Optional[float] = None  # set by an emulated servo (its Profile Velocity)
         self.cmd_v = 0.0
         self.cmd_w = 0.0
         self.t = 0.0
@@ -66,7 +67,8 @@ class World:
                                             self.robot.heading_rad)
             v, w = (0.0, 0.0) if self.estop else (self.cmd_v, self.cmd_w)
             self.robot = _hull(self.cfg, refresh(self.robot, v, w, dt, s.t_v_s, s.t_w_s, s.substeps))
-            step = self.cfg.servo.speed_deg_s * dt
+            speed = self.servo_speed_deg_s if self.servo_speed_deg_s is not None else self.cfg.servo.speed_deg_s
+            step = speed * dt
             d = self.servo_goal_deg - self.servo_deg
             self.servo_deg = self.servo_goal_deg if abs(d) <= step else self.servo_deg + math.copysign(step, d)
 

@@ -1,15 +1,23 @@
 """Bases over CAN (python-can), messages defined in a DBC file (cantools).
 
 ``DbcBase``: any base described by a user's DBC and a mapping of which
-"Message.signal" carries v, w, e-stop and the docking contact.  ``AgileXBase``:
-AgileX protocol V2 (Scout, Tracer, Bunker) with the DBC shipped in the
-package: CAN control mode (0x421), motion command 0x111 sent periodically at
-50 Hz (the base stops by itself 500 ms after the last one), motion state 0x221,
-system state 0x211 (e-stop, faults), odometry 0x311.
+"Message.signal" carries v, w, e-stop and the docking contact.  The motion
+command is re-sent every ``command_period_s`` by a :class:`CommandSender`
+that zeroes it when ``send()`` has been quiet for ``send_deadline_s`` (a
+stalled loop), then stops.  A command beyond the DBC's range of its signal is
+a DeviceError (a misconfigured scale), never a silent clamp.
+
+``AgileXBase``: AgileX protocol V2 (Scout, Tracer, Bunker, Hunter) with the DBC
+shipped in the package: CAN control mode (0x421, re-sent while 0x211 reports
+another mode: standby or RC priority are named faults), motion command 0x111,
+motion state 0x221, system state 0x211 (e-stop, per-model warnings and faults,
+agilex_errors.py), odometry 0x311, error clearing 0x441 behind
+``base.clear_errors``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from importlib import resources
@@ -19,6 +27,8 @@ import can
 import cantools
 
 from vdock.config import BaseConfig
+from vdock.drivers.base import agilex_errors as agx
+from vdock.drivers.base.command_sender import CommandSender
 from vdock.drivers.interfaces import Base, BaseFeedback, DeviceError
 
 
@@ -70,12 +80,14 @@ class DbcBase(Base):
         self._fb = BaseFeedback()
         self._last_rx = 0.0
         self.rx_count = 0
+        self._tx_error = ""
         self.bus = open_bus(cfg, self.name)
-        self._task = None
+        self.sender: Optional[CommandSender] = None
         self._notifier = can.Notifier(self.bus, [self._on_message], timeout=0.05)
         try:
             self._enable()
-            self._task = self.bus.send_periodic(self._frame(0.0, 0.0), cfg.command_period_s)
+            self.sender = CommandSender(self.bus, self._frame(0.0, 0.0), cfg.command_period_s, cfg.send_deadline_s,
+                                        cfg.zero_hold_s, self._on_tx_error)
         except can.CanError as exc:
             self.close()
             raise DeviceError(self.name, f"cannot send: {exc}") from None
@@ -90,19 +102,45 @@ class DbcBase(Base):
     # ------------------------------------------------------------------ tx
     def _frame(self, v_cm_s: float, w_rad_s: float) -> can.Message:
         sig = {s.name: 0 for s in self._cmd_msg.signals}
-        sig[self._map["cmd_v_signal"][1]] = v_cm_s / self.cfg.v_scale_cm_s
-        sig[self._map["cmd_w_signal"][1]] = w_rad_s / self.cfg.w_scale_rad_s
-        data = self._cmd_msg.encode(sig, scaling=True, strict=False)
+        for key, value, scale_key in (("cmd_v_signal", v_cm_s, "v_scale_cm_s"), ("cmd_w_signal", w_rad_s, "w_scale_rad_s")):
+            name = self._map[key][1]
+            sig[name] = value / getattr(self.cfg, scale_key)
+            self._check_range(self._cmd_msg.get_signal_by_name(name), sig[name], value, scale_key)
+        try:
+            data = self._cmd_msg.encode(sig, scaling=True, strict=False)
+        except (OverflowError, cantools.database.EncodeError) as exc:  # beyond the raw field
+            raise DeviceError(self.name, f"cannot encode the command: {exc}; check base.v_scale_cm_s "
+                                         f"and base.w_scale_rad_s") from None
         return can.Message(arbitration_id=self._cmd_msg.frame_id, data=data, is_extended_id=False)
+
+    def _check_range(self, signal, physical: float, value: float, scale_key: str) -> None:
+        lo, hi = signal.minimum, signal.maximum
+        if (lo is not None and physical < lo) or (hi is not None and physical > hi):
+            raise DeviceError(self.name, f"command {value:g} gives {self._cmd_msg.name}.{signal.name} = {physical:g}, "
+                                         f"beyond the DBC's range [{lo:g}, {hi:g}]; check base.{scale_key}")
+
+    def _on_tx_error(self, exc: Exception) -> None:
+        self._tx_error = str(exc)
 
     def send(self, v_cm_s: float, w_rad_s: float) -> None:
         msg = self._frame(v_cm_s, w_rad_s)
+        if self._tx_error:
+            err, self._tx_error = self._tx_error, ""
+            raise DeviceError(self.name, f"periodic send failed: {err}")
         try:
-            if self._task is not None:
-                self._task.modify_data(msg)
+            if self.sender is not None:
+                self.sender.update(msg)
             self.bus.send(msg)  # at once, not at the next period
         except can.CanError as exc:
             raise DeviceError(self.name, f"send failed: {exc}") from None
+
+    def _send_frame(self, name: str, signals: dict) -> None:
+        """One frame of the DBC's ``name`` now (from any thread; a failure is only recorded)."""
+        m = self.db.get_message_by_name(name)
+        try:
+            self.bus.send(can.Message(arbitration_id=m.frame_id, data=m.encode(signals), is_extended_id=False))
+        except can.CanError as exc:
+            self._tx_error = str(exc)
 
     # ------------------------------------------------------------------ rx
     def _on_message(self, msg: can.Message) -> None:
@@ -138,21 +176,18 @@ class DbcBase(Base):
 
     def feedback(self) -> BaseFeedback:
         with self._lock:
-            f = self._fb
-            return BaseFeedback(f.v_cm_s, f.w_rad_s, f.estop, f.fault, f.contact, f.seq, f.odom_left_mm,
-                                f.odom_right_mm)
+            return dataclasses.replace(self._fb)
 
     def describe(self) -> str:
         f = self.feedback()
-        state = "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")
-        return f"{self.name}: {state}, v {f.v_cm_s:+.1f} cm/s, w {f.w_rad_s:+.3f} rad/s"
+        warn = f"; warning {f.warning}" if f.warning else ""
+        return f"{self.name}: {state_text(f)}{warn}, v {f.v_cm_s:+.1f} cm/s, w {f.w_rad_s:+.3f} rad/s"
 
     def close(self) -> None:
         try:
-            if self._task is not None:
-                self._task.modify_data(self._frame(0.0, 0.0))
-                self.bus.send(self._frame(0.0, 0.0))
-                self._task.stop()
+            if self.sender is not None:
+                self.sender.close()
+            self.bus.send(self._frame(0.0, 0.0))
         except Exception:  # noqa: BLE001 - closing a broken bus
             pass
         try:
@@ -165,13 +200,25 @@ class DbcBase(Base):
             pass
 
 
-AGILEX_STATES = {0: "", 1: "e-stop", 2: "exception"}
+def state_text(f: BaseFeedback) -> str:
+    """"E-STOP", "fault ..." or "normal": what a status line says of the base."""
+    return "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")
 
 
 class AgileXBase(DbcBase):
+    MODE_RESEND_S = 0.1  # re-send 0x421 at most this often while another mode is reported
+    CLEAR_EVERY_S = 1.0  # with base.clear_errors: 0x441 at most this often while a fault is reported
+    MODE_WAIT_S = 0.3  # at start: wait this long for 0x211 to confirm CAN mode
+
     def __init__(self, cfg: BaseConfig):
         with resources.files("vdock.data").joinpath("agilex_v2.dbc").open() as fh:
             db = cantools.database.load_string(fh.read(), "dbc")
+        self.control_mode: Optional[int] = None
+        self.battery_v: Optional[float] = None
+        self.error_code = 0
+        self.mode_requests = 0  # 0x421 frames sent
+        self.clears = 0  # 0x441 frames sent
+        self._last_mode_req = self._last_clear = -1e9
         super().__init__(cfg, db, "agilex")
 
     @staticmethod
@@ -180,21 +227,45 @@ class AgileXBase(DbcBase):
                 "fb_v_signal": "MotionState.linear_velocity", "fb_w_signal": "MotionState.angular_velocity",
                 "contact_signal": "DockContact.contact"}.get(key, "")
 
+    def _request_can_mode(self) -> None:
+        self._last_mode_req = time.monotonic()
+        self.mode_requests += 1
+        self._send_frame("ControlModeSet", {"control_mode": agx.CAN_MODE})
+
     def _enable(self) -> None:
-        m = self.db.get_message_by_name("ControlModeSet")
-        self.bus.send(can.Message(arbitration_id=m.frame_id, data=m.encode({"control_mode": 1}),
-                                  is_extended_id=False))
+        """Ask for CAN mode and wait briefly for 0x211 to confirm it (if not, feedback names the mode)."""
+        self._request_can_mode()
+        t_end = time.monotonic() + self.MODE_WAIT_S
+        while time.monotonic() < t_end and self.control_mode != agx.CAN_MODE:
+            time.sleep(0.005)
 
     def _extra(self, name: str, dec: dict, fb: BaseFeedback) -> bool:
         if name == "SystemState":
-            st = int(dec["vehicle_state"])
-            fb.estop = st == 1
-            code = int(dec.get("error_code", 0))
-            fb.fault = AGILEX_STATES.get(st, f"state {st}") if st != 1 else ""
-            if code and not fb.fault:
-                fb.fault = f"error code 0x{code:04x}"
+            self._system_state(dec, fb)
             return True
         if name == "Odometry":
             fb.odom_left_mm, fb.odom_right_mm = int(dec["left_wheel"]), int(dec["right_wheel"])
             return True
         return False
+
+    def _system_state(self, dec: dict, fb: BaseFeedback) -> None:
+        st, mode, code = int(dec["vehicle_state"]), int(dec["control_mode"]), int(dec.get("error_code", 0))
+        self.control_mode, self.error_code, self.battery_v = mode, code, float(dec["battery_voltage"])
+        errors = agx.decode_errors(self.cfg.model, code)
+        faults = [agx.VEHICLE_STATES.get(st, f"vehicle state {st}")] if st > 1 else []
+        faults += [agx.mode_fault(mode)] if mode != agx.CAN_MODE else []
+        faults += errors.faults
+        fb.estop = st == 1
+        fb.fault = "; ".join(f for f in faults if f)
+        fb.warning = "; ".join(errors.warnings)
+        now = time.monotonic()
+        if mode != agx.CAN_MODE and now - self._last_mode_req >= self.MODE_RESEND_S:
+            self._request_can_mode()
+        if self.cfg.clear_errors and (errors.faults or st == 2) and now - self._last_clear >= self.CLEAR_EVERY_S:
+            self._last_clear = now
+            self.clears += 1
+            self._send_frame("ErrorClear", {"clear_code": agx.CLEAR_ALL[self.cfg.model]})
+
+    def describe(self) -> str:
+        extra = f", battery {self.battery_v:.1f} V" if self.battery_v is not None else ""
+        return super().describe() + extra

@@ -2,7 +2,9 @@
 
 A capture thread keeps only the newest frame, so latency does not pile up;
 each frame carries its capture time and a sequence number, and the source
-says when frames stop coming (missing) or stop changing (frozen).
+says when frames stop coming (missing) or stop changing (frozen).  Exposure,
+gain and white balance are locked as the config asks (controls.py);
+``controls`` says what the camera accepted and ignored.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Optional
 
 import cv2
 from vdock.config import CameraConfig
+from vdock.drivers.camera.controls import apply_controls, report
 from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
 
 
@@ -37,6 +40,7 @@ class OpenCVCamera(CameraSource):
         self.source = source if source is not None else cfg.source
         self.name = f"camera {self.source}"
         self.cap = _open(self.source, cfg)
+        self.controls = apply_controls(self.cap, cfg, self.cap.getBackendName())
         self.is_file = not self.source.isdigit() and "!" not in self.source
         self._pace = 1.0 / (self.cap.get(cv2.CAP_PROP_FPS) or cfg.fps) if (self.is_file and realtime_file) else 0.0
         self._lock = threading.Lock()
@@ -84,7 +88,8 @@ class OpenCVCamera(CameraSource):
         f = self.latest()
         size = f"{f.image.shape[1]}x{f.image.shape[0]}" if f is not None else "no frame yet"
         fps = self.cap.get(cv2.CAP_PROP_FPS)
-        return f"{self.name}: {size}, {fps:.0f} fps"
+        locks = f"; {report(self.controls)}" if self.controls else ""
+        return f"{self.name}: {size}, {fps:.0f} fps{locks}"
 
     def close(self) -> None:
         self._stop.set()

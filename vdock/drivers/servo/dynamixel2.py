@@ -3,6 +3,12 @@
 Control table (XL430/XM430): torque enable 64, hardware error status 70,
 operating mode 11, profile velocity 112, goal position 116, present position
 132; 4096 ticks per turn, counter-clockwise positive.
+
+A servo in alarm (a hardware error cleared its torque; only REBOOT recovers it)
+is rebooted at start when ``servo.reboot_on_error`` allows it, else reported.
+The port's read timeout is set once (a short poll); each answer is awaited
+until its own deadline without reconfiguring the port (pyserial's timeout
+setter is a tcsetattr on every call).
 """
 
 from __future__ import annotations
@@ -24,17 +30,24 @@ GOAL_POSITION, PRESENT_POSITION = 116, 132
 POSITION_MODE = 3
 DEG_PER_TICK = 360.0 / 4096
 HW_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder", 4: "electrical shock", 5: "overload"}
+POLL_S = 0.005  # the port's read timeout: how late past its deadline an absent answer is noticed
+REBOOT_WAIT_S = 1.0  # a rebooting servo answers a ping within this
 MODELS = {1060: "XL430-W250", 1020: "XM430-W350", 1030: "XM430-W210", 1120: "XM540-W270", 1000: "XH430-W350"}
+
+
+class ServoAlarm(DeviceError):
+    """The servo's status has the Alert bit: a hardware error, torque off until a reboot."""
 
 
 class Dynamixel2Servo(SerialServo):
     def __init__(self, cfg: ServoConfig):
         self.cfg = cfg
         self.name = f"servo dynamixel2 id {cfg.id} on {cfg.port}"
-        self.port = open_port(self.name, cfg.port, cfg.baudrate, cfg.timeout_s)
+        self.port = open_port(self.name, cfg.port, cfg.baudrate, cfg.timeout_s, min(POLL_S, cfg.timeout_s))
         self._rx = b""
         self.model: Optional[str] = None
         self.last_angle: Optional[float] = None
+        self.recovered = ""  # what a reboot at start recovered from
         try:
             self._setup()
         except DeviceError:
@@ -42,7 +55,7 @@ class Dynamixel2Servo(SerialServo):
             raise
 
     # ------------------------------------------------------------------ transport
-    def _transact(self, inst: int, params: bytes = b"") -> p2.Status:
+    def _transact(self, inst: int, params: bytes = b"", allow_alert: bool = False) -> p2.Status:
         pkt = p2.packet(self.cfg.id, inst, params)
         last = "no answer"
         for _ in range(self.cfg.retries + 1):
@@ -64,8 +77,8 @@ class Dynamixel2Servo(SerialServo):
                 continue
             if st.error & 0x7F:
                 raise DeviceError(self.name, f"status error: {st.error_text()}")
-            if st.alert:
-                raise DeviceError(self.name, f"hardware alert: {self._hw_error_text()}")
+            if st.alert and not allow_alert:
+                raise ServoAlarm(self.name, f"hardware alert: {self._hw_error_text()}")
             return st
         raise DeviceError(self.name, last)
 
@@ -74,11 +87,9 @@ class Dynamixel2Servo(SerialServo):
             st, self._rx = p2.parse_status(self._rx)
             if st is not None:
                 return st
-            left = deadline - time.monotonic()
-            if left <= 0:
+            if time.monotonic() >= deadline:
                 return None
-            self.port.timeout = left
-            chunk = self.port.read(max(1, self.port.in_waiting or 1))
+            chunk = self.port.read(max(1, self.port.in_waiting))
             if chunk:
                 self._rx += chunk
 
@@ -105,7 +116,9 @@ class Dynamixel2Servo(SerialServo):
 
     # ------------------------------------------------------------------ setup and use
     def _setup(self) -> None:
-        st = self._transact(p2.PING)
+        st = self._transact(p2.PING, allow_alert=True)
+        if st.alert:
+            st = self._recover()
         if len(st.params) >= 2:
             num = st.params[0] | (st.params[1] << 8)
             self.model = MODELS.get(num, f"model {num}")
@@ -114,6 +127,26 @@ class Dynamixel2Servo(SerialServo):
         rpm = self.cfg.speed_deg_s / 6.0
         self._write(PROFILE_VELOCITY, p2.u32(max(1, int(round(rpm / 0.229)))))
         self._write(TORQUE_ENABLE, b"\x01")
+
+    def _recover(self) -> p2.Status:
+        """A servo in alarm: reboot it if the config allows, else say what to do."""
+        what = self._hw_error_text()
+        if not self.cfg.reboot_on_error:
+            raise ServoAlarm(self.name, f"in alarm ({what}), torque off: power-cycle it, or set "
+                                        f"servo.reboot_on_error: true to reboot it at start")
+        self._transact(p2.REBOOT, allow_alert=True)
+        t_end = time.monotonic() + REBOOT_WAIT_S
+        while True:
+            try:
+                st = self._transact(p2.PING)
+                break
+            except ServoAlarm:
+                raise ServoAlarm(self.name, f"still in alarm after a reboot ({self._hw_error_text()})") from None
+            except DeviceError:
+                if time.monotonic() > t_end:
+                    raise DeviceError(self.name, f"no answer within {REBOOT_WAIT_S:.1f} s of a reboot") from None
+        self.recovered = f"rebooted out of alarm ({what})"
+        return st
 
     def _to_ticks(self, eps_deg: float) -> int:
         c = self.cfg
@@ -132,4 +165,5 @@ class Dynamixel2Servo(SerialServo):
         return self.last_angle
 
     def describe(self) -> str:
-        return f"{self.model or 'Dynamixel'} id {self.cfg.id} on {self.cfg.port}{self._at()}"
+        note = f"; {self.recovered}" if self.recovered else ""
+        return f"{self.model or 'Dynamixel'} id {self.cfg.id} on {self.cfg.port}{self._at()}{note}"
