@@ -33,3 +33,73 @@ def test_missing_camera(cfg):
     from vdock.drivers.interfaces import DeviceError
     with pytest.raises(DeviceError, match="cannot open"):
         OpenCVCamera(cfg.camera, "/nonexistent/video.mp4")
+
+
+class UvcLike:
+    """A capture's property interface as a UVC camera on V4L2 answers it: exposure in 100 us steps
+    clamped to 3-2047, auto exposure 1 (manual) or 3, white balance only with auto white balance off,
+    no gain control at all."""
+
+    def __init__(self):
+        import cv2
+        self.cv2 = cv2
+        self.props = {cv2.CAP_PROP_AUTO_EXPOSURE: 3.0, cv2.CAP_PROP_EXPOSURE: 156.0, cv2.CAP_PROP_AUTO_WB: 1.0,
+                      cv2.CAP_PROP_WB_TEMPERATURE: 4600.0}
+        self.calls = []
+
+    def set(self, prop, value):
+        self.calls.append(prop)
+        cv2 = self.cv2
+        if prop not in self.props:
+            return False
+        if prop == cv2.CAP_PROP_AUTO_EXPOSURE and value not in (1.0, 3.0):
+            return False
+        if prop == cv2.CAP_PROP_EXPOSURE:
+            value = float(min(2047, max(3, round(value))))
+        if prop == cv2.CAP_PROP_WB_TEMPERATURE and self.props[cv2.CAP_PROP_AUTO_WB]:
+            return True  # said yes, kept its own value
+        self.props[prop] = value
+        return True
+
+    def get(self, prop):
+        return self.props.get(prop, -1.0)
+
+
+def test_controls_report_accepted_adjusted_and_ignored(cfg):
+    import cv2
+
+    from vdock.drivers.camera.controls import apply_controls, report
+    cam = UvcLike()
+    cfg.camera.exposure, cfg.camera.gain, cfg.camera.white_balance_k = 5000.0, 8.0, 5000.0
+    res = apply_controls(cam, cfg.camera, "V4L2")
+    assert report(res) == ("auto exposure off accepted, exposure 5000 adjusted to 2047, gain 8 ignored, "
+                           "auto white balance off accepted, white balance 5000 K accepted")
+    assert cam.calls.index(cv2.CAP_PROP_AUTO_EXPOSURE) < cam.calls.index(cv2.CAP_PROP_EXPOSURE)  # auto off first
+    # lock_auto keeps what the camera settled on; a backend other than V4L2 is asked with 0.25 for "manual"
+    cam = UvcLike()
+    cfg.camera.exposure = cfg.camera.gain = cfg.camera.white_balance_k = None
+    cfg.camera.lock_auto = True
+    assert report(apply_controls(cam, cfg.camera, "V4L2")) == (
+        "auto exposure off accepted, exposure 156 accepted, auto white balance off accepted, "
+        "white balance 4600 K accepted")
+    assert report(apply_controls(UvcLike(), cfg.camera, "DSHOW")).startswith("auto exposure off ignored")
+    cfg.camera.lock_auto = False
+    assert apply_controls(UvcLike(), cfg.camera, "V4L2") == []  # nothing asked: the camera is left alone
+
+
+def test_a_video_file_ignores_every_control(cfg, tmp_path):
+    import cv2
+    import numpy as np
+
+    p = tmp_path / "w.avi"
+    w = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480))
+    for k in range(5):
+        w.write(np.full((480, 640, 3), 40 * k, np.uint8))
+    w.release()
+    cfg.camera.exposure, cfg.camera.gain, cfg.camera.white_balance_k = 100.0, 2.0, 4500.0
+    cam = OpenCVCamera(cfg.camera, str(p), realtime_file=False)
+    try:
+        assert [r.outcome for r in cam.controls] == ["ignored"] * 5
+        assert "exposure 100 ignored" in cam.describe()
+    finally:
+        cam.close()

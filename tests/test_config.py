@@ -36,6 +36,10 @@ def test_user_file_overrides_a_subset(tmp_path):
     ("benchmark: {colours: {red: [300, 0, 0]}}\n", "benchmark.colours.red[0]"),
     ("decision: {reset_pid_on_state_change: 1}\n", "decision.reset_pid_on_state_change"),
     ("camera: 5\n", "camera"),
+    ("base: {send_deadline_s: 0.6}\n", "base.send_deadline_s"),  # not under the base's own 500 ms
+    ("base: {protocol: agilex}\nruntime: {rate_hz: 5}\n", "base.send_deadline_s"),  # < 1.5 loop periods
+    ("base: {model: husky}\n", "base.model"),
+    ("camera: {white_balance_k: 0}\n", "camera.white_balance_k"),
     ("[1, 2]\n", "(top level)"),
     ("a: [\n", "(yaml)"),
 ])

@@ -59,10 +59,15 @@ FAULTS = {
     "serial port vanishes": lambda r: r.dxl.vanish(),
     "base feedback stops": lambda r: setattr(r.agx, "silent", True),
     "base e-stop": lambda r: setattr(r.agx, "estop", True),
+    "base fault bit": lambda r: r.agx.raise_error(0x0100),
+    "base RC priority": lambda r: setattr(r.agx, "rc_on", True),
+    "base standby": lambda r: (setattr(r.agx, "accept_mode_set", False), setattr(r.agx, "mode", 0)),
     "camera freezes": lambda r: setattr(r.cam, "frozen", True),
     "camera ends": lambda r: setattr(r.cam, "ended", True),
 }
 CAUSE = {"servo": "servo", "serial": "servo", "base feedback": "feedback silent", "base e-stop": "e-stop",
+         "base fault bit": "base: fault exception; under-voltage fault", "base RC": "RC has priority",
+         "base standby": "standby (control mode 0",
          "camera freezes": "no fresh frame", "camera ends": "stream ended"}
 
 
@@ -93,6 +98,30 @@ def test_fault_stops_the_base_within_200ms(cfg, tmp_path, name):
     rows = read_rows(rig.log)
     assert len(rows) >= 20 and rows[-1]["fault"] and all(r["t_s"] is not None for r in rows)
     assert any(r["state"] == "Adistance" for r in rows)  # the log before the fault is intact
+
+
+def test_stalled_loop_stops_the_base(cfg, tmp_path):
+    """The loop hangs after a send() (the process alive): the driver's deadline zeroes the base."""
+    rig = Rig(cfg, tmp_path)
+    hang = {}
+
+    def tick(dt):
+        rig.world.advance(dt)
+        if "t" not in hang and abs(rig.agx.v) > 0.01 and time.monotonic() - rig.t_start > 1.5:
+            hang["t"] = time.monotonic()
+            time.sleep(1.2)  # stalled inside the loop, after this cycle's send()
+            hang["v_at_end"] = rig.agx.v
+            rig.loop.stop_event.set()
+
+    rig.t_start = time.monotonic()
+    rig.loop.tick = tick
+    try:
+        rig.loop.run(max_time_s=8.0)
+    finally:
+        rig.close()
+    assert "t" in hang, "the robot never moved"
+    dt = rig.agx.stopped_at - hang["t"]
+    assert hang["v_at_end"] == 0.0 and dt < 0.5 and rig.agx.stop_cause == "zero command", dt
 
 
 def test_resumes_when_healthy(cfg, tmp_path):
@@ -142,6 +171,29 @@ def test_vdock_run_hil_docks(tmp_path):
     assert len(rows) == s["cycles"] or len(rows) >= s["cycles"] - 1
 
 
+def test_hil_docking_goes_on_with_a_low_battery_warning(cfg, tmp_path):
+    """--backend hil as `vdock run` builds it, the base warning from the start: docks, the warning logged."""
+    from vdock.commands.run_cmd import open_devices, start_emulators
+    from vdock.runtime import SteppedClock
+
+    cfg.servo.protocol, cfg.base.protocol, cfg.camera.source = "dynamixel2", "agilex", "sim"
+    world = World(cfg, Scenario("near", (0.0, -120.0, 90.0)))
+    emus = start_emulators(cfg, world)
+    agx = next(e for e in emus if isinstance(e, AgileXEmulator))
+    agx.raise_error(0x0200 | 0x0400)  # under-voltage warning, RC link lost
+    camera, servo, base = open_devices(cfg, world)
+    loop = RuntimeLoop(cfg, camera, servo, base, SteppedClock(), tmp_path / "log.csv", world.advance)
+    try:
+        rep = loop.run(max_time_s=200.0)
+    finally:
+        for d in (camera, servo, base, *emus):
+            d.close()
+    assert rep.docked and rep.faults == [], rep.detail
+    assert rep.warnings and rep.warnings[0][1] == "base: under-voltage warning; RC link lost"
+    rows = read_rows(tmp_path / "log.csv")
+    assert rows[-1]["warning"] == "under-voltage warning; RC link lost"
+
+
 def test_vdock_run_hil_maestro_and_sim_backend(tmp_path):
     sc = tmp_path / "near.yaml"
     sc.write_text("start: [0, -120, 90]\n")
@@ -178,6 +230,42 @@ def test_hw_check(cfg, tmp_path, capsys):
     finally:
         dxl.close()
         agx.close()
+
+
+@pytest.mark.parametrize("inject,line", [
+    (lambda a: setattr(a, "rc_on", True), "base   FAIL base agilex on virtual:{ch}: fault RC has priority (control mode 3"),
+    (lambda a: (setattr(a, "accept_mode_set", False)), "base   FAIL base agilex on virtual:{ch}: fault standby (control mode 0"),
+    (lambda a: a.raise_error(0x0100), "base   FAIL base agilex on virtual:{ch}: fault exception; under-voltage fault"),
+    (lambda a: a.raise_error(0x0200), "base   OK   base agilex on virtual:{ch}: normal; warning under-voltage warning"),
+])
+def test_hw_check_names_base_faults_and_warnings(cfg, tmp_path, capsys, inject, line):
+    dxl = DynamixelEmulator(1)
+    dxl.trip(1 << 2)  # overheating: in alarm, rebooted because the config allows it
+    ch = f"hw-{uuid.uuid4().hex[:6]}"
+    agx = AgileXEmulator("virtual", ch)
+    inject(agx)
+    vid = tmp_path / "cam.avi"
+    out = VideoOut(vid, (640, 480), 30)
+    r = Renderer(cfg)
+    for k in range(30):
+        out.write(r.render(0, -100 + k, math.pi / 2, 0))
+    out.close()
+    conf = tmp_path / "hw.yaml"
+    conf.write_text(f"servo: {{protocol: dynamixel2, port: '{dxl.port}', reboot_on_error: true}}\n"
+                    f"base: {{protocol: agilex, interface: virtual, channel: {ch}}}\n"
+                    f"camera: {{source: '{vid}', exposure: 120, gain: 4, lock_auto: true}}\n")
+    try:
+        rc = main(["hw", "check", "--config", str(conf)])
+    finally:
+        dxl.close()
+        agx.close()
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[1].startswith(line.format(ch=ch)), lines[1]
+    assert rc == (0 if " OK " in line else 3)
+    assert lines[0].startswith("servo  OK   XL430-W250") and "rebooted out of alarm (overheating)" in lines[0]
+    # a video file takes no capture properties: every lock is reported as ignored
+    assert lines[2].startswith("camera OK") and ("auto exposure off ignored, exposure 120 ignored, gain 4 ignored, "
+                                                 "white balance lock ignored") in lines[2]
 
 
 def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
