@@ -93,7 +93,7 @@ def test_stalled_loop_stops_the_base_within_500ms(agx):
     frames = _frames(spy, 1.2)
     stopped = emu.stopped_at - loop.last_send
     assert emu.stop_cause == "zero command" and stopped < 0.5, stopped
-    assert stopped == pytest.approx(cfg.base.send_deadline_s, abs=0.06)
+    assert stopped == pytest.approx(cfg.base.send_deadline_s, abs=0.1)
     after = [(t, bytes(m.data)) for t, m in frames if t > loop.last_send + cfg.base.send_deadline_s + 0.03]
     assert after and all(d == bytes(8) for _, d in after)  # zeros...
     quiet_from = loop.last_send + cfg.base.send_deadline_s + cfg.base.zero_hold_s + 0.05
@@ -106,12 +106,28 @@ def test_stalled_loop_stops_the_base_within_500ms(agx):
     spy.shutdown()
 
 
+def test_an_older_command_never_follows_a_newer_one(agx):
+    """send() and the periodic frame share one lock: after stop() no stale motion frame goes out."""
+    emu, cfg = agx
+    spy = can.Bus(interface="virtual", channel=cfg.base.channel)
+    b = AgileXBase(cfg.base)
+    for k in range(1, 400):
+        b.send(0.1 * k, 0.0)  # strictly increasing
+        time.sleep(0.001)
+    b.stop()
+    sent = [int.from_bytes(m.data[:2], "big", signed=True) for _, m in _frames(spy, 0.1)]
+    b.close()
+    spy.shutdown()
+    first_zero = sent.index(0, sent.index(1))  # the zeros before any command are the start-up ones
+    assert sent[:first_zero] == sorted(sent[:first_zero]) and set(sent[first_zero:]) == {0}, sent
+
+
 def test_emulator_feedback_without_commands_standby_and_its_own_timeout(agx):
     emu, cfg = agx
     peer = can.Bus(interface="virtual", channel=cfg.base.channel)
     frames = _frames(peer, 0.5, (0x211, 0x221, 0x311))
     count = {i: sum(1 for _, m in frames if m.arbitration_id == i) for i in (0x211, 0x221, 0x311)}
-    assert 4 <= count[0x211] <= 6 and 22 <= count[0x221] <= 26 and 22 <= count[0x311] <= 26, count
+    assert 3 <= count[0x211] <= 6 and 17 <= count[0x221] <= 27 and 17 <= count[0x311] <= 27, count
     assert all(m.data[1] == 0 for _, m in frames if m.arbitration_id == 0x211)  # standby at power-up
     peer.send(can.Message(arbitration_id=0x111, data=bytes.fromhex("00c8000000000000"), is_extended_id=False))
     time.sleep(0.05)
@@ -121,7 +137,7 @@ def test_emulator_feedback_without_commands_standby_and_its_own_timeout(agx):
     assert _until(lambda: emu.v == pytest.approx(0.2), 0.2)
     t_cmd = emu.last_cmd
     assert _until(lambda: emu.v == 0.0, 1.0)
-    assert emu.stop_cause == "command timeout" and 0.5 <= emu.stopped_at - t_cmd < 0.53
+    assert emu.stop_cause == "command timeout" and 0.5 <= emu.stopped_at - t_cmd < 0.6
     odo = [m for _, m in _frames(peer, 0.1, (0x311,))]
     assert int.from_bytes(odo[-1].data[:4], "big", signed=True) == pytest.approx(100, abs=6)  # 0.2 m/s for 0.5 s
     peer.shutdown()

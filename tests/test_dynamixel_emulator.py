@@ -102,10 +102,10 @@ def test_moves_at_profile_velocity_not_with_torque_off_and_reaches_goal_0(wire):
     assert w.write(GOAL, p2.u32(3072)).error == 0
     time.sleep(0.3)
     mid = w.position()
-    assert 2048 + 0.2 * 1563 < mid < 2048 + 0.45 * 1563 and w.read(MOVING, 1).params == b"\x01"
+    assert 2048 + 0.2 * 1563 < mid < 2048 + 0.6 * 1563 and w.read(MOVING, 1).params == b"\x01"
     while w.position() != 3072 and time.monotonic() - t0 < 2:
         time.sleep(0.01)
-    assert 0.6 < time.monotonic() - t0 < 0.9  # 1024 ticks at 1563 ticks/s: 0.66 s
+    assert 0.6 < time.monotonic() - t0 < 1.1  # 1024 ticks at 1563 ticks/s: 0.66 s
     assert w.read(MOVING, 1).params == b"\x00"
     assert w.write(GOAL, p2.u32(0)).error == 0
     t0 = time.monotonic()

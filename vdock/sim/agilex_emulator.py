@@ -140,7 +140,7 @@ class AgileXEmulator:
         next_state = next_motion = now
         prev = now
         while not self._stop.is_set():
-            msg = self.bus.recv(timeout=0.002)
+            msg = self.bus.recv(timeout=max(0.0, min(next_motion, next_state) - time.monotonic()))
             now = time.monotonic()
             was_moving = bool(self.v or self.w)
             if msg is not None:

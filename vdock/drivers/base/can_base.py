@@ -129,8 +129,9 @@ class DbcBase(Base):
             raise DeviceError(self.name, f"periodic send failed: {err}")
         try:
             if self.sender is not None:
-                self.sender.update(msg)
-            self.bus.send(msg)  # at once, not at the next period
+                self.sender.update(msg)  # sends it at once, not at the next period
+            else:
+                self.bus.send(msg)
         except can.CanError as exc:
             raise DeviceError(self.name, f"send failed: {exc}") from None
 
@@ -186,8 +187,8 @@ class DbcBase(Base):
     def close(self) -> None:
         try:
             if self.sender is not None:
+                self.sender.update(self._frame(0.0, 0.0))
                 self.sender.close()
-            self.bus.send(self._frame(0.0, 0.0))
         except Exception:  # noqa: BLE001 - closing a broken bus
             pass
         try:

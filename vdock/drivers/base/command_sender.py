@@ -34,11 +34,16 @@ class CommandSender:
         self._thread.start()
 
     def update(self, msg: can.Message) -> None:
-        """A fresh command from the loop: sent from the next period on, and the deadline restarts."""
+        """A fresh command from the loop: sent at once and every period on; the deadline restarts.
+
+        The immediate and the periodic sends share one lock, so an older command can never
+        follow a newer one onto the bus (raises can.CanError when the immediate send fails).
+        """
         with self._lock:
             self._msg = msg
             self._last_update = time.monotonic()
             self.expired_at = None
+            self.bus.send(msg)
 
     @property
     def sending(self) -> bool:
@@ -59,15 +64,15 @@ class CommandSender:
         due = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
-            with self._lock:
-                msg = self._due(now)
-            if msg is not None:
-                try:
-                    self.bus.send(msg)
-                    self.sent += 1
-                except can.CanError as exc:
-                    if self.on_error is not None:
-                        self.on_error(exc)
+            try:
+                with self._lock:
+                    msg = self._due(now)
+                    if msg is not None:
+                        self.bus.send(msg)
+                        self.sent += 1
+            except can.CanError as exc:
+                if self.on_error is not None:
+                    self.on_error(exc)
             due += self.period_s
             if due < now:  # fell behind (a descheduled thread): do not burst to catch up
                 due = now + self.period_s
