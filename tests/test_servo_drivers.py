@@ -3,7 +3,6 @@
 import time
 
 import pytest
-import serial
 
 from vdock.drivers.interfaces import DeviceError
 from vdock.drivers.servo import protocol2 as p2
