@@ -259,6 +259,18 @@ class RuntimeConfig:
     fault_exit_s: float = _f(10.0, gt=0)  # with on_fault wait: give up after this long unhealthy
 
 
+@dataclass
+class ServeConfig:
+    """``vdock serve``: the control API and the browser console."""
+
+    bind: str = _f("127.0.0.1:8080")  # HOST:PORT; a non-loopback HOST needs a token
+    token: Optional[str] = _f(None)  # or the environment's VDOCK_SERVE_TOKEN; at least 16 characters
+    deadman_s: Optional[float] = _f(None, gt=0)  # a docking stops when no client has polled for this long
+    motion_rate_per_s: float = _f(2.0, gt=0)  # dock, undock and cancel requests (stop is never limited)
+    motion_burst: int = _f(5, lo=1, hi=1000)
+    max_stream_clients: int = _f(32, lo=1, hi=1000)  # status and camera streams at once
+
+
 # --------------------------------------------------------------------------- sim
 @dataclass
 class SimConfig:
@@ -286,6 +298,7 @@ class Config:
     servo: ServoConfig = field(default_factory=ServoConfig)
     base: BaseConfig = field(default_factory=BaseConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    serve: ServeConfig = field(default_factory=ServeConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
 
@@ -438,4 +451,8 @@ def to_dict(cfg: Any) -> Any:
 
 
 def dump_yaml(cfg: Config) -> str:
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)
+    """The config as YAML, with ``serve.token`` masked: it goes to screens and recordings."""
+    d = to_dict(cfg)
+    if d["serve"]["token"] is not None:
+        d["serve"]["token"] = "(set, not shown)"
+    return yaml.safe_dump(d, sort_keys=False, default_flow_style=None)

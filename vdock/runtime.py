@@ -6,6 +6,12 @@ timeout, base feedback silent or reporting an e-stop or a fault: the base is
 commanded to zero at once, the servo holds, the cause is logged and reported,
 and the loop resumes when healthy (``runtime.on_fault: wait``) or exits.
 Every cycle is logged (flushed), with its latency and deadline misses.
+
+``vdock run`` docks once and returns.  An *idle* loop (``vdock serve``) starts
+with the base at zero, outlives each docking and takes its missions from
+:meth:`RuntimeLoop.request`, called from any thread; a stop asked that way
+zeroes the base in the caller's thread, and no later command of the cycle in
+flight can undo it.
 """
 
 from __future__ import annotations
@@ -13,11 +19,13 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
 from vdock.config import Config
+from vdock.control.decision import Command
 from vdock.control.supervisor import DockingSupervisor, Failure
 from vdock.drivers.interfaces import Base, CameraSource, DeviceError, PanServo
 from vdock.features import Features
@@ -53,6 +61,33 @@ class SteppedClock:
         self.t = max(self.t, t)
 
 
+class ScaledClock:
+    """Real time run ``speed`` times faster: a simulated robot docks quicker but still paced."""
+
+    def __init__(self, speed: float):
+        self.speed = speed
+        self._t0 = time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._t0) * self.speed
+
+    def sleep_until(self, t: float) -> None:
+        d = (t - self.now()) / self.speed
+        if d > 0:
+            time.sleep(d)
+
+
+@dataclass
+class MissionResult:
+    """How an idle loop's docking or undocking ended."""
+
+    mission: str  # dock | undock
+    outcome: str  # docked | undocked | failed | cancelled | stopped
+    reason: Optional[str] = None  # a Failure value when failed
+    detail: str = ""
+    t_s: float = 0.0
+
+
 @dataclass
 class RunReport:
     docked: bool = False
@@ -78,7 +113,8 @@ class RunReport:
 class RuntimeLoop:
     def __init__(self, cfg: Config, camera: CameraSource, servo: PanServo, base: Base, clock=None,
                  log_path: Optional[str | Path] = None, tick: Optional[Callable[[float], None]] = None,
-                 odometry_contact: bool = False, recorder=None):
+                 odometry_contact: bool = False, recorder=None, idle: bool = False,
+                 on_cycle: Optional[Callable[[dict, object, object], None]] = None):
         self.cfg = cfg
         self.camera, self.servo, self.base = camera, servo, base
         self.clock = clock or RealClock()
@@ -94,6 +130,69 @@ class RuntimeLoop:
         self._parking_cm = 0.0
         self.recorder = recorder
         self._reset_next = False
+        self.idle = idle  # no docking until asked, and the loop outlives each one
+        self.sup: Optional[DockingSupervisor] = None if idle else self.sup
+        self.mission: Optional[str] = None if idle else "dock"
+        self.result: Optional[MissionResult] = None  # the last mission's, when idle
+        self.on_cycle = on_cycle  # called with (row, frame, detection) after every cycle
+        self._requests: list[tuple[str, str]] = []
+        self._cmd_lock = threading.Lock()  # orders a request's stop against the cycle's command
+        if idle:  # bounded: a service runs for days
+            self.report.latency_ms, self.report.period_ms = deque(maxlen=3000), deque(maxlen=3000)
+            self.report.faults = deque(maxlen=100)
+
+    @property
+    def label(self) -> str:
+        """The state now: the supervisor's, or how the last mission ended."""
+        if self.sup is not None:
+            return self.sup.label
+        return self.result.outcome.capitalize() if self.result is not None else "Idle"
+
+    # ------------------------------------------------------------------ missions (idle loop)
+    def request(self, kind: str, detail: str = "") -> None:
+        """From any thread: "dock" or "undock" starts a mission at the next cycle, "cancel" ends
+        it there, "stop" ends it and zeroes the base now."""
+        with self._cmd_lock:
+            self._requests.append((kind, detail))
+            if kind == "stop":
+                self._safe_stop()
+
+    def busy(self) -> bool:
+        """A mission runs, or has been asked for and not ended by a later request."""
+        with self._cmd_lock:
+            busy = self.sup is not None
+            for kind, _ in self._requests:
+                busy = kind in ("dock", "undock")
+            return busy
+
+    def _take_requests(self, servo_deg: Optional[float], now: float) -> None:
+        with self._cmd_lock:  # held throughout: busy() never sees a request taken but not yet applied
+            for kind, detail in self._requests:
+                if kind in ("dock", "undock"):
+                    self.sup = DockingSupervisor(self.cfg, servo_deg or 0.0)
+                    if kind == "undock":
+                        self.sup.start_undock()
+                    self.mission, self._parking_cm, self.report.states = kind, 0.0, []
+                elif self.sup is not None:
+                    self._end_mission(MissionResult(self.mission, "stopped" if kind == "stop" else "cancelled",
+                                                    None, detail), now)
+            self._requests = []
+
+    def _end_mission(self, res: MissionResult, now: float) -> None:
+        self._safe_stop()
+        res.t_s = round(now, 3)
+        self.result, self.sup = res, None
+
+    def _outcome_result(self) -> MissionResult:
+        out = self.sup.outcome
+        kind = "docked" if out.docked else ("undocked" if out.undocked else "failed")
+        return MissionResult(self.mission, kind, out.reason.value if out.reason else None, out.detail)
+
+    def _send(self, v_cm_s: float, w_rad_s: float) -> None:
+        with self._cmd_lock:
+            if any(k in ("stop", "cancel") for k, _ in self._requests):
+                v_cm_s = w_rad_s = 0.0  # an end was asked while this cycle ran
+            self.base.send(v_cm_s, w_rad_s)
 
     # ------------------------------------------------------------------ health
     def _health(self, frame, last_seq: int, last_fresh: float, fb, last_fb_seq: int, last_fb: float,
@@ -164,6 +263,8 @@ class RuntimeLoop:
                 except DeviceError as exc:
                     cause = cause or str(exc)
                 cause = cause or self._health(frame, last_seq, last_fresh, fb, last_fb_seq, last_fb, real)
+                if self.idle:
+                    self._take_requests(servo_deg, now - t0)
                 row = {"t_s": round(now - t0, 4), "frame_seq": frame.seq if frame else "",
                        "frame_age_ms": round(1e3 * (now - frame.stamp_s), 2) if frame else "",
                        "servo_deg": servo_deg, "fb_v_cm_s": fb.v_cm_s if fb else None,
@@ -179,19 +280,22 @@ class RuntimeLoop:
                         except DeviceError:
                             pass
                     healthy_since = None
-                    row.update({"state": self.sup.label, "fault": cause, "v_cmd_cm_s": 0.0, "w_cmd_rad_s": 0.0})
-                    self._write(row)
-                    if rt.on_fault == "exit" or now - fault_since > rt.fault_exit_s:
+                    row.update({"state": self.label, "fault": cause, "v_cmd_cm_s": 0.0, "w_cmd_rad_s": 0.0})
+                    self._write(row, frame)
+                    if self.sup is not None and (rt.on_fault == "exit" or now - fault_since > rt.fault_exit_s):
                         self.sup.fault(cause)
-                        rep.reason, rep.detail = Failure.DRIVER_FAULT.value, cause
-                        break
+                        if self.idle:  # the mission fails, the loop waits for health and the next one
+                            self._end_mission(self._outcome_result(), now - t0)
+                        else:
+                            rep.reason, rep.detail = Failure.DRIVER_FAULT.value, cause
+                            break
                 else:
                     if fault:
                         healthy_since = healthy_since if healthy_since is not None else now
                         if now - healthy_since < rt.resume_after_s:
                             self._safe_stop()
-                            row.update({"state": self.sup.label, "fault": f"recovering from {fault}"})
-                            self._write(row)
+                            row.update({"state": self.label, "fault": f"recovering from {fault}"})
+                            self._write(row, frame)
                             self._next(k, t0, period)
                             k += 1
                             continue
@@ -203,13 +307,17 @@ class RuntimeLoop:
                     servo_prev = servo_deg
                     feats, det = self.pipeline.process(frame.image, period, rate)
                     contact = bool(fb.contact)
-                    if self.odometry_contact and self.sup.dm.state.label == "Parking":
-                        self._parking_cm += max(0.0, fb.v_cm_s) * period
-                        contact = contact or self._parking_cm >= self.cfg.decision.r_g_cm
-                    cmd = self.sup.step(feats, servo_deg, period, contact)
+                    if self.sup is None:  # idle: the base at zero, the servo where it is
+                        cmd = Command.stop(servo_deg)
+                    else:
+                        if self.odometry_contact and self.sup.dm.state.label == "Parking":
+                            self._parking_cm += max(0.0, fb.v_cm_s) * period
+                            contact = contact or self._parking_cm >= self.cfg.decision.r_g_cm
+                        cmd = self.sup.step(feats, servo_deg, period, contact)
                     try:
-                        self.servo.set_angle_deg(cmd.servo_deg)
-                        self.base.send(cmd.v_cm_s, cmd.w_rad_s)
+                        if self.sup is not None:
+                            self.servo.set_angle_deg(cmd.servo_deg)
+                        self._send(cmd.v_cm_s, cmd.w_rad_s)
                     except DeviceError as exc:
                         self._safe_stop()
                         fault, fault_since = str(exc), now
@@ -219,17 +327,19 @@ class RuntimeLoop:
                     rep.latency_ms.append(lat)
                     rep.deadline_misses += int(miss)
                     row.update(self._feature_cols(feats))
-                    row.update({"state": self.sup.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
+                    row.update({"state": self.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
                                 "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
                                 "latency_ms": round(lat, 3), "deadline_miss": int(miss)})
                     if self.recorder is not None:
-                        self.recorder.add(frame.image, now - t0, period, servo_deg, rate, contact, self.sup.label,
+                        self.recorder.add(frame.image, now - t0, period, servo_deg, rate, contact, self.label,
                                           feats, cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg, self._reset_next)
                         self._reset_next = False
-                    if not rep.states or rep.states[-1][0] != self.sup.label:
-                        rep.states.append((self.sup.label, round(now - t0, 3)))
-                    self._write(row)
-                    if self.sup.done:
+                    if not rep.states or rep.states[-1][0] != self.label:
+                        rep.states.append((self.label, round(now - t0, 3)))
+                    if self.idle and self.sup is not None and self.sup.done:
+                        self._end_mission(self._outcome_result(), now - t0)
+                    self._write(row, frame, det)
+                    if self.sup is not None and self.sup.done:
                         out = self.sup.outcome
                         rep.docked = out.docked
                         rep.reason = out.reason.value if out.reason else None
@@ -258,9 +368,11 @@ class RuntimeLoop:
         r = lambda x: None if x is None else round(float(x), 3)  # noqa: E731
         return {"B_f": int(f.B_f), "u_L": r(f.u_L), "u_B": r(f.u_B), "u_R": r(f.u_R), "dl": r(f.dl)}
 
-    def _write(self, row: dict) -> None:
+    def _write(self, row: dict, frame=None, det=None) -> None:
         if self.log:
             self.log.write(row)
+        if self.on_cycle is not None:
+            self.on_cycle(row, frame, det)
 
     def install_signal_handlers(self) -> None:
         """SIGINT and SIGTERM stop the base before the process exits."""

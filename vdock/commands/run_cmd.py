@@ -70,6 +70,33 @@ def start_emulators(cfg, world) -> list:
     return emus
 
 
+def open_backend(cfg, backend: str, scenario: str):
+    """The devices of ``backend`` (hardware, sim or hil): (world or None, emulators, (camera, servo, base));
+    sim and hil point ``cfg`` at the simulated robot."""
+    world, emulators = None, []
+    if backend in ("sim", "hil"):
+        from vdock.sim import scenario as scen
+        from vdock.sim.world import World
+
+        world = World(cfg, scen.load(scenario))
+        cfg.camera.source = "sim"
+        if backend == "sim":
+            cfg.servo.protocol, cfg.base.protocol = "sim", "sim"
+        else:
+            emulators = start_emulators(cfg, world)
+    try:
+        return world, emulators, open_devices(cfg, world)
+    except HardwareError:
+        for e in emulators:
+            e.close()
+        raise
+
+
+def odometry_contact(cfg) -> bool:
+    """No contact signal on this base: docking is confirmed by driving R_g past the gate."""
+    return cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
+
+
 def run(args) -> int:
     if args.command == "hw":
         from vdock.commands.hw_check import run_check
@@ -78,26 +105,9 @@ def run(args) -> int:
 
     cfg = config.load(args.config)
     out = prepare_out_dir(args.out)
-    world, emulators = None, []
-    if args.backend in ("sim", "hil"):
-        from vdock.sim import scenario as scen
-        from vdock.sim.world import World
-
-        world = World(cfg, scen.load(args.scenario))
-        cfg.camera.source = "sim"
-        if args.backend == "sim":
-            cfg.servo.protocol, cfg.base.protocol = "sim", "sim"
-        else:
-            emulators = start_emulators(cfg, world)
-    try:
-        camera, servo, base = open_devices(cfg, world)
-    except HardwareError:
-        for e in emulators:
-            e.close()
-        raise
+    world, emulators, (camera, servo, base) = open_backend(cfg, args.backend, args.scenario)
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
-    # no contact signal on this base: docking is confirmed by driving R_g past the gate
-    odo = cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
+    odo = odometry_contact(cfg)
     recorder = None
     if args.record:
         from vdock.recording import Recorder
