@@ -9,6 +9,8 @@ import threading
 from vdock import config
 from vdock.errors import InputError
 
+SWITCH_INTERVAL_S = 0.0005
+
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("serve", help="a docking service: HTTP JSON API and browser console, idle until asked")
@@ -46,6 +48,8 @@ def run(args) -> int:
     except OSError as exc:
         service.close()
         raise InputError(f"bind {bind.host}:{bind.port}: {exc.strerror or exc}") from None
+    # the server's thread hands the interpreter back to the loop's within 0.5 ms, not the default 5 ms
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     service.start()
     done = threading.Event()
 
@@ -58,7 +62,8 @@ def run(args) -> int:
     print(f"vdock serve: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
           f"camera {camera.describe()}; console at {bind.url(port)}", file=sys.stderr, flush=True)
     try:
-        done.wait()
+        while not done.wait(0.5):
+            pass
     finally:
         server.stop()
         service.close()

@@ -72,20 +72,20 @@ function drawDial(angle, commanded) {
 
 function drawChart(st) {
   const c = $("chart"), g = c.getContext("2d");
-  const w = c.width, h = c.height, pad = 46, half = (h - 30) / 2;
+  const w = c.width, h = c.height, pad = 46, padRight = 80, half = (h - 30) / 2;
   g.clearRect(0, 0, w, h);
   const tEnd = st.t_s, tStart = tEnd - HISTORY_S;
-  const x = (t) => pad + ((t - tStart) / HISTORY_S) * (w - 2 * pad);
+  const x = (t) => pad + ((t - tStart) / HISTORY_S) * (w - pad - padRight);
   const panel = (top, key, ref, lo, hi, colour, label, refLabel) => {
     const y = (v) => top + half - ((v - lo) / (hi - lo)) * half;
-    g.strokeStyle = "#30363d"; g.lineWidth = 1; g.strokeRect(pad, top, w - 2 * pad, half);
+    g.strokeStyle = "#30363d"; g.lineWidth = 1; g.strokeRect(pad, top, w - pad - padRight, half);
     g.fillStyle = "#8b949e"; g.font = "11px system-ui"; g.textAlign = "right";
     g.fillText(String(hi), pad - 4, top + 10); g.fillText(String(lo), pad - 4, top + half);
     g.textAlign = "left"; g.fillStyle = colour; g.fillText(label, pad + 6, top + 12);
     if (ref !== null && ref !== undefined) {
       g.setLineDash([6, 4]); g.strokeStyle = "#d29922";
-      g.beginPath(); g.moveTo(pad, y(ref)); g.lineTo(w - pad, y(ref)); g.stroke(); g.setLineDash([]);
-      g.fillStyle = "#d29922"; g.fillText(`${refLabel} ${fmt(ref)}`, w - pad + 4, y(ref) + 4);
+      g.beginPath(); g.moveTo(pad, y(ref)); g.lineTo(w - padRight, y(ref)); g.stroke(); g.setLineDash([]);
+      g.fillStyle = "#d29922"; g.fillText(`${refLabel} ${fmt(ref)}`, w - padRight + 4, y(ref) + 4);
     }
     g.strokeStyle = colour; g.lineWidth = 2; g.beginPath();
     let pen = false;

@@ -1,0 +1,84 @@
+"""The console in a real browser: headless Chromium (Debian's `chromium`) driven by Playwright.
+
+Set VDOCK_CONSOLE_SHOT=docs/console.png to also write the README's screenshot.
+"""
+
+import os
+import shutil
+import time
+
+import cv2
+import numpy as np
+import pytest
+from serve_rig import Served
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install '.[test]')")
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH (Debian: apt-get install chromium; "
+                                                         ".ci/run installs it)")
+
+
+def _png(data: bytes) -> np.ndarray:
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+
+
+def _zero_within(world, t0: float, limit_s: float = 1.0):
+    while time.monotonic() - t0 < limit_s:
+        if world.cmd_v == 0.0 and world.cmd_w == 0.0:
+            return time.monotonic() - t0
+        time.sleep(0.0005)
+    return None
+
+
+def test_console_docks_and_stops_in_headless_chromium():
+    expect = sync_api.expect
+    shot = os.environ.get("VDOCK_CONSOLE_SHOT")
+    with Served(start=(0.0, -220.0, 90.0), speed=3.0) as s, sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+        try:
+            page = browser.new_page(viewport={"width": 1300, "height": 940})
+            problems, elsewhere = [], []
+            page.on("pageerror", lambda e: problems.append(str(e)))
+            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            page.on("request", lambda r: None if r.url.startswith(s.url) else elsewhere.append(r.url))
+            page.goto(s.url + "/")
+            state = page.locator("#state")
+            expect(state).to_have_text("Idle", timeout=10000)
+            expect(page.locator("#link")).to_have_text("live")
+            page.wait_for_function("document.getElementById('camera').naturalWidth === 640", timeout=10000)
+            cam = page.locator("#camera")
+            first = _png(cam.screenshot())
+            time.sleep(0.6)
+            second = _png(cam.screenshot())
+            assert first.shape == second.shape and first.shape[0] > 200
+            assert np.abs(first.astype(int) - second).mean() > 0.05, "the camera image did not change"
+
+            expect(page.locator("#btn-undock")).to_be_disabled()
+            page.click("#btn-dock")
+            expect(state).to_have_text("Adistance", timeout=30000)
+            expect(page.locator("#btn-cancel")).to_be_enabled()
+            assert s.world.cmd_v > 0
+            t = time.monotonic()
+            page.click("#btn-stop")
+            dt = _zero_within(s.world, t)
+            assert dt is not None and dt <= 0.2, dt
+            expect(state).to_have_text("Stopped", timeout=5000)
+            expect(page.locator("#cmd-v")).to_have_text("0.0")
+            expect(page.locator("#result")).to_contain_text("stopped by console")
+            s.wait_for(lambda st: abs(st["feedback"]["v_cm_s"]) < 0.1, 5)  # the base itself has stopped
+            assert s.world.cmd_v == 0.0
+
+            page.click("#btn-dock")
+            if shot:  # close in, the chart full of the approach
+                expect(state).to_have_text("Parking", timeout=60000)
+                time.sleep(0.8)
+                page.screenshot(path=shot)
+            expect(state).to_have_text("Docked", timeout=60000)
+            expect(page.locator("#docked")).to_have_text("docked")
+            expect(page.locator("#btn-undock")).to_be_enabled()
+            expect(page.locator("#btn-dock")).to_be_disabled()
+            assert s.service.status()["docked"] and s.world.cmd_v == 0.0
+            assert page.locator("#timeline div").count() >= 3
+            assert problems == [] and elsewhere == []
+        finally:
+            browser.close()
