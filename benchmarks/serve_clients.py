@@ -55,11 +55,10 @@ def _clients(url: str, n: int, seconds: float, out) -> None:
 
 def _phase(service: DockingService, seconds: float) -> tuple[np.ndarray, int, int]:
     rep = service.loop.report
-    n0, m0 = len(rep.latency_ms), rep.deadline_misses
-    c0 = service.seq
+    m0, c0 = rep.deadline_misses, service.seq
     time.sleep(seconds)
-    lat = np.array(list(rep.latency_ms)[n0 - len(rep.latency_ms):] if n0 < len(rep.latency_ms) else [])
-    return lat, rep.deadline_misses - m0, service.seq - c0
+    cycles = service.seq - c0
+    return np.array(list(rep.latency_ms)[-cycles:]), rep.deadline_misses - m0, cycles  # no fault: one per cycle
 
 
 def _line(name: str, lat: np.ndarray, misses: int, cycles: int, seconds: float) -> str:

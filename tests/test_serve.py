@@ -19,7 +19,7 @@ from openapi_spec_validator import validate as validate_openapi
 from serve_rig import Served
 
 from vdock.cli import main
-from vdock.config import Config
+from vdock.config import Config, dump_yaml
 from vdock.errors import InputError
 from vdock.serve.openapi import schema
 from vdock.serve.security import TOKEN_ENV, parse_bind, resolve_token
@@ -137,6 +137,25 @@ def test_a_fault_during_docking_stops_the_base_and_the_loop_waits(served):
     assert served.service.thread.is_alive() and served.call("POST", "/api/dock")[0] == 202
 
 
+def test_a_crashed_loop_stops_the_base_and_the_api_says_so(served):
+    assert served.call("POST", "/api/dock")[0] == 202
+    served.wait_for(lambda st: st["state"] == "Adistance" and st["command"]["v_cm_s"] > 5, 30)
+
+    def broken():  # a bug in a camera driver: not a DeviceError
+        raise ZeroDivisionError("division by zero")
+
+    served.camera.latest = broken
+    t = time.monotonic()
+    dt = _zero_within(served, t)
+    assert dt is not None and dt <= 0.2, dt
+    served.service.thread.join(5)
+    st = served.call("GET", "/api/status")[1]
+    assert not st["loop"]["alive"] and "ZeroDivisionError" in st["loop"]["crash"]
+    code, body, _ = served.call("POST", "/api/dock")
+    assert code == 503 and body["error"].startswith("the loop is not running: ZeroDivisionError")
+    assert served.call("POST", "/api/stop")[0] == 200
+
+
 @pytest.mark.parametrize("body, why", [
     (b"{not json", "not JSON"), (b"[1, 2]", "expected a JSON object"), (b'"dock"', "expected a JSON object"),
     (b'{"client": "t", "speed": 3}', "unknown key 'speed'"), (b'{"client": 42}', "body.client"),
@@ -191,6 +210,9 @@ def test_bind_and_token_rules(monkeypatch):
     assert resolve_token(None, parse_bind("0.0.0.0:8080"), env={TOKEN_ENV: TOKEN}) == TOKEN
     assert resolve_token("c" * 16, parse_bind("0.0.0.0:8080"), env={TOKEN_ENV: TOKEN}) == TOKEN
     assert resolve_token(None, parse_bind("127.0.0.1:8080"), env={}) is None
+    cfg = Config()
+    cfg.serve.token = TOKEN
+    assert TOKEN not in dump_yaml(cfg) and "serve" in dump_yaml(cfg)  # config show, recordings
 
 
 def test_cross_site_requests_are_refused_and_no_cors(served):

@@ -82,3 +82,26 @@ def test_console_docks_and_stops_in_headless_chromium():
             assert problems == [] and elsewhere == []
         finally:
             browser.close()
+
+
+def test_console_login_with_the_token_in_headless_chromium():
+    token = "browser-test-token-0123456789abcdef"
+    expect = sync_api.expect
+    with Served(token=token) as s, sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+        try:
+            page = browser.new_page()
+            problems = []
+            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            page.goto(s.url + "/")  # 401: the login page
+            page.fill("#token", "not-the-token-at-all-nope")
+            page.click("button[type=submit]")
+            expect(page.locator("#login-error")).to_have_text("wrong token")
+            page.fill("#token", token)
+            page.click("button[type=submit]")
+            expect(page.locator("#state")).to_have_text("Idle", timeout=10000)
+            page.wait_for_function("document.getElementById('camera').naturalWidth === 640", timeout=10000)
+            # the only errors: the two 401s (the page itself, the wrong token)
+            assert len(problems) == 2 and all("401" in m for m in problems), problems
+        finally:
+            browser.close()

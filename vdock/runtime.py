@@ -151,11 +151,12 @@ class RuntimeLoop:
     # ------------------------------------------------------------------ missions (idle loop)
     def request(self, kind: str, detail: str = "") -> None:
         """From any thread: "dock" or "undock" starts a mission at the next cycle, "cancel" ends
-        it there, "stop" ends it and zeroes the base now."""
+        it there, "stop" ends it and zeroes the base now (the servo, on a bus of its own that
+        only the loop's thread talks to, holds at the next cycle)."""
         with self._cmd_lock:
             self._requests.append((kind, detail))
             if kind == "stop":
-                self._safe_stop()
+                self._stop_base()
 
     def busy(self) -> bool:
         """A mission runs, or has been asked for and not ended by a later request."""
@@ -214,11 +215,14 @@ class RuntimeLoop:
             return f"base: feedback silent for {1e3 * (now - last_fb):.0f} ms"
         return ""
 
-    def _safe_stop(self) -> None:
+    def _stop_base(self) -> None:
         try:
             self.base.stop()
         except DeviceError as exc:
             self.report.faults.append((self.clock.now(), f"stop failed: {exc}"))
+
+    def _safe_stop(self) -> None:
+        self._stop_base()
         try:
             self.servo.hold()
         except DeviceError:

@@ -84,9 +84,11 @@ async def _guard(request: web.Request, handler):
     why = guard.foreign(request.scheme, request.host, request.url.host, request.headers)
     if why:
         return _error(403, why)
-    if request.path == "/api/session" or guard.authorized(request.headers, request.cookies):
+    if guard.authorized(request.headers, request.cookies):
         if request.path.startswith("/api/"):
-            request.app[SERVICE].touch()
+            request.app[SERVICE].touch()  # a client is there: the deadman's poll
+        return await handler(request)
+    if request.path == "/api/session":  # checks the token itself
         return await handler(request)
     hdr = {"WWW-Authenticate": 'Bearer realm="vdock"'}
     if request.path == "/" and request.method == "GET":
