@@ -4,7 +4,10 @@ The sim backend (rendered camera, real detector and tracker), real clock, a
 docking in progress from Simulation I's start.  First ``--seconds`` with no
 client, then the same with ``--clients`` clients each streaming the status
 (Server-Sent Events) and the annotated camera (MJPEG) over loopback.  The
-clients run in another process, as they would on other machines.
+clients run in another process, as they would on other machines.  Besides the
+latency (which on a shared machine also measures its load), the CPU time of
+the loop's thread and of the rest of the process (server, JPEG encoding) per
+cycle, which does not depend on the load.
 
     python3 benchmarks/serve_clients.py [--clients 20] [--seconds 10]
 """
@@ -14,6 +17,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import multiprocessing as mp
+import os
 import sys
 import time
 
@@ -53,17 +57,34 @@ def _clients(url: str, n: int, seconds: float, out) -> None:
     out.put(asyncio.run(main()))
 
 
-def _phase(service: DockingService, seconds: float) -> tuple[np.ndarray, int, int]:
+def _cpu_s() -> dict[int, float]:
+    """CPU seconds (user + system) of each of this process's threads, by native id."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{tid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        out[int(tid)] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def _phase(service: DockingService, seconds: float) -> tuple:
     rep = service.loop.report
-    m0, c0 = rep.deadline_misses, service.seq
+    m0, c0, cpu0 = rep.deadline_misses, service.seq, _cpu_s()
     time.sleep(seconds)
-    cycles = service.seq - c0
-    return np.array(list(rep.latency_ms)[-cycles:]), rep.deadline_misses - m0, cycles  # no fault: one per cycle
+    cycles, cpu1 = service.seq - c0, _cpu_s()
+    loop_id = service.thread.native_id
+    loop_cpu = cpu1.get(loop_id, 0.0) - cpu0.get(loop_id, 0.0)
+    rest_cpu = sum(v - cpu0.get(k, 0.0) for k, v in cpu1.items() if k != loop_id)
+    lat = np.array(list(rep.latency_ms)[-cycles:])  # no fault: one per cycle
+    return lat, rep.deadline_misses - m0, cycles, 1e3 * loop_cpu / cycles, 1e3 * rest_cpu / cycles
 
 
-def _line(name: str, lat: np.ndarray, misses: int, cycles: int, seconds: float) -> str:
+def _line(name: str, lat: np.ndarray, misses: int, cycles: int, loop_ms: float, rest_ms: float,
+          seconds: float) -> str:
     return (f"{name:>11}: {cycles} cycles ({cycles / seconds:.1f} Hz), latency p50 {np.median(lat):.2f} ms, "
-            f"p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms; deadline misses {misses}")
+            f"p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms; deadline misses {misses}; CPU per cycle: "
+            f"loop thread {loop_ms:.1f} ms (rendering included), the rest of the process {rest_ms:.1f} ms")
 
 
 def main() -> None:
