@@ -387,3 +387,11 @@ def test_cli_port_in_use_is_one_line_exit_2(capsys):
         rc = main(["serve", "--backend", "sim", "--bind", f"127.0.0.1:{port}"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and f"127.0.0.1:{port}" in err, err
+
+
+def test_cli_bad_bind_in_the_config_names_the_key(tmp_path, capsys):
+    conf = tmp_path / "c.yaml"
+    conf.write_text("serve: {bind: 'robot.local:8080'}\n")
+    assert main(["serve", "--config", str(conf)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "serve.bind 'robot.local:8080': HOST must be an IP address" in err, err

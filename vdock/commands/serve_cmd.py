@@ -32,7 +32,7 @@ def run(args) -> int:
     from vdock.serve.service import DockingService
 
     cfg = config.load(args.config)
-    bind = parse_bind(args.bind or cfg.serve.bind)
+    bind = parse_bind(args.bind, "--bind") if args.bind else parse_bind(cfg.serve.bind, "serve.bind")
     token = resolve_token(cfg.serve.token, bind)
     if not 0 < args.speed <= 100:
         raise InputError(f"--speed {args.speed:g}: expected a factor in (0, 100]")

@@ -47,17 +47,18 @@ class Bind:
         return f"http://{host}:{self.port if port is None else port}/"
 
 
-def parse_bind(text: str) -> Bind:
-    """``HOST:PORT`` (``[::1]:8080`` for IPv6); HOST an IP address or localhost, PORT 0-65535 (0: any free)."""
+def parse_bind(text: str, what: str = "bind") -> Bind:
+    """``HOST:PORT`` (``[::1]:8080`` for IPv6); HOST an IP address or localhost, PORT 0-65535 (0: any free).
+    ``what`` names where it came from in the error (``--bind``, ``serve.bind``)."""
     host, sep, port = text.rpartition(":")
     host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
     if not sep or not host or not port.isdigit() or int(port) > 65535:
-        raise InputError(f"bind {text!r}: expected HOST:PORT, e.g. 127.0.0.1:8080")
+        raise InputError(f"{what} {text!r}: expected HOST:PORT, e.g. 127.0.0.1:8080")
     if host != "localhost":
         try:
             ipaddress.ip_address(host)
         except ValueError:
-            raise InputError(f"bind {text!r}: HOST must be an IP address or localhost") from None
+            raise InputError(f"{what} {text!r}: HOST must be an IP address or localhost") from None
     return Bind(host, int(port))
 
 
