@@ -186,7 +186,7 @@ async def _status_stream(request: web.Request) -> web.StreamResponse:
                     last = seq
                 else:  # no cycle for a second: say so (the loop is reported not alive)
                     await resp.write(b"data: " + hub.status_text_now() + b"\n\n")
-                await hub.next_cycle()
+                await hub.next_cycle(last)
         except ConnectionResetError:
             pass
         return resp
@@ -205,7 +205,7 @@ async def _camera_mjpg(request: web.Request) -> web.StreamResponse:
                     await resp.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n%s\r\n"
                                      % (len(jpg), jpg))
                     last = seq
-                await hub.next_cycle()
+                await hub.next_cycle(last if jpg is not None else seq)
         except ConnectionResetError:
             pass
         return resp

@@ -80,8 +80,11 @@ class Hub:
         ev, self._event = self._event, asyncio.Event()
         ev.set()
 
-    async def next_cycle(self, timeout_s: float = 1.0) -> None:
-        """Until the next cycle (or ``timeout_s``, so a dead loop still gets reported)."""
+    async def next_cycle(self, seen_seq: int, timeout_s: float = 1.0) -> None:
+        """Until a cycle after ``seen_seq`` (at once if there is one already), or ``timeout_s``:
+        a dead loop still gets reported."""
+        if self.service.seq != seen_seq:
+            return
         with contextlib.suppress(asyncio.TimeoutError):
             await asyncio.wait_for(self._event.wait(), timeout_s)
 
