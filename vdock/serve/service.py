@@ -94,7 +94,19 @@ class DockingService:
                 self._docked_by_odometry = res.outcome == "docked"
         if loop.sup is not None and self.cfg.serve.deadman_s and now - self.last_poll > self.cfg.serve.deadman_s:
             loop.request("stop", f"deadman: no client polled for {self.cfg.serve.deadman_s:g} s")
-        rep = loop.report
+        status = self._status_of(row)
+        lines = (f"{row['state']}  t={row['t_s']:.1f} s",) + ((f"FAULT {row['fault']}",) if row["fault"] else ())
+        shown = Features(bool(row["B_f"]), row["u_L"], row["u_B"], row["u_R"], row["dl"]) if "B_f" in row else None
+        with self._lock:
+            self._status, self.seq, self._last_cycle = status, self.seq + 1, now
+            self._view = (frame.image if frame is not None else None, det, shown, lines)
+        for notify in self.listeners:
+            notify()
+
+    def _status_of(self, row: dict) -> dict:
+        """What GET /api/status says about this cycle (the loop's health is added when asked)."""
+        loop = self.loop
+        rep, res, sup = loop.report, loop.result, loop.sup
         if self._timeline_of[0] is not rep.states or self._timeline_of[1] != len(rep.states):  # new mission/state
             self._timeline_of = (rep.states, len(rep.states))
             self._timeline = [{"state": s, "t_s": t} for s, t in rep.states]
@@ -103,10 +115,9 @@ class DockingService:
             self._latency = {"latency_p50_ms": round(lat[len(lat) // 2], 3),
                              "latency_p99_ms": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))], 3)}
         faults = list(rep.faults)
-        sup = loop.sup
         feats = {k: row.get(k) for k in _FEATURES}
         feats["B_f"] = None if feats["B_f"] is None else bool(feats["B_f"])
-        status = {
+        return {
             "seq": self.seq + 1, "t_s": row["t_s"], "state": row["state"], "active": sup is not None,
             "mission": loop.mission if sup is not None else None, "docked": self._docked(row),
             "fault": row["fault"] or None,
@@ -122,13 +133,6 @@ class DockingService:
             "loop": {"rate_hz": self.cfg.runtime.rate_hz, "cycles": self.seq + 1,
                      "deadline_misses": rep.deadline_misses, **self._latency},
         }
-        lines = (f"{row['state']}  t={row['t_s']:.1f} s",) + ((f"FAULT {row['fault']}",) if row["fault"] else ())
-        shown = Features(bool(row["B_f"]), row["u_L"], row["u_B"], row["u_R"], row["dl"]) if "B_f" in row else None
-        with self._lock:
-            self._status, self.seq, self._last_cycle = status, self.seq + 1, now
-            self._view = (frame.image if frame is not None else None, det, shown, lines)
-        for notify in self.listeners:
-            notify()
 
     def _docked(self, row: dict) -> bool:
         return self._docked_by_odometry if self.odometry_contact else bool(row["contact"])
