@@ -68,3 +68,27 @@ def test_sim2_rendered_docks(cfg):
     # the tracker predicts through up to 3 missed frames, then B is lost: Blind after the drag
     assert any(s == "Blind" and 21.9 <= t <= 22.4 for s, t in res.states)
     assert any(r["state"] == "Adistance" for r in res.rows if 9.4 <= r["t_s"] <= 10.5)
+
+
+def test_detect_explain_names_the_rejecting_stage_and_writes_the_masks(cfg, tmp_path, capsys):
+    """--explain: a found marker's candidate reads "accepted"; with no marker, the stage that
+    rejected everything is named; a wall of blue under a dark blob is a silhouette candidate
+    without its yellow.  --masks writes the coarse classes with the banding."""
+    import numpy as np
+    r = Renderer(cfg, seed=2)
+    d = tmp_path / "imgs"
+    d.mkdir()
+    cv2.imwrite(str(d / "a.png"), r.render(0, -80, math.pi / 2, 0))
+    cv2.imwrite(str(d / "b.png"), np.full((480, 640, 3), 128, np.uint8))
+    lone = np.full((480, 640, 3), 128, np.uint8)
+    cv2.rectangle(lone, (300, 150), (340, 199), (20, 20, 20), -1)
+    cv2.rectangle(lone, (300, 200), (340, 239), (200, 60, 30), -1)
+    cv2.rectangle(lone, (300, 240), (340, 279), (240, 240, 240), -1)
+    cv2.imwrite(str(d / "c.png"), lone)
+    assert main(["detect", str(d), "--explain", "--masks", str(tmp_path / "m")]) == 0
+    a, b, c = (json.loads(x) for x in capsys.readouterr().out.splitlines())
+    assert a["B_f"] and any(x.endswith("accepted") for x in a["explain"])
+    assert not b["B_f"] and any("no red or blue segment" in x for x in b["explain"])
+    assert not c["B_f"] and any("S1 candidate" in x and "yellow" in x for x in c["explain"]), c["explain"]
+    m = cv2.imread(str(tmp_path / "m" / "a_classes.png"))
+    assert m.shape == (240, 640, 3) and (m[:, 320:] == (255, 0, 0)).all(axis=2).any()  # blue with banding

@@ -216,7 +216,12 @@ class MarkerDetector:
         b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
         yt, yb = t + (b - t) // 4, b - (b - t) // 4 + 1
         # three columns: the one next to the segment is often a mixed colour (green+red
-        # anti-aliases to yellow)
+        # anti-aliases to yellow); classified against the segment's bands, as many columns as
+        # half the band is tall (up to 8), since a horizontal motion blur mixes a wider stretch
+        # (blue and yellow blur to a green), and one of them mostly of the colour is enough
+        wide = lab.ndim == 3 and columns == slice(0, 3)
+        if wide:
+            columns = slice(0, int(max(3, min(8, (b - t) // 2))))
         if side == "left":
             xs = slice(max(0, x0 - columns.stop), max(0, x0 - columns.start))
         else:
@@ -227,7 +232,11 @@ class MarkerDetector:
                 return False
             patch = classify_patch(np.ascontiguousarray(patch), np.array(seg.kref), np.array(seg.wref), self._lut,
                                    self.d.norm_sat_min)
-        return patch.size > 0 and np.count_nonzero(patch == cid) > 0.25 * patch.size
+        if not patch.size:
+            return False
+        hit = patch == cid
+        near = hit[:, :3] if side == "right" else hit[:, -3:]
+        return bool(np.count_nonzero(near) > 0.25 * near.size or (wide and (hit.mean(axis=0) >= 0.5).any()))
 
     def _assemble(self, img, segs: list[Segment], cls, lab, origin) -> Detection:
         reds = [s for s in segs if s.colour == "red"]
@@ -312,7 +321,7 @@ class MarkerDetector:
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
-        if not self._bands_ok(img, fb, kind):
+        if not self._bands_ok(img, fb, kind, b):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
@@ -372,7 +381,7 @@ class MarkerDetector:
         return fb.colour_rows >= 2 or (fb.black_rows >= 2 and fb.white_rows >= 2)
 
     # ------------------------------------------------------------------ fine
-    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None) -> bool:
         """Full-resolution check of B's banding: a black band at least ~half as tall as the
         border line above it and a white one below, with the colour model's relations
         (vision/kernels.band_class) to the colour band between them."""
@@ -382,7 +391,10 @@ class MarkerDetector:
         # a column inside the segment (right of B in S3 and S1, left in S2); a border on a pixel
         # boundary rounds towards the segment, so that a 2-px strip (a panel seen edge-on) holds it
         if kind == "pair":
+            # inside the blue segment: a blurred spine is a purple of neither colour next to B
             c = int(round(f.u)) + 1
+            if blue is not None:
+                c = max(c, int(math.floor(blue.x + min(2.0, 0.5 * blue.w))))
         elif kind == "S1":
             c = math.ceil(f.u - 0.5) + 2
         else:
