@@ -68,15 +68,16 @@ def test_bad_videos(tmp_path):
 def test_record_then_replay(tmp_path):
     sc = tmp_path / "near.yaml"
     sc.write_text("start: [10, -110, 95]\n")
-    rec = tmp_path / "rec"
+    rec = tmp_path / "rec.mcap"
     assert main(["sim", "--scenario", str(sc), "--out", str(tmp_path / "o"), "--record", str(rec),
                  "--no-plots"]) == 0
-    assert (rec / "frames.mkv").exists() and (rec / "cycles.csv").exists()
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
     assert r.returncode == 0 and "no differences" in r.stdout, r.stdout + r.stderr
     alt = tmp_path / "alt.yaml"
     import re
-    text = (rec / "config.yaml").read_text()
+    from mcap.reader import make_reader
+    with open(rec, "rb") as fh:
+        text = next(a for a in make_reader(fh).iter_attachments() if a.name == "config.yaml").data.decode()
     alt.write_text(re.sub(r"edge_halfwidth_px: \d+", "edge_halfwidth_px: 3", text))
     assert alt.read_text() != text
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec), "--config", str(alt)],
@@ -87,7 +88,7 @@ def test_record_then_replay(tmp_path):
 def test_record_from_vdock_run(tmp_path):
     sc = tmp_path / "near.yaml"
     sc.write_text("start: [0, -100, 90]\n")
-    rec = tmp_path / "rec"
+    rec = tmp_path / "rec.mcap"
     assert main(["run", "--backend", "sim", "--fast", "--scenario", str(sc), "--out", str(tmp_path / "o"),
                  "--record", str(rec)]) == 0
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)

@@ -57,8 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="feature source: the paper's virtual camera or renderer + detector (default rendered)")
     p.add_argument("--out", default="runs/sim", metavar="DIR", help="output folder (default runs/sim)")
     p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
-    p.add_argument("--record", metavar="DIR", help="with --camera rendered: record frames and cycles for replay")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    from vdock.telemetry import add_arguments
+
+    add_arguments(p, pace=True)  # --record needs --camera rendered
     _add_config(p)
 
     p = sub.add_parser("view", help="what the virtual camera sees from a pose")

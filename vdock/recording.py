@@ -1,18 +1,17 @@
-"""Record a docking (frames + the per-cycle inputs and decisions) and replay it.
+"""Replay a recording: re-run vision and control on its frames and report every difference
+from what was recorded (a regression test made from field data).
 
-A recording folder holds ``frames.mkv`` (FFV1, lossless: replay sees the very
-pixels the robot saw), ``cycles.csv`` (per cycle: time step, the servo angle
-read back, the camera turn rate, the contact signal, and the features and
-decisions taken) and ``config.yaml`` (the effective config).  ``replay``
-re-runs vision and control on it and reports every difference: a regression
-test made from field data.
+Recordings are MCAP files (``--record F.mcap``, written by ``vdock.telemetry``).
+The older recording folder is still read: ``frames.mkv`` (FFV1, lossless),
+``cycles.csv`` (per cycle: time step, the servo angle read back, the camera
+turn rate, the contact signal, the features and decisions) and ``config.yaml``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Iterator, Optional
 
 import cv2
 import numpy as np
@@ -21,45 +20,11 @@ from vdock import config as config_mod
 from vdock.config import Config
 from vdock.control.supervisor import DockingSupervisor
 from vdock.errors import InputError
-from vdock.features import Features
-from vdock.runlog import CsvLog, read_rows
+from vdock.runlog import read_rows
 from vdock.vision.pipeline import VisionPipeline
 
-REC_FIELDS = ("cycle", "t_s", "dt_s", "servo_deg", "cam_rate_rad_s", "contact", "reset", "state", "B_f", "u_L", "u_B",
-              "u_R", "dl", "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")
 FEATURES = ("u_L", "u_B", "u_R", "dl")
 COMMANDS = ("v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")
-
-
-class Recorder:
-    def __init__(self, folder: str | Path, cfg: Config):
-        self.dir = Path(folder)
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--record {self.dir}: {exc.strerror}") from None
-        (self.dir / "config.yaml").write_text(config_mod.dump_yaml(cfg))
-        size = (cfg.camera.width_px, cfg.camera.height_px)
-        self.video = cv2.VideoWriter(str(self.dir / "frames.mkv"), cv2.VideoWriter_fourcc(*"FFV1"),
-                                     max(1.0, cfg.runtime.rate_hz), size)
-        if not self.video.isOpened():
-            raise InputError(f"--record {self.dir}: cannot write an FFV1 video")
-        self.log = CsvLog(self.dir / "cycles.csv", REC_FIELDS, digits=17)  # exact: replay compares
-        self.n = 0
-
-    def add(self, image: np.ndarray, t_s: float, dt_s: float, servo_deg: float, cam_rate: float, contact: bool,
-            state: str, f: Features, v: float, w: float, servo_cmd: float, reset: bool = False) -> None:
-        self.video.write(image)
-        r = lambda x: None if x is None else float(x)  # noqa: E731
-        self.log.write({"cycle": self.n, "t_s": t_s, "dt_s": dt_s, "servo_deg": servo_deg,
-                        "cam_rate_rad_s": cam_rate, "contact": int(contact), "reset": int(reset), "state": state, "B_f": int(f.B_f),
-                        "u_L": r(f.u_L), "u_B": r(f.u_B), "u_R": r(f.u_R), "dl": r(f.dl),
-                        "v_cmd_cm_s": v, "w_cmd_rad_s": w, "servo_cmd_deg": servo_cmd})
-        self.n += 1
-
-    def close(self) -> None:
-        self.video.release()
-        self.log.close()
 
 
 @dataclass
@@ -81,13 +46,12 @@ def _num(x) -> Optional[float]:
     return None if x is None or x == "" else float(x)
 
 
-def replay(folder: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) -> ReplayReport:
-    d = Path(folder)
+def _folder(d: Path) -> tuple[Config, Iterator[tuple[np.ndarray, dict]], Callable[[], None]]:
+    """The old recording folder: its config, (frame, row) per cycle, and how to close it."""
     for need in ("frames.mkv", "cycles.csv"):
         if not (d / need).exists():
             raise InputError(f"{d}: not a recording (no {need})")
-    if cfg is None:
-        cfg = config_mod.load(d / "config.yaml") if (d / "config.yaml").exists() else Config()
+    cfg = config_mod.load(d / "config.yaml") if (d / "config.yaml").exists() else Config()
     try:
         rows = read_rows(d / "cycles.csv")
     except (OSError, UnicodeDecodeError, ValueError) as exc:
@@ -95,41 +59,71 @@ def replay(folder: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) 
     cap = cv2.VideoCapture(str(d / "frames.mkv"))
     if not cap.isOpened():
         raise InputError(f"{d / 'frames.mkv'}: not a readable video")
+
+    def frames() -> Iterator[tuple[np.ndarray, dict]]:
+        for k, row in enumerate(rows):
+            ok, img = cap.read()
+            if not ok:
+                raise InputError(f"{d / 'frames.mkv'}: ends at frame {k}, the log has {len(rows)} cycles")
+            yield img, row
+
+    return cfg, frames(), cap.release
+
+
+def open_recording(path: str | Path) -> tuple[Config, Iterator[tuple[np.ndarray, dict]], Callable[[], None]]:
+    """A recording (an MCAP file or an old folder): its config, (frame, row) per cycle, a close."""
+    p = Path(path)
+    if p.is_dir():
+        return _folder(p)
+    from vdock.telemetry.mcap_read import McapRecording
+
+    rec = McapRecording(p)
+    return rec.config, rec.frames(), rec.close
+
+
+def replay(path: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) -> ReplayReport:
+    rec_cfg, frames, close = open_recording(path)
+    cfg = cfg if cfg is not None else rec_cfg
     pipe, sup = VisionPipeline(cfg), DockingSupervisor(cfg)
     rep = ReplayReport()
-    for row in rows:
-        ok, img = cap.read()
-        if not ok:
-            raise InputError(f"{d / 'frames.mkv'}: ends at frame {rep.cycles}, the log has {len(rows)} cycles")
-        dt, servo, rate = float(row["dt_s"]), float(row["servo_deg"]), float(row["cam_rate_rad_s"])
-        if row.get("reset"):
-            pipe.tracker.reset()  # the loop resumed after a fault
-        feats, _ = pipe.process(img, dt, rate)
-        cmd = sup.step(feats, servo, dt, bool(row["contact"]))
-        k = rep.cycles
-        rep.cycles += 1
-        fd = []
-        if int(row["B_f"]) != int(feats.B_f):
-            fd.append(f"B_f {int(row['B_f'])} -> {int(feats.B_f)}")
-        for name in FEATURES:
-            a, b = _num(row[name]), getattr(feats, name)
-            if (a is None) != (b is None) or (a is not None and abs(a - b) > tol):
-                fd.append(f"{name} {a} -> {None if b is None else round(b, 4)}")
-                if name == "u_B" and a is not None and b is not None:
-                    rep.max_du_B_px = max(rep.max_du_B_px, abs(a - b))
-                if name == "dl" and a is not None and b is not None:
-                    rep.max_ddl_px = max(rep.max_ddl_px, abs(a - b))
-        dd = []
-        if row["state"] != sup.label:
-            dd.append(f"state {row['state']} -> {sup.label}")
-        for name, val in zip(COMMANDS, (cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg)):
-            if abs(float(row[name]) - val) > tol:
-                dd.append(f"{name} {row[name]:.4g} -> {val:.4g}")
-        rep.feature_diffs += int(bool(fd))
-        rep.decision_diffs += int(bool(dd))
-        if (fd or dd) and rep.first_diff is None:
-            rep.first_diff = k
-        if (fd or dd) and len(rep.examples) < 10:
-            rep.examples.append(f"cycle {k} (t={float(row['t_s']):.2f} s): " + "; ".join(fd + dd))
-    cap.release()
+    try:
+        for img, row in frames:
+            _compare(rep, row, img, pipe, sup, tol)
+    finally:
+        close()
     return rep
+
+
+def _compare(rep: ReplayReport, row: dict, img: np.ndarray, pipe: VisionPipeline, sup: DockingSupervisor,
+             tol: float) -> None:
+    """One recorded cycle re-run; its differences counted into ``rep``."""
+    dt, servo, rate = float(row["dt_s"]), float(row["servo_deg"]), float(row["cam_rate_rad_s"])
+    if row.get("reset"):
+        pipe.tracker.reset()  # the loop resumed after a fault
+    feats, _ = pipe.process(img, dt, rate)
+    cmd = sup.step(feats, servo, dt, bool(row["contact"]))
+    k = rep.cycles
+    rep.cycles += 1
+    fd = []
+    if int(row["B_f"]) != int(feats.B_f):
+        fd.append(f"B_f {int(row['B_f'])} -> {int(feats.B_f)}")
+    for name in FEATURES:
+        a, b = _num(row[name]), getattr(feats, name)
+        if (a is None) != (b is None) or (a is not None and abs(a - b) > tol):
+            fd.append(f"{name} {a} -> {None if b is None else round(b, 4)}")
+            if name == "u_B" and a is not None and b is not None:
+                rep.max_du_B_px = max(rep.max_du_B_px, abs(a - b))
+            if name == "dl" and a is not None and b is not None:
+                rep.max_ddl_px = max(rep.max_ddl_px, abs(a - b))
+    dd = []
+    if row["state"] != sup.label:
+        dd.append(f"state {row['state']} -> {sup.label}")
+    for name, val in zip(COMMANDS, (cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg)):
+        if abs(float(row[name]) - val) > tol:
+            dd.append(f"{name} {row[name]:.4g} -> {val:.4g}")
+    rep.feature_diffs += int(bool(fd))
+    rep.decision_diffs += int(bool(dd))
+    if (fd or dd) and rep.first_diff is None:
+        rep.first_diff = k
+    if (fd or dd) and len(rep.examples) < 10:
+        rep.examples.append(f"cycle {k} (t={float(row['t_s']):.2f} s): " + "; ".join(fd + dd))

@@ -22,12 +22,20 @@ from vdock.control.supervisor import DockingSupervisor, Failure
 from vdock.drivers.interfaces import Base, CameraSource, DeviceError, PanServo
 from vdock.features import Features
 from vdock.runlog import CsvLog
+from vdock.telemetry.cycle import Cycle, decision_fields
 from vdock.vision.pipeline import VisionPipeline
 from vdock.vision.tracker import camera_rate
 
 RUN_FIELDS = ("t_s", "state", "fault", "frame_seq", "frame_age_ms", "servo_deg", "B_f", "u_L", "u_B", "u_R", "dl",
               "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg", "fb_v_cm_s", "fb_w_rad_s", "contact", "latency_ms",
               "deadline_miss")
+
+
+def _feedback(fb) -> dict:
+    """Base feedback as telemetry fields."""
+    if fb is None:
+        return {}
+    return {"fb_v_cm_s": fb.v_cm_s, "fb_w_rad_s": fb.w_rad_s, "estop": fb.estop, "base_fault": fb.fault}
 
 
 class RealClock:
@@ -78,7 +86,7 @@ class RunReport:
 class RuntimeLoop:
     def __init__(self, cfg: Config, camera: CameraSource, servo: PanServo, base: Base, clock=None,
                  log_path: Optional[str | Path] = None, tick: Optional[Callable[[float], None]] = None,
-                 odometry_contact: bool = False, recorder=None):
+                 odometry_contact: bool = False, sink=None):
         self.cfg = cfg
         self.camera, self.servo, self.base = camera, servo, base
         self.clock = clock or RealClock()
@@ -92,7 +100,7 @@ class RuntimeLoop:
         self.report = RunReport()
         self.odometry_contact = odometry_contact
         self._parking_cm = 0.0
-        self.recorder = recorder
+        self.sink = sink  # vdock.telemetry: recording, live view
         self._reset_next = False
 
     # ------------------------------------------------------------------ health
@@ -181,6 +189,7 @@ class RuntimeLoop:
                     healthy_since = None
                     row.update({"state": self.sup.label, "fault": cause, "v_cmd_cm_s": 0.0, "w_cmd_rad_s": 0.0})
                     self._write(row)
+                    self._fault_cycle(k, now - t0, period, cause, servo_deg, fb)
                     if rt.on_fault == "exit" or now - fault_since > rt.fault_exit_s:
                         self.sup.fault(cause)
                         rep.reason, rep.detail = Failure.DRIVER_FAULT.value, cause
@@ -192,6 +201,7 @@ class RuntimeLoop:
                             self._safe_stop()
                             row.update({"state": self.sup.label, "fault": f"recovering from {fault}"})
                             self._write(row)
+                            self._fault_cycle(k, now - t0, period, row["fault"], servo_deg, fb)
                             self._next(k, t0, period)
                             k += 1
                             continue
@@ -222,9 +232,12 @@ class RuntimeLoop:
                     row.update({"state": self.sup.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
                                 "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
                                 "latency_ms": round(lat, 3), "deadline_miss": int(miss)})
-                    if self.recorder is not None:
-                        self.recorder.add(frame.image, now - t0, period, servo_deg, rate, contact, self.sup.label,
-                                          feats, cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg, self._reset_next)
+                    if self.sink is not None:
+                        self.sink.cycle(Cycle(k, now - t0, period, v_cmd_cm_s=cmd.v_cm_s, w_cmd_rad_s=cmd.w_rad_s,
+                                              servo_cmd_deg=cmd.servo_deg, frame=frame.image, detection=det,
+                                              features=feats, servo_deg=servo_deg, cam_rate_rad_s=rate,
+                                              contact=contact, latency_ms=lat, deadline_miss=miss,
+                                              reset=self._reset_next, **_feedback(fb), **decision_fields(self.sup)))
                         self._reset_next = False
                     if not rep.states or rep.states[-1][0] != self.sup.label:
                         rep.states.append((self.sup.label, round(now - t0, 3)))
@@ -244,9 +257,15 @@ class RuntimeLoop:
             rep.cycles = k
             if self.log:
                 self.log.close()
-            if self.recorder is not None:
-                self.recorder.close()
+            if self.sink is not None:
+                self.sink.close()
         return rep
+
+    def _fault_cycle(self, k: int, t_s: float, period: float, cause: str, servo_deg, fb) -> None:
+        """Telemetry of a cycle in which the base was held stopped."""
+        if self.sink is not None:
+            self.sink.cycle(Cycle(k, t_s, period, processed=False, fault=cause, servo_deg=servo_deg,
+                                  contact=bool(fb and fb.contact), **_feedback(fb), **decision_fields(self.sup)))
 
     def _next(self, k: int, t0: float, period: float) -> None:
         if self.tick is not None:

@@ -1,4 +1,4 @@
-"""``vdock replay DIR``: re-run vision and control on a recording; report differences."""
+"""``vdock replay FILE.mcap``: re-run vision and control on a recording; report differences."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from vdock import config
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("replay", help="re-run a recording (vdock run/sim --record) and report differences")
-    p.add_argument("folder", metavar="DIR")
+    p.add_argument("folder", metavar="FILE.mcap", help="a recording (or an older recording folder)")
     p.add_argument("--tolerance", type=float, default=1e-4, help="largest difference that counts as equal")
     p.add_argument("--config", metavar="F", help="replay with this config instead of the recorded one")
 

@@ -20,7 +20,9 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--out", default="runs/run", metavar="DIR")
     p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
     p.add_argument("--max-time", type=float, default=600.0, metavar="S", help="give up after S seconds")
-    p.add_argument("--record", metavar="DIR", help="record frames and cycles for `vdock replay`")
+    from vdock.telemetry import add_arguments
+
+    add_arguments(p)
     add_config(p)
     q = sub.add_parser("hw", help="hardware tools")
     hs = q.add_subparsers(dest="hw_command", metavar="SUBCOMMAND")
@@ -98,12 +100,18 @@ def run(args) -> int:
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
     # no contact signal on this base: docking is confirmed by driving R_g past the gate
     odo = cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
-    recorder = None
-    if args.record:
-        from vdock.recording import Recorder
-        recorder = Recorder(args.record, cfg)
+    from vdock.telemetry import WithTruePose, sinks_from_args
+
+    try:
+        sink = sinks_from_args(cfg, args, f"vdock run --backend {args.backend}")
+    except BaseException:
+        for d in (camera, servo, base, *emulators):
+            d.close()
+        raise
+    if sink is not None and world is not None:
+        sink = WithTruePose(sink, lambda: (world.robot.x_cm, world.robot.y_cm, world.robot.heading_rad))
     loop = RuntimeLoop(cfg, camera, servo, base, clock, out / "log.csv", world.advance if world else None,
-                       odometry_contact=odo, recorder=recorder)
+                       odometry_contact=odo, sink=sink)
     loop.install_signal_handlers()
     print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
           f"camera {camera.describe()}", file=sys.stderr)

@@ -44,23 +44,23 @@ def run(args) -> int:
         raise InputError("--video needs --camera rendered")
     if args.record and camera != "rendered":
         raise InputError("--record needs --camera rendered")
-    source = recorder = None
-    if camera == "rendered":
-        from vdock.sim.rendered_source import RenderedSource
+    from vdock.telemetry import sinks_from_args
 
-        source = RenderedSource(cfg, video_path=args.video)
     if args.record:
-        from vdock.recording import Recorder
-
         cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
-        recorder = Recorder(args.record, cfg)
+    sink = sinks_from_args(cfg, args, f"vdock sim {sc.name}")
+    source = None
     try:
-        res = simulate(cfg, sc, source, camera, recorder=recorder)
+        if camera == "rendered":
+            from vdock.sim.rendered_source import RenderedSource
+
+            source = RenderedSource(cfg, video_path=args.video)
+        res = simulate(cfg, sc, source, camera, sink=sink)
     finally:
         if source is not None:
             source.close()
-        if recorder is not None:
-            recorder.close()
+        if sink is not None:
+            sink.close()
     write_rows(out / "log.csv", res.rows, LOG_FIELDS)
     summary = res.summary()
     if source is not None:  # how the rendered frames were read: tracking, window searches, full frames

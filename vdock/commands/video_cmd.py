@@ -26,6 +26,9 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("input", metavar="IN")
     p.add_argument("--out", metavar="F", help="annotated video (.mp4 or .avi)")
     p.add_argument("--csv", metavar="F", help="per-frame features, found flags, state and commands")
+    from vdock.telemetry import add_arguments
+
+    add_arguments(p, pace=True)
     add_config(p)
 
 
@@ -49,6 +52,9 @@ def run(args) -> int:
     dt = 1.0 / fps
     pipe, dm = VisionPipeline(cfg), DecisionMaker(cfg)
     writer = log = None
+    from vdock.telemetry import Cycle, sinks_from_args
+
+    sink = sinks_from_args(cfg, args, f"vdock video {path.name}")
     if args.csv:
         log = CsvLog(args.csv, VIDEO_FIELDS)
     from tqdm import tqdm
@@ -79,6 +85,10 @@ def run(args) -> int:
             feats, det = pipe.process(img, dt, rate)
             cmd = dm.step(feats, servo, dt)
             times.append(1e3 * (time.perf_counter() - t0))
+            if sink is not None:
+                sink.cycle(Cycle(k, k * dt, dt, dm.state.label, cmd.v_cm_s, cmd.w_rad_s, cmd.servo_deg, frame=img,
+                                 detection=det, features=feats, conditions=dm.conditions, servo_deg=servo,
+                                 cam_rate_rad_s=rate, latency_ms=times[-1]))
             prev_servo, servo, w_cmd = servo, cmd.servo_deg, cmd.w_rad_s  # open loop: the servo follows
             decoded += 1
             if feats.B_f:
@@ -104,6 +114,8 @@ def run(args) -> int:
             writer.close()
         if log:
             log.close()
+        if sink is not None:
+            sink.close()
     if decoded == 0:
         raise InputError(f"{path}: no frame could be decoded")
     rate_txt = f"{100.0 * found / decoded:.1f} %"

@@ -110,13 +110,25 @@ def _contact(cfg: Config, r: RobotState) -> bool:
             and abs(wrap_deg(math.degrees(r.heading_rad) - 90.0)) <= s.contact_heading_deg)
 
 
+def _cycle(k: int, t: float, dt: float, sup: DockingSupervisor, cmd, f: Features, source, servo: float,
+           contact: bool, robot: RobotState):
+    """The cycle for telemetry: what the (rendered) camera saw, the decision, the true pose."""
+    from vdock.telemetry import Cycle, decision_fields
+
+    return Cycle(k, t, dt, v_cmd_cm_s=cmd.v_cm_s, w_cmd_rad_s=cmd.w_rad_s, servo_cmd_deg=cmd.servo_deg,
+                 frame=getattr(source, "last_frame", None), detection=getattr(source, "last_detection", None),
+                 features=f, servo_deg=servo, cam_rate_rad_s=getattr(source, "last_rate", 0.0), contact=contact,
+                 fb_v_cm_s=robot.v_cm_s, fb_w_rad_s=robot.w_rad_s,
+                 true_pose=(robot.x_cm, robot.y_cm, robot.heading_rad), **decision_fields(sup))
+
+
 def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = None, camera_name: str = "analytic",
              on_cycle: Optional[Callable[[dict, Features], None]] = None, keep_rows: bool = True,
              disturbance: Optional[Disturbance] = None, undock: bool = False,
              drag_clamp: Optional[Callable[[float, float], tuple[float, float]]] = None,
-             recorder=None) -> SimResult:
+             sink=None) -> SimResult:
     """Run one docking (or undocking) of ``scenario``; stop when the supervisor is done
-    or at ``sim.t_max_s``."""
+    or at ``sim.t_max_s``. ``sink`` (vdock.telemetry) receives every cycle."""
     sim = cfg.sim
     dist = disturbance or Disturbance()
     source = source or AnalyticSource(cfg)
@@ -180,9 +192,8 @@ def simulate(cfg: Config, scenario: Scenario, source: Optional[FeatureSource] = 
             rows.append(row)
         if on_cycle is not None:
             on_cycle(row, f)
-        if recorder is not None and getattr(source, "last_frame", None) is not None:
-            recorder.add(source.last_frame, t, dt, servo, source.last_rate, contact, label, f, cmd.v_cm_s,
-                         cmd.w_rad_s, cmd.servo_deg)
+        if sink is not None:
+            sink.cycle(_cycle(k, t, dt, sup, cmd, f, source, servo, contact, robot))
         if sup.done:
             break
         v, w = cmd.v_cm_s, cmd.w_rad_s
