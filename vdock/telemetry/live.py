@@ -1,5 +1,5 @@
 """The live view: the same channels served over the Foxglove WebSocket protocol
-(``foxglove.websocket.v1``, the Foxglove SDK's server), for Foxglove's "Open connection"."""
+(``foxglove.websocket.v1``, ``ws_server``), for Foxglove's "Open connection"."""
 
 from __future__ import annotations
 
@@ -8,11 +8,10 @@ import sys
 import time
 from typing import Optional
 
-import foxglove
-
 from vdock.errors import InputError
 from vdock.telemetry.cycle import Cycle
 from vdock.telemetry.messages import ChannelSpec, Encoder
+from vdock.telemetry.ws_server import FoxgloveWsServer
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
 
@@ -47,11 +46,12 @@ class LiveServer:
     def __init__(self, address: str, encoder: Encoder, pace: Optional[float] = None):
         host, port = parse_address(address)
         self.encoder, self.pace = encoder, pace
-        self.ctx = foxglove.Context()
         try:
-            self.server = foxglove.start_server(name="vdock", host=host, port=port, context=self.ctx)
-        except RuntimeError as exc:
-            why = str(exc).split(": ", 1)[-1].split(" (os error")[0]
+            self.server = FoxgloveWsServer(host, port)
+        except OSError as exc:
+            why = exc.strerror or str(exc)
+            if "in use" in why.lower():
+                why = "address already in use"
             raise InputError(f"--live {host}:{port}: {why}") from None
         self.host, self.port = host, self.server.port
         if not is_loopback(host):
@@ -59,16 +59,16 @@ class LiveServer:
                              "the camera and the robot's state (no authentication)\n")
         sys.stderr.write(f"vdock: live at ws://{host}:{self.port} (Foxglove: Open connection, Foxglove WebSocket)\n")
         sys.stderr.flush()
-        self._channels: dict[str, foxglove.Channel] = {}
+        self._channels: dict[str, int] = {}  # topic -> channel id
         self._wall0: Optional[float] = None
 
-    def _channel(self, spec: ChannelSpec) -> foxglove.Channel:
-        ch = self._channels.get(spec.topic)
-        if ch is None:
-            schema = foxglove.Schema(name=spec.schema_name, encoding=spec.schema_encoding, data=spec.schema_data)
-            ch = foxglove.Channel(spec.topic, schema=schema, message_encoding=spec.message_encoding, context=self.ctx)
-            self._channels[spec.topic] = ch
-        return ch
+    def _channel(self, spec: ChannelSpec) -> int:
+        cid = self._channels.get(spec.topic)
+        if cid is None:
+            cid = self._channels[spec.topic] = len(self._channels) + 1
+            self.server.add_channel(cid, spec.topic, spec.message_encoding, spec.schema_name, spec.schema_encoding,
+                                    spec.schema_data)
+        return cid
 
     def _wait(self, t_s: float) -> None:
         now = time.monotonic()
@@ -81,13 +81,11 @@ class LiveServer:
     def cycle(self, c: Cycle) -> None:
         if self.pace:
             self._wait(c.t_s)
-        if self._channels and not any(ch.has_sinks() for ch in self._channels.values()):
+        if self._channels and not any(self.server.has_subscribers(i) for i in self._channels.values()):
             return  # nobody is watching: skip the encoding
         t = self.encoder.log_time_ns(c)
         for spec, data in self.encoder.messages(c):
-            self._channel(spec).log(data, log_time=t)
+            self.server.publish(self._channel(spec), t, data)
 
     def close(self) -> None:
-        for ch in self._channels.values():
-            ch.close()
-        self.server.stop()
+        self.server.close()
