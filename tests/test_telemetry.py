@@ -347,3 +347,41 @@ def test_live_port_in_use_is_one_line_exit_2(tmp_path):
     assert not rec.exists() and not list(tmp_path.glob(".*.partial"))
     r = _vdock("sim", "--out", str(tmp_path / "o"), "--live", "nohost:")
     assert r.returncode == 2 and "[HOST:]PORT" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_runtime_fault_cycles_are_logged_and_the_recording_replays(cfg, tmp_path):
+    """A servo fault in the real-time loop: its cycles are recorded (state, zero command, the fault
+    as a Log message) without frames, and replay skips them and still finds no difference."""
+    from vdock.runtime import RuntimeLoop, SteppedClock
+    from vdock.sim.scenario import Scenario
+    from vdock.sim.world import SimBaseDevice, SimCamera, SimServoDevice, World
+    from vdock.telemetry import open_sinks
+
+    world = World(cfg, Scenario("t", (0.0, -120.0, 90.0)))
+    servo = SimServoDevice(world)
+
+    def tick(dt):
+        world.advance(dt)
+        servo.fail = "injected servo timeout" if 2.0 <= world.t < 2.5 else None
+
+    rec = tmp_path / "run.mcap"
+    loop = RuntimeLoop(cfg, SimCamera(world), servo, SimBaseDevice(world), SteppedClock(), tmp_path / "log.csv", tick,
+                       sink=open_sinks(cfg, record=str(rec)))
+    rep = loop.run(max_time_s=120)
+    assert rep.docked and len(rep.faults) == 1 and "injected servo timeout" in rep.faults[0][1]
+    with open(rec, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[ProtobufDecoders()])
+        loops = [json.loads(msg.data) for *_, msg in reader.iter_messages(topics=["/vdock/loop"])]
+        logs = [m for *_, m in reader.iter_decoded_messages(topics=["/vdock/log"])]
+    _, s, chans = _summary(rec)
+    images = s.statistics.channel_message_counts[chans["/camera/image"][0].id]
+    rows = read_rows(tmp_path / "log.csv")  # one row per cycle (RunReport.cycles leaves out the last)
+    assert len(loops) == len(rows) and [x["t_s"] for x in loops] == pytest.approx([r["t_s"] for r in rows])
+    held = [x for x in loops if not x["processed"]]
+    assert len(held) == sum(1 for r in rows if r["fault"]) >= 5 and images == len(rows) - len(held)
+    assert sum(x["reset"] for x in loops) == 1  # the tracker restarted once, on resuming
+    faults = [m.message for m in logs if m.message.startswith("fault: ")]
+    assert len(faults) == 1 and "injected servo timeout" in faults[0]
+    assert [m.message for m in logs if m.message == "resumed"] == ["resumed"]
+    r = _vdock("replay", str(rec))
+    assert r.returncode == 0 and f"{images} cycles replayed: no differences" in r.stdout, r.stdout + r.stderr

@@ -98,3 +98,13 @@ def test_record_from_vdock_run(tmp_path):
 def test_replay_of_a_non_recording(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 2 and "not a recording" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_video_record_then_replay(cfg, tmp_path):
+    """vdock video's recording replays with its own (open-loop) control: no differences."""
+    vid = tmp_path / "approach.mp4"
+    _approach(cfg, vid, n=40)
+    rec = tmp_path / "v.mcap"
+    assert main(["video", str(vid), "--record", str(rec), "--live", "127.0.0.1:0", "--live-speed", "0"]) == 0
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
+    assert r.returncode == 0 and "40 cycles replayed: no differences" in r.stdout, r.stdout + r.stderr

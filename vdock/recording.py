@@ -18,6 +18,7 @@ import numpy as np
 
 from vdock import config as config_mod
 from vdock.config import Config
+from vdock.control.decision import DecisionMaker
 from vdock.control.supervisor import DockingSupervisor
 from vdock.errors import InputError
 from vdock.runlog import read_rows
@@ -46,8 +47,32 @@ def _num(x) -> Optional[float]:
     return None if x is None or x == "" else float(x)
 
 
-def _folder(d: Path) -> tuple[Config, Iterator[tuple[np.ndarray, dict]], Callable[[], None]]:
-    """The old recording folder: its config, (frame, row) per cycle, and how to close it."""
+@dataclass
+class Opened:
+    """A recording being read: its config, (frame, row) per cycle, what decided, how to close it."""
+
+    config: Config
+    frames: Iterator[tuple[np.ndarray, dict]]
+    close: Callable[[], None]
+    control: str = "supervisor"  # or "algorithm1": vdock video's open loop
+
+
+class _OpenLoop:
+    """``vdock video``'s control for replay: Algorithm 1 alone, no supervisor."""
+
+    def __init__(self, cfg: Config):
+        self.dm = DecisionMaker(cfg)
+
+    def step(self, f, servo_deg: float, dt: float, contact: bool = False):
+        return self.dm.step(f, servo_deg, dt)
+
+    @property
+    def label(self) -> str:
+        return self.dm.state.label
+
+
+def _folder(d: Path) -> Opened:
+    """The old recording folder."""
     for need in ("frames.mkv", "cycles.csv"):
         if not (d / need).exists():
             raise InputError(f"{d}: not a recording (no {need})")
@@ -67,35 +92,35 @@ def _folder(d: Path) -> tuple[Config, Iterator[tuple[np.ndarray, dict]], Callabl
                 raise InputError(f"{d / 'frames.mkv'}: ends at frame {k}, the log has {len(rows)} cycles")
             yield img, row
 
-    return cfg, frames(), cap.release
+    return Opened(cfg, frames(), cap.release)
 
 
-def open_recording(path: str | Path) -> tuple[Config, Iterator[tuple[np.ndarray, dict]], Callable[[], None]]:
-    """A recording (an MCAP file or an old folder): its config, (frame, row) per cycle, a close."""
+def open_recording(path: str | Path) -> Opened:
+    """A recording: an MCAP file, or an old folder."""
     p = Path(path)
     if p.is_dir():
         return _folder(p)
     from vdock.telemetry.mcap_read import McapRecording
 
     rec = McapRecording(p)
-    return rec.config, rec.frames(), rec.close
+    return Opened(rec.config, rec.frames(), rec.close, rec.control)
 
 
 def replay(path: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) -> ReplayReport:
-    rec_cfg, frames, close = open_recording(path)
-    cfg = cfg if cfg is not None else rec_cfg
-    pipe, sup = VisionPipeline(cfg), DockingSupervisor(cfg)
+    rec = open_recording(path)
+    cfg = cfg if cfg is not None else rec.config
+    pipe = VisionPipeline(cfg)
+    sup = _OpenLoop(cfg) if rec.control == "algorithm1" else DockingSupervisor(cfg)
     rep = ReplayReport()
     try:
-        for img, row in frames:
+        for img, row in rec.frames:
             _compare(rep, row, img, pipe, sup, tol)
     finally:
-        close()
+        rec.close()
     return rep
 
 
-def _compare(rep: ReplayReport, row: dict, img: np.ndarray, pipe: VisionPipeline, sup: DockingSupervisor,
-             tol: float) -> None:
+def _compare(rep: ReplayReport, row: dict, img: np.ndarray, pipe: VisionPipeline, sup, tol: float) -> None:
     """One recorded cycle re-run; its differences counted into ``rep``."""
     dt, servo, rate = float(row["dt_s"]), float(row["servo_deg"]), float(row["cam_rate_rad_s"])
     if row.get("reset"):

@@ -54,7 +54,7 @@ def run(args) -> int:
     writer = log = None
     from vdock.telemetry import Cycle, sinks_from_args
 
-    sink = sinks_from_args(cfg, args, f"vdock video {path.name}")
+    sink = sinks_from_args(cfg, args, f"vdock video {path.name}", control="algorithm1")
     if args.csv:
         log = CsvLog(args.csv, VIDEO_FIELDS)
     from tqdm import tqdm

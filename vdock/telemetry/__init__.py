@@ -33,8 +33,10 @@ def add_arguments(p, pace: bool = False) -> None:
 
 
 def open_sinks(cfg: Config, record: Optional[str] = None, live: Optional[str] = None, ros2: bool = False,
-               force: bool = False, pace: Optional[float] = None, source: str = "") -> Optional[Sink]:
-    """The sinks for ``--record`` and ``--live`` (None when neither is asked for)."""
+               force: bool = False, pace: Optional[float] = None, source: str = "",
+               control: str = "supervisor") -> Optional[Sink]:
+    """The sinks for ``--record`` and ``--live`` (None when neither is asked for). ``control`` tells
+    replay what decided: the supervisor, or Algorithm 1 alone (``vdock video``, open loop)."""
     if not record and not live:
         return None
     from vdock.telemetry.messages import Encoder
@@ -47,7 +49,8 @@ def open_sinks(cfg: Config, record: Optional[str] = None, live: Optional[str] = 
             sinks.append(LiveServer(live, enc, pace=pace))
         if record:
             from vdock.telemetry.mcap_file import McapRecorder
-            sinks.append(McapRecorder(record, cfg, enc, ros2=ros2, force=force, source=source))
+            sinks.append(McapRecorder(record, cfg, enc, ros2=ros2, force=force, source=source,
+                                      control=control))
     except BaseException:
         for s in sinks:
             s.close()
@@ -55,11 +58,12 @@ def open_sinks(cfg: Config, record: Optional[str] = None, live: Optional[str] = 
     return sinks[0] if len(sinks) == 1 else Sinks(sinks)
 
 
-def sinks_from_args(cfg: Config, args, source: str) -> Optional[Sink]:
+def sinks_from_args(cfg: Config, args, source: str, control: str = "supervisor") -> Optional[Sink]:
     """:func:`open_sinks` from the command line of ``add_arguments``."""
     if args.ros2 and not args.record:
         raise InputError("--ros2 needs --record F.mcap")
     speed = getattr(args, "live_speed", None)
     if speed is not None and speed < 0:
         raise InputError(f"--live-speed {speed:g}: must be >= 0")
-    return open_sinks(cfg, args.record, args.live, args.ros2, args.force, pace=speed or None, source=source)
+    return open_sinks(cfg, args.record, args.live, args.ros2, args.force, pace=speed or None, source=source,
+                      control=control)

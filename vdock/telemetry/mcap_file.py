@@ -43,7 +43,7 @@ class McapRecorder:
     """A sink writing an MCAP file; ``ros2`` writes the camera and body command with ROS 2 schemas."""
 
     def __init__(self, path: str | Path, cfg: Config, encoder: Encoder, ros2: bool = False, force: bool = False,
-                 source: str = ""):
+                 source: str = "", control: str = "supervisor"):
         self.path = recording_path(path, force)
         self.encoder, self.ros2 = encoder, ros2
         self._tmp = self.path.with_name(f".{self.path.name}.partial")
@@ -54,7 +54,8 @@ class McapRecorder:
         self.writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self.writer.start(profile="ros2" if ros2 else "", library=f"vdock {__version__}")
         now = time.time_ns()
-        self.writer.add_metadata(METADATA, {"version": __version__, "source": source, "ros2": str(ros2).lower()})
+        self.writer.add_metadata(METADATA, {"version": __version__, "source": source, "ros2": str(ros2).lower(),
+                                           "control": control})
         self.writer.add_attachment(now, now, CONFIG_ATTACHMENT, "application/yaml",
                                    config_mod.dump_yaml(cfg).encode())
         self._schemas: dict[tuple, int] = {}

@@ -20,7 +20,7 @@ from vdock import config as config_mod
 from vdock.config import Config
 from vdock.errors import InputError
 from vdock.telemetry import messages as m
-from vdock.telemetry.mcap_file import CONFIG_ATTACHMENT
+from vdock.telemetry.mcap_file import CONFIG_ATTACHMENT, METADATA
 
 MAGIC = b"\x89MCAP0\r\n"
 NEEDED = (m.IMAGE.topic, m.LOOP.topic, m.FEATURES.topic, m.STATE.topic, m.COMMANDS.topic, m.SERVO.topic,
@@ -50,7 +50,8 @@ def _row(parts: dict) -> dict:
 
 
 class McapRecording:
-    """An opened recording: ``config`` (as recorded), ``cycles`` (total) and ``frames()``."""
+    """An opened recording: ``config`` (as recorded), ``control`` (what decided), ``cycles`` (all,
+    fault cycles too) and ``frames()``."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -81,6 +82,11 @@ class McapRecording:
         loop_id = next(i for i, ch in summary.channels.items() if ch.topic == m.LOOP.topic)
         self.cycles = int(counts.get(loop_id, 0))
         self.config = self._config()
+        meta = {}
+        for rec in self.reader.iter_metadata():
+            if rec.name == METADATA:
+                meta = rec.metadata
+        self.control = meta.get("control", "supervisor")
 
     def _config(self) -> Config:
         for att in self.reader.iter_attachments():

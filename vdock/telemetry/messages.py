@@ -132,10 +132,13 @@ class Encoder:
     # ------------------------------------------------------------------ pieces
     def _transitions(self, c: Cycle) -> list[tuple[int, str]]:
         out = []
-        if c.fault and c.fault != self._prev_fault:
-            out.append((fm.LogLevel.Error, f"fault: {c.fault}"))
-        elif self._prev_fault and not c.fault:
-            out.append((fm.LogLevel.Info, f"resumed after: {self._prev_fault}"))
+        if c.fault != self._prev_fault:
+            if c.fault.startswith("recovering from "):  # healthy again, waiting runtime.resume_after_s
+                out.append((fm.LogLevel.Info, c.fault))
+            elif c.fault:
+                out.append((fm.LogLevel.Error, f"fault: {c.fault}"))
+            else:
+                out.append((fm.LogLevel.Info, "resumed"))
         if c.state != self._prev_state:
             text = f"state {self._prev_state or '-'} -> {c.state}"
             if c.reason:
