@@ -385,3 +385,38 @@ def test_runtime_fault_cycles_are_logged_and_the_recording_replays(cfg, tmp_path
     assert [m.message for m in logs if m.message == "resumed"] == ["resumed"]
     r = _vdock("replay", str(rec))
     assert r.returncode == 0 and f"{images} cycles replayed: no differences" in r.stdout, r.stdout + r.stderr
+
+
+class SlowSink:
+    """A sink that takes 20 ms per cycle, like a slow disk."""
+
+    def __init__(self):
+        self.seen = []
+
+    def cycle(self, c):
+        time.sleep(0.02)
+        self.seen.append(c.index)
+
+    def close(self):
+        pass
+
+
+def test_background_telemetry_never_blocks_the_realtime_loop(capsys):
+    from vdock.telemetry import Cycle
+    from vdock.telemetry.background import Background
+
+    slow = SlowSink()
+    bg = Background(slow, drop_when_full=True, max_queued=2)
+    t = time.perf_counter()
+    for k in range(20):
+        bg.cycle(Cycle(k, 0.1 * k, 0.1, "Blind"))
+    assert time.perf_counter() - t < 0.02  # never waited for the sink
+    bg.close()
+    assert bg.dropped > 10 and len(slow.seen) == 20 - bg.dropped and slow.seen == sorted(slow.seen)
+    assert f"{bg.dropped} cycles were not recorded" in capsys.readouterr().err
+    slow = SlowSink()
+    bg = Background(slow, drop_when_full=False, max_queued=2)  # the sim: waits, loses nothing
+    for k in range(10):
+        bg.cycle(Cycle(k, 0.1 * k, 0.1, "Blind"))
+    bg.close()
+    assert slow.seen == list(range(10)) and bg.dropped == 0

@@ -103,7 +103,8 @@ def run(args) -> int:
     from vdock.telemetry import WithTruePose, sinks_from_args
 
     try:
-        sink = sinks_from_args(cfg, args, f"vdock run --backend {args.backend}")
+        sink = sinks_from_args(cfg, args, f"vdock run --backend {args.backend}",
+                               realtime=isinstance(clock, RealClock))
     except BaseException:
         for d in (camera, servo, base, *emulators):
             d.close()

@@ -34,9 +34,11 @@ def add_arguments(p, pace: bool = False) -> None:
 
 def open_sinks(cfg: Config, record: Optional[str] = None, live: Optional[str] = None, ros2: bool = False,
                force: bool = False, pace: Optional[float] = None, source: str = "",
-               control: str = "supervisor") -> Optional[Sink]:
-    """The sinks for ``--record`` and ``--live`` (None when neither is asked for). ``control`` tells
-    replay what decided: the supervisor, or Algorithm 1 alone (``vdock video``, open loop)."""
+               control: str = "supervisor", realtime: bool = False) -> Optional[Sink]:
+    """The sinks for ``--record`` and ``--live`` (None when neither is asked for), on a worker
+    thread. ``control`` tells replay what decided: the supervisor, or Algorithm 1 alone
+    (``vdock video``, open loop). ``realtime``: the producer never waits for telemetry (cycles
+    it cannot take are dropped and counted); otherwise it waits and nothing is lost."""
     if not record and not live:
         return None
     from vdock.telemetry.messages import Encoder
@@ -55,10 +57,13 @@ def open_sinks(cfg: Config, record: Optional[str] = None, live: Optional[str] = 
         for s in sinks:
             s.close()
         raise
-    return sinks[0] if len(sinks) == 1 else Sinks(sinks)
+    from vdock.telemetry.background import Background
+
+    return Background(sinks[0] if len(sinks) == 1 else Sinks(sinks), drop_when_full=realtime)
 
 
-def sinks_from_args(cfg: Config, args, source: str, control: str = "supervisor") -> Optional[Sink]:
+def sinks_from_args(cfg: Config, args, source: str, control: str = "supervisor",
+                    realtime: bool = False) -> Optional[Sink]:
     """:func:`open_sinks` from the command line of ``add_arguments``."""
     if args.ros2 and not args.record:
         raise InputError("--ros2 needs --record F.mcap")
@@ -66,4 +71,4 @@ def sinks_from_args(cfg: Config, args, source: str, control: str = "supervisor")
     if speed is not None and speed < 0:
         raise InputError(f"--live-speed {speed:g}: must be >= 0")
     return open_sinks(cfg, args.record, args.live, args.ros2, args.force, pace=speed or None, source=source,
-                      control=control)
+                      control=control, realtime=realtime)
