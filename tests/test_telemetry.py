@@ -420,3 +420,27 @@ def test_background_telemetry_never_blocks_the_realtime_loop(capsys):
         bg.cycle(Cycle(k, 0.1 * k, 0.1, "Blind"))
     bg.close()
     assert slow.seen == list(range(10)) and bg.dropped == 0
+
+
+def test_the_shipped_layout_names_recorded_channels_and_fields(recording):
+    """Every topic and message path of docs/foxglove_layout.json exists in a recording."""
+    layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove_layout.json").read_text())
+    _, s, chans = _summary(recording["fox"])
+    panels = layout["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    topics = [panels["Image!camera"]["imageMode"]["imageTopic"], panels["Image!camera"]["imageMode"]["calibrationTopic"],
+              *panels["Image!camera"]["imageMode"]["annotations"], *panels["3D!scene"]["topics"],
+              panels["RosOut!log"]["topicToRender"]]
+    for name, cfg in panels.items():
+        for p in cfg.get("paths", []):
+            topic, _, field = p["value"].partition(".")
+            topics.append(topic)
+            props = json.loads(chans[topic][1].data)["properties"]
+            for part in field.split("."):
+                assert part in props, p["value"]
+                props = props[part].get("properties", {})
+    assert all(t in chans for t in topics), set(topics) - set(chans)
