@@ -444,3 +444,39 @@ def test_the_shipped_layout_names_recorded_channels_and_fields(recording):
                 assert part in props, p["value"]
                 props = props[part].get("properties", {})
     assert all(t in chans for t in topics), set(topics) - set(chans)
+
+
+class FailingSink:
+    """A sink whose disk is full."""
+
+    def cycle(self, c):
+        raise OSError(28, "No space left on device")
+
+    def close(self):
+        pass
+
+
+def test_a_full_disk_ends_telemetry_with_one_line():
+    from vdock.errors import InputError
+    from vdock.telemetry import Cycle
+    from vdock.telemetry.background import Background
+
+    bg = Background(FailingSink())
+    for k in range(3):
+        bg.cycle(Cycle(k, 0.1 * k, 0.1, "Blind"))
+    with pytest.raises(InputError, match="No space left on device"):
+        bg.close()
+
+
+def test_live_addresses():
+    from vdock.errors import InputError
+    from vdock.telemetry.live import is_loopback, parse_address
+
+    assert parse_address("8765") == ("127.0.0.1", 8765)
+    assert parse_address("0.0.0.0:9000") == ("0.0.0.0", 9000)
+    assert parse_address("[::1]:8765") == ("::1", 8765)
+    for bad in ("", "x", "1:2:", "99999", ":80", "-1"):
+        with pytest.raises(InputError, match=r"\[HOST:\]PORT"):
+            parse_address(bad)
+    assert is_loopback("127.0.0.1") and is_loopback("127.1.2.3") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5") and not is_loopback("robot.local")

@@ -8,6 +8,7 @@ import queue
 import sys
 import threading
 
+from vdock.errors import InputError
 from vdock.telemetry.cycle import Cycle, Sink
 
 _STOP = object()
@@ -53,5 +54,7 @@ class Background:
         self.sink.close()
         if self.dropped:
             sys.stderr.write(f"vdock: telemetry fell behind: {self.dropped} cycles were not recorded or served\n")
+        if isinstance(self._error, OSError):  # a full disk, a vanished folder: one line, exit 2
+            raise InputError(f"telemetry stopped: {self._error.strerror or self._error}") from None
         if self._error is not None:
             raise self._error

@@ -57,7 +57,8 @@ class LiveServer:
         if not is_loopback(host):
             sys.stderr.write(f"vdock: warning: --live on {host}: anyone who can reach this address can watch "
                              "the camera and the robot's state (no authentication)\n")
-        sys.stderr.write(f"vdock: live at ws://{host}:{self.port} (Foxglove: Open connection, Foxglove WebSocket)\n")
+        shown = f"[{host}]" if ":" in host else host
+        sys.stderr.write(f"vdock: live at ws://{shown}:{self.port} (Foxglove: Open connection, Foxglove WebSocket)\n")
         sys.stderr.flush()
         self._channels: dict[str, int] = {}  # topic -> channel id
         self._wall0: Optional[float] = None
