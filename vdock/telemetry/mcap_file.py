@@ -88,6 +88,9 @@ class McapRecorder:
             return
         self.writer.finish()
         self._fh.close()
+        if self.cycles == 0:  # the run never started: leave no empty recording (nor replace one)
+            os.remove(self._tmp)
+            return
         if self.path.exists():  # --force: keep the replaced file's mode
             os.chmod(self._tmp, self.path.stat().st_mode & 0o7777)
         os.replace(self._tmp, self.path)
