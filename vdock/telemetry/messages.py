@@ -48,7 +48,7 @@ _NUM = {"type": ["number", "null"]}
 _BOOL = {"type": ["boolean", "null"]}
 _STR = {"type": ["string", "null"]}
 _INT = {"type": "integer"}
-_FEATS = {"type": "object", "properties": {"B_f": _BOOL, "u_L": _NUM, "u_B": _NUM, "u_R": _NUM, "dl": _NUM}}
+_FEATS = {"type": ["object", "null"], "properties": {"B_f": _BOOL, "u_L": _NUM, "u_B": _NUM, "u_R": _NUM, "dl": _NUM}}
 
 
 def _json(topic: str, name: str, title: str, **props) -> ChannelSpec:
