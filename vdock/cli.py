@@ -17,6 +17,7 @@ from typing import Optional, Sequence
 
 from vdock import __version__
 from vdock.errors import VdockError
+from vdock.fileio import add_force
 
 
 class _Parser(argparse.ArgumentParser):
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", metavar="F", help="with --camera rendered: write the annotated camera view")
     p.add_argument("--record", metavar="DIR", help="with --camera rendered: record frames and cycles for replay")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_force(p)
     _add_config(p)
 
     p = sub.add_parser("view", help="what the virtual camera sees from a pose")
@@ -66,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--servo", type=float, default=0.0, metavar="DEG", help="servo angle, > 0 looks left")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--render", metavar="F", help="also write the rendered camera view (PNG/JPEG)")
+    add_force(p)
     _add_config(p)
 
     p = sub.add_parser("config", help="config tools")

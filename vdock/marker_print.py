@@ -83,6 +83,5 @@ def draw_marker_sheet(cfg: Config, out: Path) -> None:
     ]
     for i, t in enumerate(lines):
         ax.text(margin, 0.3 + 0.5 * (len(lines) - 1 - i), t, fontsize=7.5, va="bottom")
-    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from vdock.benchmark import Marker  # noqa: E402
 from vdock.config import Config  # noqa: E402
+from vdock.runlog import EVAL_PLOTS, RUN_PLOTS  # noqa: E402
 
 STATE_COLOURS = {"Blind": "#7f7f7f", "Aiming": "#1f77b4", "Adistance": "#2ca02c", "Atangent": "#ff7f0e",
                  "Around": "#9467bd", "Parking": "#d62728", "Docked": "#000000"}
@@ -143,7 +144,7 @@ def features_plot(rows: Sequence[dict], path: str | Path, u0: float, l_set: floa
 
 
 def run_plots(rows: Sequence[dict], cfg: Config, out: Path, name: str) -> list[Path]:
-    paths = [out / "trajectory.png", out / "states.png", out / "features.png"]
+    paths = [out / name for name in RUN_PLOTS]
     trajectory_plot(rows, cfg, paths[0], f"{name}: trajectory")
     states_plot(rows, paths[1], f"{name}: states")
     features_plot(rows, paths[2], cfg.camera.u0_px, cfg.decision.l_set_px, f"{name}: u_B and dl")
@@ -158,7 +159,7 @@ def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
     """A map of the start positions coloured by outcome, and the error distributions."""
     import numpy as np
 
-    p1, p2 = out / "eval_map.png", out / "eval_errors.png"
+    p1, p2 = (out / name for name in EVAL_PLOTS)
     fig, ax = plt.subplots(figsize=(7, 6))
     ext = max(100.0, max(max(abs(r.start[0]), abs(r.start[1])) for r in results) * 1.05)
     draw_areas(ax, ext)

@@ -22,9 +22,11 @@ from vdock.config import Config
 from vdock.control.supervisor import DockingSupervisor
 from vdock.errors import InputError
 from vdock.features import Features
+from vdock.fileio import atomic_write_text, prepare_run_dir
 from vdock.runlog import CsvLog, read_rows
 from vdock.vision.pipeline import VisionPipeline
 
+REC_FILES = ("config.yaml", "frames.mkv", "cycles.csv")  # what a recording folder holds
 REC_FIELDS = ("cycle", "t_s", "dt_s", "servo_deg", "cam_rate_rad_s", "contact", "reset", "state", "B_f", "u_L", "u_B",
               "u_R", "dl", "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")
 FEATURES = ("u_L", "u_B", "u_R", "dl")
@@ -32,13 +34,12 @@ COMMANDS = ("v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")
 
 
 class Recorder:
+    """Writes a recording into ``folder``, which the command has checked with
+    ``vdock.fileio.check_run_dir(folder, "--record", force, REC_FILES, inputs)``."""
+
     def __init__(self, folder: str | Path, cfg: Config):
-        self.dir = Path(folder)
-        try:
-            self.dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--record {self.dir}: {exc.strerror}") from None
-        (self.dir / "config.yaml").write_text(config_mod.dump_yaml(cfg))
+        self.dir = prepare_run_dir(folder, "--record", REC_FILES)
+        atomic_write_text(self.dir / "config.yaml", config_mod.dump_yaml(cfg), "--record")
         size = (cfg.camera.width_px, cfg.camera.height_px)
         self.video = cv2.VideoWriter(str(self.dir / "frames.mkv"), cv2.VideoWriter_fourcc(*"FFV1"),
                                      max(1.0, cfg.runtime.rate_hz), size)

@@ -11,18 +11,14 @@ import json
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
-from vdock.errors import InputError
+from vdock.fileio import atomic_write_text
 
-
-def prepare_out_dir(path: str | Path) -> Path:
-    p = Path(path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise InputError(f"--out {p}: exists and is not a directory") from None
-    except PermissionError:
-        raise InputError(f"--out {p}: permission denied") from None
-    return p
+# the files each kind of run writes in its --out folder (cleared by --force, see vdock.fileio)
+RUN_PLOTS = ("trajectory.png", "states.png", "features.png")
+EVAL_PLOTS = ("eval_map.png", "eval_errors.png")
+SIM_FILES = ("log.csv", "summary.json", *RUN_PLOTS)
+RUN_FILES = ("log.csv", "summary.json")
+EVAL_FILES = ("report.json", "runs.csv", *EVAL_PLOTS)
 
 
 class CsvLog:
@@ -85,4 +81,4 @@ def _parse(v: Optional[str]) -> object:
 
 
 def write_json(path: str | Path, obj: object) -> None:
-    Path(path).write_text(json.dumps(obj, indent=2) + "\n")
+    atomic_write_text(path, json.dumps(obj, indent=2) + "\n")

@@ -37,7 +37,9 @@ class CameraInfo:
 
 
 def write_camera_info(info: CameraInfo, path: str | Path) -> None:
-    Path(path).write_text(info.to_yaml())
+    """Write atomically (the caller has checked ``path`` with ``vdock.fileio.check_output``)."""
+    from vdock.fileio import atomic_write_text
+    atomic_write_text(path, info.to_yaml(), "--out")
 
 
 def read_camera_info(path: str | Path) -> CameraInfo:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -12,6 +13,10 @@ import numpy as np
 
 from vdock import config
 from vdock.errors import InputError
+from vdock.fileio import add_force, check_output
+
+MAX_PATTERN = 100  # corners or circles across or down: more is a typo
+MAX_MARGIN = 15.0  # hue units each side: four classes share 180, wider ones overlap their neighbours
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -20,11 +25,20 @@ def add_parser(sub, add_config, triple) -> None:
     cs.required = True
     a = cs.add_parser("intrinsics", help="OpenCV calibration from board views; writes ROS camera_info YAML")
     _sources(a)
-    a.add_argument("--board", choices=["chessboard", "charuco"], default="chessboard")
-    a.add_argument("--rows", type=int, default=7, help="squares down (default 7)")
-    a.add_argument("--cols", type=int, default=10, help="squares across (default 10)")
-    a.add_argument("--square-mm", type=float, default=25.0)
+    a.add_argument("--board", choices=["chessboard", "charuco", "circles", "acircles"], default="chessboard",
+                   help="chessboard, ChArUco, OpenCV's symmetric or asymmetric circle grid (default chessboard)")
+    a.add_argument("--size", metavar="CxR", help="the board as OpenCV and ROS camera_calibration give it: inner "
+                                                "corners across x down (9x6 on a 10x7-square board), or circles "
+                                                "per row x rows of a circle grid (4x11)")
+    a.add_argument("--rows", type=int, default=None, help="squares down (default 7); or use --size")
+    a.add_argument("--cols", type=int, default=None, help="squares across (default 10); or use --size")
+    a.add_argument("--square-mm", type=float, default=25.0,
+                   help="side of a square in mm; for circle grids the circle spacing (acircles: OpenCV's, half "
+                        "the distance between two circles of a row) (default 25)")
+    a.add_argument("--max-rms-px", type=float, default=1.5,
+                   help="refuse a calibration whose RMS reprojection error is above this (default 1.5 px)")
     a.add_argument("--out", required=True, metavar="F.yaml")
+    add_force(a)
     add_config(a)
     b = cs.add_parser("lset", help="l_set from dl samples with the robot D in front of the entrance")
     b.add_argument("--distance-cm", type=float, required=True, metavar="D")
@@ -103,8 +117,18 @@ def frames(args, cfg) -> Iterator[tuple[str, np.ndarray]]:
         raise InputError(str(exc)) from None
 
 
+def source_files(args) -> list:
+    """The files the views come from (never an output)."""
+    if args.images:
+        from vdock.commands.detect_cmd import expand
+        return expand([args.images]) if Path(args.images).is_dir() else []
+    return [args.video] if args.video else []
+
+
 def run(args) -> int:
     cfg = config.load(args.config)
+    if args.frames < 1:
+        raise InputError(f"--frames must be at least 1, got {args.frames}")
     if args.cal_command == "intrinsics":
         return _intrinsics(args, cfg)
     if args.cal_command == "colours":
@@ -112,22 +136,59 @@ def run(args) -> int:
     return _lset(args, cfg)
 
 
+def board_of(args):
+    """The board from --size (OpenCV's pattern) or --rows/--cols (squares), refused in one line
+    when it cannot be a board."""
+    from vdock.calibration.intrinsics import CIRCLE_GRIDS, Board
+
+    if not (math.isfinite(args.square_mm) and 0 < args.square_mm <= 10000):
+        raise InputError(f"--square-mm must be a positive length in mm, got {args.square_mm}")
+    if not (math.isfinite(args.max_rms_px) and args.max_rms_px > 0):
+        raise InputError(f"--max-rms-px must be positive, got {args.max_rms_px}")
+    grid = args.board in CIRCLE_GRIDS
+    if args.size is not None:
+        if args.rows is not None or args.cols is not None:
+            raise InputError("give the board either as --size (inner corners) or as --rows/--cols (squares)")
+        try:
+            c, r = (int(x) for x in args.size.lower().split("x"))
+        except ValueError:
+            raise InputError(f"--size: expected COLSxROWS such as 9x6, got {args.size!r}") from None
+        board = Board.from_pattern(args.board, c, r, args.square_mm)
+    elif grid:
+        raise InputError(f"--board {args.board}: give the grid as --size CIRCLES_PER_ROWxROWS (such as 4x11)")
+    else:
+        board = Board(args.board, 7 if args.rows is None else args.rows, 10 if args.cols is None else args.cols,
+                      args.square_mm)
+    c, r = board.inner
+    if not (3 <= c <= MAX_PATTERN and 3 <= r <= MAX_PATTERN):
+        need = "3 circles each way" if grid else "4 squares (3 inner corners) each way"
+        raise InputError(f"the board needs at least {need}, got {board.describe()}")
+    return board
+
+
 def _intrinsics(args, cfg) -> int:
     from vdock.calibration.camera_info import write_camera_info
-    from vdock.calibration.intrinsics import Board, calibrate
+    from vdock.calibration.intrinsics import calibrate
 
-    if args.rows < 3 or args.cols < 3 or args.square_mm <= 0:
-        raise InputError("the board needs --rows and --cols of at least 3 and a positive --square-mm")
-    board = Board(args.board, args.rows, args.cols, args.square_mm)
+    board = board_of(args)
+    check_output(args.out, "--out", args.force, [args.config, *source_files(args)])
+    print(f"board: {board.describe()}")
     cal = calibrate(frames(args, cfg), board)
     for v in cal.views:
-        tail = f"error {v.error_px:.3f} px" if v.used else f"rejected: {v.why}"
+        tail = (f"error {v.error_px:.3f} px" if v.error_px is not None else "kept") if v.used else f"rejected: {v.why}"
         print(f"  {v.name:16s} {tail}")
+    size_hint = ("check --size (circles per row x rows)" if board.kind in ("circles", "acircles") else
+                 "check the board size: --rows/--cols count squares, --size inner corners (OpenCV's 9x6 board "
+                 "is --rows 7 --cols 10 or --size 9x6)")
     if cal.info is None:
-        raise InputError(f"only {cal.used} usable views of the {args.board} (need 5): check --rows/--cols "
-                         f"(squares) and the views")
-    write_camera_info(cal.info, args.out)
+        raise InputError(f"only {cal.used} usable views of the {board.describe()} (need 5): {size_hint}")
     K = cal.info.K
+    aspect = K[0, 0] / K[1, 1] if K[1, 1] > 0 else math.inf
+    if not (cal.rms_px <= args.max_rms_px and 0.5 <= aspect <= 2.0):
+        raise InputError(f"refused: RMS {cal.rms_px:.2f} px (bound {args.max_rms_px:g}, --max-rms-px), fx {K[0, 0]:.0f} "
+                         f"fy {K[1, 1]:.0f}: most likely a wrong board size ({size_hint}); else blurred views "
+                         f"or a board that is not flat; {args.out} not written")
+    write_camera_info(cal.info, args.out)
     print(f"{cal.used} views used of {len(cal.views)}; RMS {cal.rms_px:.3f} px; coverage {100 * cal.coverage:.0f} % "
           f"of the image; fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f}; "
           f"dist {np.round(cal.info.dist, 4).tolist()}; wrote {args.out}")
@@ -140,8 +201,11 @@ def _lset(args, cfg) -> int:
     from vdock.calibration.lset import estimate, write_lset
     from vdock.vision.detector import MarkerDetector
 
-    if args.distance_cm <= 0:
-        raise InputError(f"--distance-cm must be positive, got {args.distance_cm}")
+    if not (math.isfinite(args.distance_cm) and args.distance_cm > 0):
+        raise InputError(f"--distance-cm must be a positive distance in cm, got {args.distance_cm}")
+    if args.write:
+        from vdock.calibration.config_edit import check_editable
+        check_editable(args.write, ["decision.l_set_px"], source_files(args))
     det = MarkerDetector(cfg)
     samples = []
     n = 0
@@ -172,8 +236,14 @@ def _colours(args, cfg) -> int:
     from vdock.calibration.config_edit import nested, set_keys
     from vdock.vision.detector import MarkerDetector
 
-    if args.margin < 0:
-        raise InputError(f"--margin must be at least 0, got {args.margin}")
+    if not (math.isfinite(args.margin) and 0 <= args.margin <= MAX_MARGIN):
+        raise InputError(f"--margin must be 0-{MAX_MARGIN:g} (OpenCV hue units, 0-180 around the circle), "
+                         f"got {args.margin}")
+    if args.write:
+        from vdock.calibration.config_edit import check_editable
+        keys = [f"detector.{c}.{k}" for c in CLASSES for k in ("hue_lo", "hue_hi")]
+        keys += [] if args.hues_only else [f"detector.{k}" for k in ("sat_min", "val_min", "white_sat_max")]
+        check_editable(args.write, keys, source_files(args))
     views = list(frames(args, cfg))
     s = collect(views, MarkerDetector(cfg))
     if s.views == 0:
@@ -192,6 +262,9 @@ def _colours(args, cfg) -> int:
     new = config.from_dict(nested(config_values(fits, levels)), base=copy.deepcopy(cfg))
     again = sum(MarkerDetector(new).detect(img).features.B_f for _, img in views)
     print(f"with the new classes the marker is found in {again} of {s.seen} views")
+    if args.write and again < s.views:
+        raise InputError(f"not written: the new classes find the marker in {again} of {s.seen} views, the "
+                         f"current ones in {s.views}; {args.write} is unchanged (try a smaller --margin)")
     if args.write:
         set_keys(args.write, config_values(fits, levels))
         print(f"wrote the detector's colour classes to {args.write}")

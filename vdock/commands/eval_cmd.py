@@ -9,7 +9,8 @@ from dataclasses import asdict
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.runlog import EVAL_FILES, write_json, write_rows
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -32,6 +33,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--kick-max-deg", type=float, default=None, help="largest kick (default 90)")
     p.add_argument("--drags", type=float, default=None, help="share of runs with a drag (default 0)")
     p.add_argument("--drag-max-cm", type=float, default=None, help="longest drag (default 100)")
+    add_force(p)
     add_config(p)
 
 
@@ -58,7 +60,8 @@ def run(args) -> int:
             if v < 0 or (k in ("drop_prob", "slip", "kick_prob", "drag_prob") and v > 1):
                 raise InputError(f"--{a.replace('_', '-')}: out of range: {v}")
             setattr(s, k, v)
-    out = prepare_out_dir(args.out)
+    check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
+    out = prepare_run_dir(args.out, "--out", EVAL_FILES)
     from tqdm import tqdm
 
     bar = lambda it: tqdm(it, total=args.runs, desc="dockings", unit="run", file=sys.stderr,  # noqa: E731

@@ -9,16 +9,23 @@ import cv2
 
 from vdock.config import Config
 from vdock.errors import InputError
+from vdock.fileio import atomic_path, check_output
 from vdock.sim.renderer import Renderer
+
+
+def check_render(path: str, force: bool, inputs=()) -> Path:
+    """Refuse a --render file name before anything is computed."""
+    p = Path(path)
+    if p.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp"):
+        raise InputError(f"--render {p}: use a .png, .jpg or .bmp file name")
+    return check_output(p, "--render", force, inputs)
 
 
 def write_render(cfg: Config, x: float, y: float, heading_deg: float, servo_deg: float, path: str,
                  seed: int = 0) -> str:
-    p = Path(path)
-    if p.suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp"):
-        raise InputError(f"--render {p}: use a .png, .jpg or .bmp file name")
+    """Render the view and write it (atomically) to ``path``, checked by :func:`check_render`."""
     img = Renderer(cfg, seed=seed).render(x, y, math.radians(heading_deg), servo_deg)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(p), img):
-        raise InputError(f"--render {p}: cannot write")
-    return str(p)
+    with atomic_path(path, "--render") as tmp:
+        if not cv2.imwrite(str(tmp), img):
+            raise InputError(f"--render {path}: cannot write")
+    return str(path)

@@ -8,7 +8,8 @@ import sys
 from vdock import config
 from vdock.drivers.interfaces import DeviceError
 from vdock.errors import HardwareError
-from vdock.runlog import prepare_out_dir, write_json
+from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.runlog import RUN_FILES, write_json
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -21,6 +22,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
     p.add_argument("--max-time", type=float, default=600.0, metavar="S", help="give up after S seconds")
     p.add_argument("--record", metavar="DIR", help="record frames and cycles for `vdock replay`")
+    add_force(p)
     add_config(p)
     q = sub.add_parser("hw", help="hardware tools")
     hs = q.add_subparsers(dest="hw_command", metavar="SUBCOMMAND")
@@ -76,8 +78,14 @@ def run(args) -> int:
         return run_check(args)
     from vdock.runtime import RealClock, RuntimeLoop, SteppedClock
 
+    from vdock.recording import REC_FILES, Recorder
+
     cfg = config.load(args.config)
-    out = prepare_out_dir(args.out)
+    inputs = (args.config, args.scenario)
+    check_run_dir(args.out, "--out", args.force, RUN_FILES, inputs)
+    if args.record:
+        check_run_dir(args.record, "--record", args.force, REC_FILES, inputs)
+    out = prepare_run_dir(args.out, "--out", RUN_FILES)
     world, emulators = None, []
     if args.backend in ("sim", "hil"):
         from vdock.sim import scenario as scen
@@ -100,7 +108,6 @@ def run(args) -> int:
     odo = cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
     recorder = None
     if args.record:
-        from vdock.recording import Recorder
         recorder = Recorder(args.record, cfg)
     loop = RuntimeLoop(cfg, camera, servo, base, clock, out / "log.csv", world.advance if world else None,
                        odometry_contact=odo, recorder=recorder)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import sys
+from contextlib import ExitStack
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.fileio import atomic_path, check_output, check_run_dir, prepare_run_dir
+from vdock.runlog import SIM_FILES, write_json, write_rows
 from vdock.sim import scenario as scen
 from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
 
@@ -38,29 +40,33 @@ def run(args) -> int:
     from vdock.sim.runner import is_docked_pose
     if is_docked_pose(cfg, sc.start[0], sc.start[1]):
         raise InputError(f"refused: already docked at ({sc.start[0]:g}, {sc.start[1]:g}); run `vdock undock` first")
-    out = prepare_out_dir(args.out)
     camera = args.camera or "rendered"
     if args.video and camera != "rendered":
         raise InputError("--video needs --camera rendered")
     if args.record and camera != "rendered":
         raise InputError("--record needs --camera rendered")
-    source = recorder = None
-    if camera == "rendered":
-        from vdock.sim.rendered_source import RenderedSource
+    from vdock.recording import REC_FILES, Recorder
 
-        source = RenderedSource(cfg, video_path=args.video)
+    inputs = (args.config, args.scenario)
+    check_run_dir(args.out, "--out", args.force, SIM_FILES, inputs)
+    if args.video:
+        check_output(args.video, "--video", args.force, inputs)
     if args.record:
-        from vdock.recording import Recorder
+        check_run_dir(args.record, "--record", args.force, REC_FILES, inputs)
+    out = prepare_run_dir(args.out, "--out", SIM_FILES)
+    source = recorder = None
+    with ExitStack() as stack:
+        if camera == "rendered":
+            from vdock.sim.rendered_source import RenderedSource
 
-        cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
-        recorder = Recorder(args.record, cfg)
-    try:
+            video = stack.enter_context(atomic_path(args.video, "--video")) if args.video else None
+            source = RenderedSource(cfg, video_path=video)
+            stack.callback(source.close)
+        if args.record:
+            cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
+            recorder = Recorder(args.record, cfg)
+            stack.callback(recorder.close)
         res = simulate(cfg, sc, source, camera, recorder=recorder)
-    finally:
-        if source is not None:
-            source.close()
-        if recorder is not None:
-            recorder.close()
     write_rows(out / "log.csv", res.rows, LOG_FIELDS)
     summary = res.summary()
     if source is not None:  # how the rendered frames were read: tracking, window searches, full frames

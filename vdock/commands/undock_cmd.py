@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.runlog import RUN_FILES, write_json, write_rows
 from vdock.sim.runner import LOG_FIELDS, is_docked_pose, simulate
 from vdock.sim.scenario import Scenario
 
@@ -15,6 +16,7 @@ def add_parser(sub, add_config, triple) -> None:
                    help="the docked pose (default 0,0.5,90)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
     p.add_argument("--out", default="runs/undock", metavar="DIR")
+    add_force(p)
     add_config(p)
 
 
@@ -24,7 +26,8 @@ def run(args) -> int:
     if not is_docked_pose(cfg, x, y):
         raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y >= {cfg.sim.park_line_y_cm:g} cm "
                          f"and |x| <= {cfg.sim.entrance_half_width_cm:g} cm)")
-    out = prepare_out_dir(args.out)
+    check_run_dir(args.out, "--out", args.force, RUN_FILES, (args.config,))
+    out = prepare_run_dir(args.out, "--out", RUN_FILES)
     source = None
     if args.camera == "rendered":
         from vdock.sim.rendered_source import RenderedSource

@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import cv2
@@ -12,6 +13,7 @@ import cv2
 from vdock import config
 from vdock.control.decision import DecisionMaker
 from vdock.errors import InputError
+from vdock.fileio import add_force, atomic_path, check_output, check_outputs_differ
 from vdock.runlog import CsvLog
 from vdock.vision.annotate import annotate
 from vdock.vision.pipeline import VisionPipeline
@@ -26,6 +28,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("input", metavar="IN")
     p.add_argument("--out", metavar="F", help="annotated video (.mp4 or .avi)")
     p.add_argument("--csv", metavar="F", help="per-frame features, found flags, state and commands")
+    add_force(p)
     add_config(p)
 
 
@@ -43,14 +46,26 @@ def open_video(path: Path) -> cv2.VideoCapture:
 def run(args) -> int:
     cfg = config.load(args.config)
     path = Path(args.input)
+    inputs = (path, args.config)
+    for flag, out in (("--out", args.out), ("--csv", args.csv)):
+        if out:
+            check_output(out, flag, args.force, inputs)
+    check_outputs_differ({"--out": args.out, "--csv": args.csv})
+    with ExitStack() as stack:
+        video_tmp = stack.enter_context(atomic_path(args.out, "--out")) if args.out else None
+        csv_tmp = stack.enter_context(atomic_path(args.csv, "--csv")) if args.csv else None
+        return _run(args, cfg, path, video_tmp, csv_tmp)
+
+
+def _run(args, cfg, path: Path, video_tmp, csv_tmp) -> int:
     cap = open_video(path)
     total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
     fps = cap.get(cv2.CAP_PROP_FPS) or cfg.camera.fps
     dt = 1.0 / fps
     pipe, dm = VisionPipeline(cfg), DecisionMaker(cfg)
     writer = log = None
-    if args.csv:
-        log = CsvLog(args.csv, VIDEO_FIELDS)
+    if csv_tmp:
+        log = CsvLog(csv_tmp, VIDEO_FIELDS)
     from tqdm import tqdm
 
     bar = tqdm(total=total or None, desc=path.name, unit="frame", file=sys.stderr, disable=None, leave=False)
@@ -71,9 +86,9 @@ def run(args) -> int:
                     continue
                 break
             misses = 0
-            if writer is None and args.out:
+            if writer is None and video_tmp:
                 from vdock.sim.rendered_source import VideoOut
-                writer = VideoOut(args.out, (img.shape[1], img.shape[0]), fps)
+                writer = VideoOut(video_tmp, (img.shape[1], img.shape[0]), fps)
             t0 = time.perf_counter()
             rate = camera_rate(w_cmd, servo, prev_servo, dt)
             feats, det = pipe.process(img, dt, rate)

@@ -12,6 +12,10 @@ from vdock.sim.virtual_camera import VirtualCamera
 
 def run(args) -> int:
     cfg = config.load(args.config)
+    if args.render:
+        from vdock.commands.render_view import check_render
+
+        check_render(args.render, args.force, (args.config,))
     x, y, h = args.pose
     f = VirtualCamera(cfg).observe(x, y, math.radians(h), args.servo)
     area = Marker.of(cfg.benchmark).area(x, y)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vdock.calibration.intrinsics import Board
+from vdock.calibration.intrinsics import CIRCLE_GRIDS, Board
 
 
 class BoardRenderer:
@@ -15,8 +15,17 @@ class BoardRenderer:
         self.ppm = px_per_mm
         w_mm, h_mm = board.cols * board.square_mm, board.rows * board.square_mm
         self.margin_mm = board.square_mm
+        self.origin_mm = self.margin_mm + board.square_mm  # texture mm of the board frame's origin
         W, H = int((w_mm + 2 * self.margin_mm) * px_per_mm), int((h_mm + 2 * self.margin_mm) * px_per_mm)
-        if board.kind == "charuco":
+        if board.kind in CIRCLE_GRIDS:  # black circles on white, the first centre at the origin
+            pts = board.object_points()[:, :2]
+            W, H = (int((pts.max(0)[k] + 2 * self.origin_mm) * px_per_mm) for k in (0, 1))
+            tex = np.full((H, W), 255, np.uint8)
+            sh = 4  # subpixel bits
+            for x, y in (pts + self.origin_mm) * px_per_mm:
+                cv2.circle(tex, (int(round(x * 2 ** sh)), int(round(y * 2 ** sh))),
+                           int(round(0.35 * board.square_mm * px_per_mm * 2 ** sh)), 0, -1, cv2.LINE_AA, sh)
+        elif board.kind == "charuco":
             sq = int(board.square_mm * px_per_mm)
             inner = board.charuco().generateImage((board.cols * sq, board.rows * sq), marginSize=0)
             tex = np.full((H, W), 255, np.uint8)
@@ -43,7 +52,7 @@ class BoardRenderer:
         """The board at pose (rvec, tvec) (board frame in mm, origin at the first inner corner)."""
         R, _ = cv2.Rodrigues(np.asarray(rvec, float))
         # texture pixel (x, y) -> board mm (x / ppm - margin - square, ...), inner corner 0 at the origin
-        off = self.margin_mm + self.board.square_mm
+        off = self.origin_mm
         A = np.array([[1 / self.ppm, 0, -off], [0, 1 / self.ppm, -off], [0, 0, 1.0]])
         H = self.K @ np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, float).ravel()]) @ A
         w, h = self.size
@@ -53,8 +62,7 @@ class BoardRenderer:
 
     def random_views(self, n: int, seed: int = 0):
         rng = np.random.default_rng(seed)
-        b = self.board
-        cx, cy = (b.cols - 2) * b.square_mm / 2, (b.rows - 2) * b.square_mm / 2
+        cx, cy = self.board.object_points()[:, :2].max(0) / 2  # the board's centre
         for i in range(n):
             rv = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3)])
             R, _ = cv2.Rodrigues(rv)

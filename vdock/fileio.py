@@ -1,0 +1,185 @@
+"""Safe outputs: nothing a user has is destroyed by a vdock command.
+
+Every command that writes checks its outputs before it does any work
+(:func:`check_output`, :func:`check_run_dir`): an output that exists is refused
+unless ``--force`` (or the command's own editing flag, ``--write``), an input is
+never an output, and a place that cannot be written (a missing or read-only
+folder, a path under a file) is refused in one line.  Files are then written
+atomically (:func:`atomic_write_bytes`, :func:`atomic_path`): into a temporary
+file beside the target, then ``os.replace``, through a symlink to its target and
+keeping the target's mode, so a failure leaves the old file whole.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import secrets
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterable, Iterator, Optional
+
+from vdock.errors import InputError
+
+PathLike = str | os.PathLike
+
+
+def add_force(p: argparse.ArgumentParser) -> None:
+    """The ``--force`` flag: replace outputs that exist."""
+    p.add_argument("--force", action="store_true", help="replace outputs that exist (never an input)")
+
+
+def real(path: PathLike) -> Path:
+    """``path`` with symlinks resolved (a link is written through to its target)."""
+    return Path(os.path.realpath(os.fspath(path)))
+
+
+def same_file(a: PathLike, b: PathLike) -> bool:
+    """Whether two paths name one file (hard links and symlinks included)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return real(a) == real(b)
+
+
+def _nearest_existing(p: Path) -> Path:
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_writable_dir(folder: PathLike, flag: str, shown: PathLike) -> None:
+    """Refuse unless a file can be created in ``folder`` or in the folders that would hold it.
+
+    The test creates (and removes) a file: permission bits alone do not say it for root,
+    for a read-only mount or an immutable folder."""
+    base = _nearest_existing(Path(folder))
+    if not base.is_dir():
+        raise InputError(f"{flag} {shown}: {base} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=base, prefix=".vdock-probe-")
+    except OSError as exc:
+        raise InputError(f"{flag} {shown}: cannot write in {base} ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output(path: PathLike, flag: str, force: bool, inputs: Iterable[PathLike] = (),
+                 may_exist: bool = False) -> Path:
+    """Refuse ``path`` as an output file (one line naming ``flag``) when it is an input, a folder,
+    under a file or in a place that cannot be written, or when it exists and neither ``force``
+    nor ``may_exist`` (an editing flag) allows replacing it.  Returns the path."""
+    p = Path(path)
+    for i in inputs:
+        if i is not None and same_file(p, i):
+            raise InputError(f"{flag} {p}: is an input of this command; write elsewhere")
+    target = real(p)
+    if target.is_dir():
+        raise InputError(f"{flag} {p}: is a folder, give a file name")
+    if target.exists() and not (force or may_exist):
+        raise InputError(f"{flag} {p}: exists; add --force to replace it")
+    check_writable_dir(target.parent, flag, p)
+    return p
+
+
+def check_outputs_differ(outputs: dict[str, Optional[PathLike]]) -> None:
+    """Refuse two flags naming one output file."""
+    given = [(f, p) for f, p in outputs.items() if p is not None]
+    for i, (fa, pa) in enumerate(given):
+        for fb, pb in given[i + 1:]:
+            if same_file(pa, pb):
+                raise InputError(f"{fa} and {fb} name the same file {pa}")
+
+
+def _tmp_beside(target: Path) -> Path:
+    # the real suffix last: OpenCV and matplotlib choose the format by it
+    return target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp{target.suffix}")
+
+
+def _commit(tmp: Path, target: Path) -> None:
+    try:
+        st = target.stat()
+    except FileNotFoundError:
+        st = None
+    if st is not None:  # keep the replaced file's mode (and owner, where allowed)
+        os.chmod(tmp, st.st_mode & 0o7777)
+        try:
+            os.chown(tmp, st.st_uid, st.st_gid)
+        except OSError:
+            pass
+    os.replace(tmp, target)
+
+
+@contextmanager
+def atomic_path(path: PathLike, flag: str = "output") -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix) for a writer that takes a file name; on a
+    clean exit it replaces ``path`` (through a symlink, keeping the mode), on an error it is removed."""
+    target = real(path)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot create {target.parent} ({exc.strerror})") from None
+    tmp = _tmp_beside(target)
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise InputError(f"{flag} {path}: nothing was written")
+        _commit(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def atomic_write_bytes(path: PathLike, data: bytes, flag: str = "output") -> None:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
+    with atomic_path(path, flag) as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            raise InputError(f"{flag} {path}: cannot write ({exc.strerror})") from None
+
+
+def atomic_write_text(path: PathLike, text: str, flag: str = "output") -> None:
+    atomic_write_bytes(path, text.encode("utf-8"), flag)
+
+
+def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[str],
+                  inputs: Iterable[PathLike] = ()) -> Path:
+    """Refuse ``path`` as a run's output folder when it is a file, cannot be written, or already
+    holds files (an earlier run) and ``force`` is not given; with ``force``, when one of the files
+    it would clear (``own_files``, vdock's own) is an input.  Nothing is changed here."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{flag} {p}: exists and is not a folder")
+    check_writable_dir(p, flag, p)
+    if p.is_dir():
+        held = sorted(q.name for q in p.iterdir())
+        if held and not force:
+            shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
+            raise InputError(f"{flag} {p}: holds an earlier run or other files ({shown}); "
+                             f"add --force to replace vdock's files in it, or choose another folder")
+        for name in own_files:
+            for i in inputs:
+                if i is not None and (p / name).exists() and same_file(p / name, i):
+                    raise InputError(f"{flag} {p}: {name} in it is an input of this command; write elsewhere")
+    return p
+
+
+def prepare_run_dir(path: PathLike, flag: str, own_files: Iterable[str]) -> Path:
+    """Create the folder checked by :func:`check_run_dir` and remove vdock's own files of an
+    earlier run from it (so two runs never mix); other files are left alone."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        for name in own_files:
+            q = p / name
+            if q.is_file() or q.is_symlink():
+                q.unlink()
+    except OSError as exc:
+        raise InputError(f"{flag} {p}: {exc.strerror}") from None
+    return p
