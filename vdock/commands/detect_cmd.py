@@ -12,8 +12,6 @@ import cv2
 from vdock import config
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output, check_writable_dir
-from vdock.vision.annotate import annotate
-from vdock.vision.detector import MarkerDetector
 
 IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
 
@@ -60,6 +58,9 @@ def annotation_names(files: list[Path]) -> list[str]:
 
 
 def run(args) -> int:
+    from vdock.vision.annotate import annotate
+    from vdock.vision.detector import MarkerDetector
+
     cfg = config.load(args.config)
     det = MarkerDetector(cfg)
     files = expand(args.paths)
