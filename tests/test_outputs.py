@@ -184,7 +184,8 @@ def test_view_render(tmp_path):
 def test_lset_write_targets(marker_video, tmp_path):
     conf = tmp_path / "robot.yaml"
     conf.write_text("# mine\ndecision: {v_set_cm_s: 5}\n")
-    refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", tmp_path), "is a folder")
+    refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", tmp_path),
+            "is a folder")
     binary = tmp_path / "blob.yaml"
     binary.write_bytes(bytes(range(256)))
     refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", binary),

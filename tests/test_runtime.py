@@ -134,11 +134,12 @@ def _hil_yaml(tmp_path, servo="dynamixel2"):
 
 
 def test_vdock_run_hil_docks(tmp_path):
-    rc = main(["run", "--backend", "hil", "--fast", "--config", str(_hil_yaml(tmp_path)), "--out", str(tmp_path)])
-    s = json.loads((tmp_path / "summary.json").read_text())
+    out = tmp_path / "o"  # tmp_path holds the config: a run folder must be empty
+    rc = main(["run", "--backend", "hil", "--fast", "--config", str(_hil_yaml(tmp_path)), "--out", str(out)])
+    s = json.loads((out / "summary.json").read_text())
     assert rc == 0 and s["docked"] and s["faults"] == []
     assert [x["state"] for x in s["states"]][:3] == ["Blind", "Aiming", "Adistance"]
-    rows = read_rows(tmp_path / "log.csv")
+    rows = read_rows(out / "log.csv")
     assert len(rows) == s["cycles"] or len(rows) >= s["cycles"] - 1
 
 
@@ -182,21 +183,21 @@ def test_hw_check(cfg, tmp_path, capsys):
 
 def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "hil", "--config",
-                          str(_hil_yaml(tmp_path)), "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                          str(_hil_yaml(tmp_path)), "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=20)
     assert p.returncode == 130, err
-    s = json.loads((tmp_path / "summary.json").read_text())
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["interrupted"] is True and not s["docked"]
-    rows = read_rows(tmp_path / "log.csv")
+    rows = read_rows(tmp_path / "o" / "log.csv")
     assert len(rows) >= 10 and "Traceback" not in err
 
 
 def test_hardware_backend_with_missing_devices_is_one_line(tmp_path):
     conf = tmp_path / "c.yaml"
     conf.write_text("servo: {protocol: dynamixel2, port: /dev/nonexistent}\n")
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "run", "--config", str(conf), "--out", str(tmp_path)],
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "run", "--config", str(conf), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 3 and r.stderr.count("\n") == 1 and "/dev/nonexistent" in r.stderr

@@ -2,8 +2,8 @@
 
 Views that are blurred (variance of the Laplacian) or near-duplicates of a
 kept view (their corners within ~2 % of the image diagonal) are rejected;
-views of another image size refuse the calibration.  The report gives the RMS and per-view reprojection errors
-and how much of the image the corners covered.
+views of another image size refuse the calibration.  The report gives the RMS
+and per-view reprojection errors and how much of the image the corners covered.
 """
 
 from __future__ import annotations

@@ -185,8 +185,8 @@ def _intrinsics(args, cfg) -> int:
     K = cal.info.K
     aspect = K[0, 0] / K[1, 1] if K[1, 1] > 0 else math.inf
     if not (cal.rms_px <= args.max_rms_px and 0.5 <= aspect <= 2.0):
-        raise InputError(f"refused: RMS {cal.rms_px:.2f} px (bound {args.max_rms_px:g}, --max-rms-px), fx {K[0, 0]:.0f} "
-                         f"fy {K[1, 1]:.0f}: most likely a wrong board size ({size_hint}); else blurred views "
+        raise InputError(f"refused: RMS {cal.rms_px:.2f} px (bound {args.max_rms_px:g}, --max-rms-px), "
+                         f"fx {K[0, 0]:.0f} fy {K[1, 1]:.0f}: most likely a wrong board size ({size_hint}); else blurred views "
                          f"or a board that is not flat; {args.out} not written")
     write_camera_info(cal.info, args.out)
     print(f"{cal.used} views used of {len(cal.views)}; RMS {cal.rms_px:.3f} px; coverage {100 * cal.coverage:.0f} % "
