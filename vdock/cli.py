@@ -17,6 +17,7 @@ from typing import Optional, Sequence
 
 from vdock import __version__
 from vdock.errors import VdockError
+from vdock.fileio import add_force
 
 
 class _Parser(argparse.ArgumentParser):
@@ -79,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     from vdock.telemetry import add_arguments
 
     add_arguments(p, pace=True)  # --record needs --camera rendered
+    add_force(p)
     _add_config(p)
 
     p = sub.add_parser("view", help="what the virtual camera sees from a pose")
@@ -86,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--servo", type=float, default=0.0, metavar="DEG", help="servo angle, > 0 looks left")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--render", metavar="F", help="also write the rendered camera view (PNG/JPEG)")
+    add_force(p)
     _add_config(p)
 
     p = sub.add_parser("config", help="config tools")

@@ -219,8 +219,6 @@ def _circ(h: np.ndarray) -> tuple[float, np.ndarray]:
 
 def fit_classes(s: ColourSamples, margin: float = 8.0, min_samples: int = 30) -> dict[str, ClassFit]:
     """Hue range and saturation floor per colour class; raises InputError naming a class with too few samples."""
-    if not 0 <= margin <= 20:
-        raise InputError(f"--margin {margin}: must be 0-20 hue units (OpenCV hue, 0-180 for a full turn)")
     fits: dict[str, ClassFit] = {}
     for c in CLASSES:
         n = s.count(c)

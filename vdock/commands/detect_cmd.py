@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -11,8 +12,7 @@ import numpy as np
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.vision.annotate import annotate
-from vdock.vision.detector import MarkerDetector
+from vdock.fileio import add_force, atomic_path, check_output, check_writable_dir
 
 IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
 
@@ -20,10 +20,14 @@ IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("detect", help="detect the marker in images (one JSON object per line)")
     p.add_argument("paths", nargs="+", metavar="PATH", help="image files or folders of images")
-    p.add_argument("--annotate", metavar="DIR", help="write each image with the detection drawn")
+    p.add_argument("--annotate", metavar="DIR", help="write each image with the detection drawn "
+                                                     "(NAME_det.png; inputs that share a name get their folder "
+                                                     "and extension in it)")
     p.add_argument("--explain", action="store_true",
                    help="name the stage that rejected each candidate (JSON key \"explain\", and on the annotation)")
-    p.add_argument("--masks", metavar="DIR", help="write each image's coarse colour classes (with the banding) as PNG")
+    p.add_argument("--masks", metavar="DIR", help="write each image's coarse colour classes (with the banding) as "
+                                                  "NAME_classes.png")
+    add_force(p)
     add_config(p)
 
 
@@ -38,6 +42,26 @@ def expand(paths: list[str]) -> list[Path]:
     return out
 
 
+def annotation_names(files: list[Path]) -> list[str]:
+    """One distinct annotation file name per input: ``a_det.png``, or, for inputs that share a
+    stem (``a.png``, ``a.jpg``, ``sub/a.png``), the path relative to their common folder with
+    the extension (``a_png_det.png``, ``a_jpg_det.png``, ``sub_a_png_det.png``)."""
+    stems: dict[str, int] = {}
+    for p in files:
+        stems[p.stem] = stems.get(p.stem, 0) + 1
+    absolute = [p.absolute() for p in files]
+    common = Path(os.path.commonpath([str(p.parent) for p in absolute])) if files else Path()
+    names, used = [], set()
+    for p, a in zip(files, absolute):
+        base = p.stem if stems[p.stem] == 1 else str(a.relative_to(common)).replace(os.sep, "_").replace(".", "_")
+        name, k = f"{base}_det.png", 2
+        while name in used:  # a name made of another's folder and stem
+            name, k = f"{base}_{k}_det.png", k + 1
+        used.add(name)
+        names.append(name)
+    return names
+
+
 _CLASS_BGR = np.array([[0, 0, 0], [0, 0, 255], [0, 255, 255], [0, 200, 0], [255, 0, 0]], np.uint8)
 
 
@@ -46,27 +70,38 @@ def class_image(small: np.ndarray, lab: np.ndarray) -> np.ndarray:
     return np.hstack([small, _CLASS_BGR[lab]])
 
 
+def _output_folder(folder: Path, flag: str, files: list[Path], suffix: str, force: bool) -> list[Path]:
+    """One output per input in ``folder`` (distinct names), all checked before any is written."""
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{flag} {folder}: exists and is not a folder")
+    check_writable_dir(folder, flag, folder)
+    outputs = [folder / n.replace("_det.png", suffix) for n in annotation_names(files)]
+    for o in outputs:
+        check_output(o, flag, force, files)
+    return outputs
+
+
+def _write_image(path: Path, flag: str, img: np.ndarray) -> None:
+    with atomic_path(path, flag) as tmp:
+        if not cv2.imwrite(str(tmp), img):
+            raise InputError(f"{flag} {path}: cannot write")
+
+
 def run(args) -> int:
+    from vdock.vision.annotate import annotate
+    from vdock.vision.detector import MarkerDetector
+
     cfg = config.load(args.config)
     det = MarkerDetector(cfg)
-    ann = Path(args.annotate) if args.annotate else None
-    if ann is not None:
-        try:
-            ann.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--annotate {ann}: {exc.strerror}") from None
-    masks = Path(args.masks) if args.masks else None
-    if masks is not None:
-        try:
-            masks.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--masks {masks}: {exc.strerror}") from None
-    explain = args.explain or masks is not None
     files = expand(args.paths)
     if not files:
         raise InputError("no images found in " + ", ".join(args.paths))
+    ann = Path(args.annotate) if args.annotate else None
+    outputs = _output_folder(ann, "--annotate", files, "_det.png", args.force) if ann is not None else []
+    masks = _output_folder(Path(args.masks), "--masks", files, "_classes.png", args.force) if args.masks else []
+    explain = args.explain or bool(masks)
     bad = 0
-    for p in files:
+    for i, p in enumerate(files):
         if not p.exists():
             sys.stderr.write(f"vdock detect: {p}: no such file\n")
             bad += 1
@@ -80,11 +115,11 @@ def run(args) -> int:
         rec = {"image": str(p), **d.features.as_dict()}
         if args.explain:
             rec["explain"] = d.explain
+        if ann is not None:
+            _write_image(outputs[i], "--annotate", annotate(img, d, None, tuple(d.explain) if args.explain else ()))
+            rec["annotated"] = str(outputs[i])
+        if masks:
+            _write_image(masks[i], "--masks", class_image(*det.last_masks))
         sys.stdout.write(json.dumps(rec) + "\n")
         sys.stdout.flush()
-        if ann is not None:
-            lines = tuple(d.explain) if args.explain else ()
-            cv2.imwrite(str(ann / (p.stem + "_det.png")), annotate(img, d, None, lines))
-        if masks is not None:
-            cv2.imwrite(str(masks / (p.stem + "_classes.png")), class_image(*det.last_masks))
     return 2 if bad else 0

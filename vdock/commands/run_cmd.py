@@ -8,7 +8,8 @@ import sys
 from vdock import config
 from vdock.drivers.interfaces import DeviceError
 from vdock.errors import HardwareError
-from vdock.runlog import prepare_out_dir, write_json
+from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.runlog import RUN_FILES, write_json
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -23,6 +24,7 @@ def add_parser(sub, add_config, triple) -> None:
     from vdock.telemetry import add_arguments
 
     add_arguments(p)
+    add_force(p)
     add_config(p)
     q = sub.add_parser("hw", help="hardware tools")
     hs = q.add_subparsers(dest="hw_command", metavar="SUBCOMMAND")
@@ -106,7 +108,12 @@ def run(args) -> int:
     from vdock.runtime import RealClock, RuntimeLoop, SteppedClock
 
     cfg = config.load(args.config)
-    out = prepare_out_dir(args.out)
+    inputs = (args.config, args.scenario)
+    check_run_dir(args.out, "--out", args.force, RUN_FILES, inputs)
+    if args.record:
+        from vdock.telemetry.mcap_file import recording_path
+        recording_path(args.record, args.force, inputs)  # before any device is opened
+    out = prepare_run_dir(args.out, "--out", RUN_FILES)
     world, emulators, (camera, servo, base) = open_backend(cfg, args.backend, args.scenario)
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
     odo = odometry_contact(cfg)

@@ -24,7 +24,6 @@ def add_arguments(p, pace: bool = False) -> None:
                    "as MCAP, for `vdock replay` and Foxglove")
     p.add_argument("--ros2", action="store_true", help="with --record: the camera and the body command with ROS 2 "
                    "schemas (sensor_msgs/Image, CameraInfo, geometry_msgs/Twist)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing recording")
     p.add_argument("--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
                    help="serve the same channels to Foxglove over WebSocket (default 127.0.0.1:8765)")
     if pace:

@@ -20,18 +20,18 @@ CONFIG_ATTACHMENT = "config.yaml"
 METADATA = "vdock"
 
 
-def recording_path(path: str | Path, force: bool = False) -> Path:
-    """Where ``--record PATH`` may write: an ``.mcap`` name, not a folder, not an existing file unless
-    ``force``; a symlink is followed (the link is kept, its target rewritten). The one place that
-    judges a recording's output path."""
+def recording_path(path: str | Path, force: bool = False, inputs=()) -> Path:
+    """Where ``--record PATH`` may write: an ``.mcap`` name, checked as every output is
+    (:func:`vdock.fileio.check_output`: not an input, not a folder, not an existing file unless
+    ``force``, a writable place); a symlink is followed (the link is kept, its target rewritten).
+    The one place that judges a recording's output path."""
+    from vdock.fileio import check_output, real
+
     p = Path(path)
     if p.suffix.lower() != ".mcap":
         raise InputError(f"--record {p}: a recording is an MCAP file; name it {p.name}.mcap")
-    if p.is_dir():
-        raise InputError(f"--record {p}: is a folder")
-    if p.exists() and not force:
-        raise InputError(f"--record {p}: exists (use --force to overwrite it)")
-    target = p.resolve() if p.is_symlink() else p
+    check_output(p, "--record", force, inputs)
+    target = real(p)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
