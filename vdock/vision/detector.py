@@ -412,7 +412,7 @@ class MarkerDetector:
         k = np.median(img[t0:t1, c].astype(np.float64), axis=0)
         w = np.median(img[b0:b1, c].astype(np.float64), axis=0)
         col = np.median(img[v0:v1, c].astype(np.float64), axis=0)
-        return band_class(k, col, w, self._lut, *self._model[2:]) > 0
+        return band_class(k, col, w, self._lut, *self._model[2:], 9.0) > 0  # (no grey test: see the kernel)
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:

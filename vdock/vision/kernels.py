@@ -45,9 +45,10 @@ def hue_sat(b, g, r):
 @njit(cache=True)
 def lit_paper(w, sat_max, cast_sat_max):
     """Can ``w`` (BGR) be white paper under some light?  Grey (saturation up to ``sat_max``), or
-    tinted along the light's own colours, the blackbody locus: warm (hue 10-60 deg, from a
-    camera that balances a tungsten lamp only partly) or cool (190-240 deg), up to
-    ``cast_sat_max``.  A light never turns paper green, magenta or cyan, a painted wall may."""
+    tinted along the light's own colours, the blackbody locus: warm (hue 10-60 deg, a tungsten
+    lamp that the camera balances only partly) or cool (190-240 deg, daylight through a camera
+    set for a lamp), up to ``cast_sat_max``.  A light never turns paper green, magenta or cyan,
+    a painted wall may."""
     h, sat = hue_sat(w[0], w[1], w[2])
     if sat <= sat_max:
         return True
@@ -55,7 +56,8 @@ def lit_paper(w, sat_max, cast_sat_max):
 
 
 @njit(cache=True)
-def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max):
+def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
+               black_sat_max=0.6):
     """The marker's colour model: the class of colour ``c`` (BGR) between the black band ``k``
     above and the white band ``w`` below it, or 0 when they are not the marker's banding.
 
@@ -63,12 +65,15 @@ def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat
     channel, and its black less than every ink's brightest channel; so the white band is at
     least ``white_k`` times the colour in every channel (and brighter overall), the black band's
     brightest channel below ``black_k`` times the colour's and its sum below ``black_white_k``
-    times the white's; and the white must be paper under some light (:func:`lit_paper`).  The colour is then classified after the two-point normalisation
+    times the white's, and it is a grey (saturation up to ``black_sat_max`` above a few levels of
+    noise); and the white must be paper under some light (:func:`lit_paper`).  The colour is then classified after the two-point normalisation
     (c - k) / (w - k) per channel, which removes the light's colour and level (a camera's
     partial white balance, exposure, shade) and the print's paper tint and black level."""
     kmx = max(k[0], max(k[1], k[2]))
     cmx = max(c[0], max(c[1], c[2]))
     if kmx >= black_k * cmx or (k[0] + k[1] + k[2]) >= black_white_k * (w[0] + w[1] + w[2]):
+        return 0
+    if kmx - min(k[0], min(k[1], k[2])) > black_sat_max * kmx + 4.0:  # black ink: a grey, tinted at most
         return 0
     if w[0] + w[1] + w[2] < 1.08 * (c[0] + c[1] + c[2]) or not lit_paper(w, white_sat_max, white_cast_sat_max):
         return 0
@@ -152,8 +157,9 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
                 cc[ch] = acc / (i1 - i0)
                 kk[ch] = 0.5 * (float(bgr[ra, col, ch]) + float(bgr[ra2, col, ch]))
                 ww[ch] = 0.5 * (float(bgr[rb, col, ch]) + float(bgr[rb2, col, ch]))
+            # (a 2-row run's black is its neighbour row, often mixed with the colour: no grey test)
             cid = band_class(kk, cc, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
-                             white_cast_sat_max)
+                             white_cast_sat_max, 0.6 if k == 1 else 9.0)
             if cid and k == 1:
                 # an anti-aliased end row that is mostly colour belongs to the band (as with a
                 # class image: the segment's first and last rows are the ones more than half
@@ -413,7 +419,7 @@ def warm_up() -> None:
     lut = np.zeros(256, np.uint8)
     banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     classify_patch(u8, np.zeros(3), np.ones(3), lut, 0.3)
-    band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
+    band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
