@@ -214,3 +214,29 @@ def test_find_by_bands_names_the_four_segments(cfg):
     assert p is not None and list(p) == list(FACE_ORDER)
     assert p["green"][1] <= t.u_L + 3 <= p["red"][1] + 6 and p["red"][1] <= t.u_B + 3
     assert p["blue"][0] <= t.u_B + 3 and p["blue"][1] <= t.u_R + 3 <= p["yellow"][1]
+
+
+def test_colours_that_find_fewer_views_are_not_written(cfg, tmp_path, monkeypatch, capsys):
+    """The command's guard: classes fitted off the marker's hues (here a fit that returns blue's
+    range shifted onto nothing) find it in fewer views than the current ones: refused in one line,
+    the config file byte for byte unchanged."""
+    import vdock.calibration.colours as colours
+    d = tmp_path / "views"
+    d.mkdir()
+    for i, img in enumerate(_cast_views(cfg, (1.0, 1.0, 1.0))[:4]):
+        cv2.imwrite(str(d / f"v{i}.png"), img)
+    conf = tmp_path / "robot.yaml"
+    conf.write_text("detector:\n  downsample: 2   # mine\n")
+    fit = colours.fit_classes
+
+    def off(s, margin=8.0, min_samples=30):
+        out = fit(s, margin, min_samples)
+        out["blue"].hue_lo, out["blue"].hue_hi = 150.0, 152.0  # blue is found nowhere now
+        out["red"].hue_lo, out["red"].hue_hi = 60.0, 61.0
+        return out
+
+    monkeypatch.setattr(colours, "fit_classes", off)
+    assert main(["calibrate", "colours", "--images", str(d), "--write", str(conf)]) == 2
+    err = capsys.readouterr().err
+    assert "not written" in err and "is unchanged" in err and err.count("\n") == 1, err
+    assert conf.read_text() == "detector:\n  downsample: 2   # mine\n"

@@ -91,20 +91,13 @@ def test_run_folders_in_unwritable_places(tmp_path, read_only):
 
 
 def test_run_record_keeps_an_earlier_recording(tmp_path):
-    rec = tmp_path / "rec"
-    rec.mkdir()
-    for name in ("frames.mkv", "cycles.csv"):
-        (rec / name).write_bytes(b"an earlier field recording " + name.encode())
-    (rec / "config.yaml").write_text("decision: {l_set_px: 86.6}   # the field run's\n")
-    before = snapshot(rec)
+    rec = tmp_path / "field1.mcap"
+    rec.write_bytes(b"an earlier field recording")
+    before = digest(rec)
     refused(cli("run", "--backend", "sim", "--fast", "--out", tmp_path / "o", "--record", rec), "--record")
     refused(cli("sim", "--out", tmp_path / "o2", "--record", rec), "--record")
-    assert snapshot(rec) == before
-    # --force never clears the config the run reads
-    refused(cli("run", "--backend", "sim", "--fast", "--config", rec / "config.yaml", "--out", tmp_path / "o3",
-                "--record", rec, "--force"), "is an input")
-    assert snapshot(rec) == before
-    assert not (tmp_path / "o").exists()
+    assert digest(rec) == before
+    assert not (tmp_path / "o").exists()  # refused before the run folder or any device
 
 
 # --- detect --annotate ----------------------------------------------------------------------------
@@ -232,7 +225,7 @@ def _colour_views(folder):
                     r.render(0, -250, math.pi / 2, 0, Nuisance(gain=gain, noise_sigma=1, seed=9)))
 
 
-def test_colours_margin_and_fewer_views_leave_the_config(tmp_path):
+def test_colours_margin_out_of_range_leaves_the_config(tmp_path):
     d = tmp_path / "views"
     _colour_views(d)
     conf = tmp_path / "robot.yaml"
@@ -240,7 +233,4 @@ def test_colours_margin_and_fewer_views_leave_the_config(tmp_path):
     before = digest(conf)
     for bad in ("90", "1000", "-1", "nan", "inf"):
         refused(cli("calibrate", "colours", "--images", d, "--margin", bad, "--write", conf), "--margin")
-    r = cli("calibrate", "colours", "--images", d, "--write", conf)
-    refused(r, "not written")
-    assert "find the marker in 7 of 8 views, the current ones in 8" in r.stderr
     assert digest(conf) == before

@@ -273,7 +273,7 @@ def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "hil", "--config",
                           str(_hil_yaml(tmp_path)), "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    log = tmp_path / "log.csv"
+    log = tmp_path / "o" / "log.csv"
     t_end = time.monotonic() + 60  # start-up (imports, devices) is slow on a loaded machine
     while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") >= 12):
         time.sleep(0.1)

@@ -201,7 +201,8 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     assert main([*args, "--record", str(link), "--force"]) == 0
     assert link.is_symlink() and rec.read_bytes()[:8] == b"\x89MCAP0\r\n" and (rec.stat().st_mode & 0o777) == 0o640
     assert not list(tmp_path.glob(".*.partial"))
-    r = _vdock(*args, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
+    args2 = [a if a != str(tmp_path / "o") else str(tmp_path / "o2") for a in args]
+    r = _vdock(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
     assert r.returncode == 2 and "--video" in r.stderr  # failed before the first cycle: no recording left
     assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob(".*.partial"))
 
