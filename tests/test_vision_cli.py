@@ -92,3 +92,13 @@ def test_detect_explain_names_the_rejecting_stage_and_writes_the_masks(cfg, tmp_
     assert not c["B_f"] and any("S1 candidate" in x and "yellow" in x for x in c["explain"]), c["explain"]
     m = cv2.imread(str(tmp_path / "m" / "a_classes.png"))
     assert m.shape == (240, 640, 3) and (m[:, 320:] == (255, 0, 0)).all(axis=2).any()  # blue with banding
+
+
+def test_detect_on_images_too_small_for_the_marker(tmp_path, capsys):
+    """1x1, 1x640 and 480x1 images: no marker, no traceback (the coarse resize had nothing to do)."""
+    import numpy as np
+    for i, (h, w) in enumerate([(1, 1), (1, 640), (480, 1), (10, 10)]):
+        cv2.imwrite(str(tmp_path / f"s{i}.png"), np.full((h, w, 3), 200, np.uint8))
+    assert main(["detect", str(tmp_path), "--explain"]) == 0
+    recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(recs) == 4 and not any(r["B_f"] for r in recs)

@@ -125,7 +125,10 @@ def atomic_path(path: PathLike, flag: str = "output") -> Iterator[Path]:
         yield tmp
         if not tmp.exists():
             raise InputError(f"{flag} {path}: nothing was written")
-        _commit(tmp, target)
+        try:
+            _commit(tmp, target)
+        except OSError as exc:  # an immutable target, a place that turned read-only meanwhile
+            raise InputError(f"{flag} {path}: cannot replace it ({exc.strerror}); it is unchanged") from None
     finally:
         if tmp.exists():
             tmp.unlink()

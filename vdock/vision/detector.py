@@ -112,6 +112,9 @@ class MarkerDetector:
             raise ValueError("expected a BGR image")
         H, W = img.shape[:2]
         ds = self.d.downsample
+        if H < 8 * ds or W < 8 * ds:  # too small to hold the marker's bands: nothing to find
+            self._why = None
+            return Detection(Features.none(), explain=["image too small to search"] if explain else None)
         if window is not None:
             x0, y0, x1, y1 = window
             x0, y0 = max(0, int(x0)) // ds * ds, max(0, int(y0)) // ds * ds
