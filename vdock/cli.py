@@ -16,6 +16,7 @@ os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 from typing import Optional, Sequence
 
 from vdock import __version__
+from vdock.argtypes import number, triple
 from vdock.errors import VdockError
 
 
@@ -25,20 +26,6 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def triple(text: str) -> tuple[float, float, float]:
-    """Parse ``X,Y,HEADING_DEG``."""
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected X,Y,HEADING_DEG (cm, cm, deg), got {text!r}")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,HEADING_DEG, got {text!r}") from None
-    if not all(abs(v) < 1e6 for v in vals):
-        raise argparse.ArgumentTypeError(f"values out of range in {text!r}")
-    return vals  # type: ignore[return-value]
-
-
 def _add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="F", help="YAML file overriding the built-in config")
 
@@ -46,6 +33,8 @@ def _add_config(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="vdock", description="Visual-servoing docking of a child robot (V marker, pan camera).")
     ap.add_argument("--version", action="version", version=f"vdock {__version__}")
+    # also before the subcommand (`vdock --config F sim`); the subcommand's own --config wins
+    ap.add_argument("--config", dest="global_config", metavar="F", help="YAML file overriding the built-in config")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -63,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("view", help="what the virtual camera sees from a pose")
     p.add_argument("--pose", type=triple, required=True, metavar="X,Y,HEADING_DEG")
-    p.add_argument("--servo", type=float, default=0.0, metavar="DEG", help="servo angle, > 0 looks left")
+    p.add_argument("--servo", type=number(-180, 180), default=0.0, metavar="DEG", help="servo angle, > 0 looks left")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--render", metavar="F", help="also write the rendered camera view (PNG/JPEG)")
     _add_config(p)
@@ -80,9 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _merge_config(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``--config`` given before the subcommand counts as given after it; both, differing: refused."""
+    given = args.__dict__.pop("global_config", None)
+    if given is None:
+        return
+    own = getattr(args, "config", None)
+    if own is not None and own != given:
+        ap.error(f"--config given twice ({given} and {own})")
+    args.config = given
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    _merge_config(ap, args)
     from vdock import commands
 
     try:

@@ -8,30 +8,30 @@ import time
 from dataclasses import asdict
 
 from vdock import config
-from vdock.errors import InputError
+from vdock.argtypes import integer, number
 from vdock.runlog import prepare_out_dir, write_json, write_rows
 
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("eval", help="success rate and errors over many random dockings")
-    p.add_argument("--runs", type=int, default=200, help="number of dockings (default 200)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--runs", type=integer(1, 1_000_000), default=200, help="number of dockings (default 200)")
+    p.add_argument("--jobs", type=integer(1, 256), default=1, help="worker processes (default 1)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=0)
     p.add_argument("--out", default="runs/eval", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    p.add_argument("--noise-px", type=float, default=None,
+    p.add_argument("--noise-px", type=number(0, 100), default=None,
                    help="feature noise (default 1.0 px with the analytic camera, 0 with the rendered one)")
-    p.add_argument("--drop", type=float, default=None,
+    p.add_argument("--drop", type=number(0, 1), default=None,
                    help="dropped-frame probability (default 0.05 analytic, 0 rendered)")
-    p.add_argument("--latency", type=int, default=None, help="camera latency in cycles (default 0)")
-    p.add_argument("--backlash-deg", type=float, default=None, help="servo backlash (default 0)")
-    p.add_argument("--servo-lag-s", type=float, default=None, help="servo first-order lag (default 0)")
-    p.add_argument("--slip", type=float, default=None, help="wheel slip fraction, up to (default 0)")
-    p.add_argument("--kicks", type=float, default=None, help="share of runs with a heading kick (default 0)")
-    p.add_argument("--kick-max-deg", type=float, default=None, help="largest kick (default 90)")
-    p.add_argument("--drags", type=float, default=None, help="share of runs with a drag (default 0)")
-    p.add_argument("--drag-max-cm", type=float, default=None, help="longest drag (default 100)")
+    p.add_argument("--latency", type=integer(0, 100), default=None, help="camera latency in cycles (default 0)")
+    p.add_argument("--backlash-deg", type=number(0, 90), default=None, help="servo backlash (default 0)")
+    p.add_argument("--servo-lag-s", type=number(0, 10), default=None, help="servo first-order lag (default 0)")
+    p.add_argument("--slip", type=number(0, 1), default=None, help="wheel slip fraction, up to (default 0)")
+    p.add_argument("--kicks", type=number(0, 1), default=None, help="share of runs with a heading kick (default 0)")
+    p.add_argument("--kick-max-deg", type=number(0, 180), default=None, help="largest kick (default 90)")
+    p.add_argument("--drags", type=number(0, 1), default=None, help="share of runs with a drag (default 0)")
+    p.add_argument("--drag-max-cm", type=number(0, 1000), default=None, help="longest drag (default 100)")
     add_config(p)
 
 
@@ -44,19 +44,13 @@ def run(args) -> int:
     from vdock.sim.evaluation import EvalSettings, report, run_many
 
     cfg = config.load(args.config)
-    if args.runs < 1:
-        raise InputError(f"--runs must be at least 1, got {args.runs}")
-    if args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     s = EvalSettings(camera=args.camera)
     if args.camera == "rendered":
         # the rendered camera has its own noise and misses, and its own tracker: no feature-level extras
         s.feature_noise_px, s.drop_prob = 0.0, 0.0
-    for a, k in _MAP.items():
+    for a, k in _MAP.items():  # argparse has checked the ranges
         v = getattr(args, a)
         if v is not None:
-            if v < 0 or (k in ("drop_prob", "slip", "kick_prob", "drag_prob") and v > 1):
-                raise InputError(f"--{a.replace('_', '-')}: out of range: {v}")
             setattr(s, k, v)
     out = prepare_out_dir(args.out)
     from tqdm import tqdm

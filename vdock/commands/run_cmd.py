@@ -6,6 +6,7 @@ import statistics
 import sys
 
 from vdock import config
+from vdock.argtypes import number
 from vdock.drivers.interfaces import DeviceError
 from vdock.errors import HardwareError
 from vdock.runlog import prepare_out_dir, write_json
@@ -19,7 +20,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--scenario", default="sim1", help="with --backend sim/hil: sim1, sim2 or a scenario file")
     p.add_argument("--out", default="runs/run", metavar="DIR")
     p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
-    p.add_argument("--max-time", type=float, default=600.0, metavar="S", help="give up after S seconds")
+    p.add_argument("--max-time", type=number(gt=0, hi=86400), default=600.0, metavar="S", help="give up after S seconds")
     p.add_argument("--record", metavar="DIR", help="record frames and cycles for `vdock replay`")
     add_config(p)
     q = sub.add_parser("hw", help="hardware tools")
