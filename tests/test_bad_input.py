@@ -56,3 +56,88 @@ def test_config_before_the_subcommand(capsys, tmp_path):
     assert rc == 12 and "t_max = 5 s" in out  # the file's 5 s limit was used
     _refused(capsys, "--config", str(f), "config", "show", "--config", str(tmp_path / "other.yaml"),
              needle="--config given twice")
+
+
+# ------------------------------------------------------------------ configs
+CAMERA_INFO = ("image_width: {w}\nimage_height: {h}\ncamera_matrix: {{rows: 3, cols: 3, data: [{fx}, 0, 320, 0, {fx}, "
+               "240, 0, 0, 1]}}\ndistortion_coefficients: {{rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}}\n")
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("benchmark: {vertex_l_cm: [0, 0]}\n", "benchmark.vertex_l_cm"),
+    ("benchmark: {vertex_r_cm: [0, 0.1]}\n", "benchmark.vertex_r_cm"),
+    ("benchmark: {vertex_r_cm: [-10, 10]}\n", "benchmark.vertex_r_cm"),  # on the line B-L: not a V
+    ("benchmark: {vertex_l_cm: [-50, 50]}\n", "panel_length_cm"),
+    ("camera: {width_px: 1, height_px: 1}\n", "camera.width_px"),
+    ("camera: {width_px: 40000, height_px: 30000}\n", "camera.width_px"),
+    ("camera: {u0_px: 900}\n", "camera.u0_px"),
+    ("sim: {dt_s: 0.000001}\n", "sim.dt_s"),
+    ("sim: {dt_s: 0.01, t_max_s: 1e5}\n", "sim.t_max_s"),
+    ("decision: {l_set_px: 80}\ndecision: {c1_px: 3}\n", "duplicate key 'decision' at line 2 (first at line 1)"),
+    ("decision:\n  l_set_px: 80\n  l_set_px: 81\n", "duplicate key 'l_set_px' at line 3"),
+    ("decision: {l_set_px: [1,\n", "not valid YAML at line"),
+])
+@pytest.mark.parametrize("command", [["view", "--pose=0,-100,90"], ["marker", "--out", "m.svg"],
+                                     ["sim", "--camera", "analytic", "--no-plots"]])
+def test_bad_configs_are_refused_naming_the_key(capsys, tmp_path, monkeypatch, text, needle, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "c.yaml").write_text(text)
+    line = _refused(capsys, *command, "--config", "c.yaml", needle=needle)
+    assert "c.yaml" in line
+    assert not (tmp_path / "m.svg").exists() and not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("w,h,fx,needle", [(-5, 480, 600, "image_width"), (640, 0, 600, "image_height"),
+                                           (640, 480, 0, "camera_matrix fx"), (640, 480, ".nan", "fx")])
+def test_calibration_file_values_are_checked(capsys, tmp_path, w, h, fx, needle):
+    (tmp_path / "ci.yaml").write_text(CAMERA_INFO.format(w=w, h=h, fx=fx))
+    (tmp_path / "c.yaml").write_text("camera: {calibration_file: ci.yaml}\n")
+    line = _refused(capsys, "config", "show", "--config", str(tmp_path / "c.yaml"), needle=needle)
+    assert "camera.calibration_file" in line and "ci.yaml" in line
+
+
+def test_yaml_1_2_numbers(capsys, tmp_path):
+    (tmp_path / "c.yaml").write_text("decision: {l_set_px: 1e2}\nfailure: {total_timeout_s: 2.5E+2}\n")
+    from vdock import config
+    c = config.load(tmp_path / "c.yaml")
+    assert c.decision.l_set_px == 100.0 and c.failure.total_timeout_s == 250.0
+
+
+def test_a_resolution_without_its_principal_point_centres_it(tmp_path):
+    from vdock import config
+    (tmp_path / "c.yaml").write_text("camera: {width_px: 1280, height_px: 720}\n")
+    c = config.load(tmp_path / "c.yaml").camera
+    assert (c.u0_px, c.v0_px) == (640.0, 360.0)
+    (tmp_path / "c.yaml").write_text("camera: {width_px: 1280, height_px: 720, u0_px: 630.5}\n")
+    c = config.load(tmp_path / "c.yaml").camera
+    assert (c.u0_px, c.v0_px) == (630.5, 360.0)  # the given one is kept
+
+
+def test_dbc_file_is_relative_to_the_config_folder(tmp_path, monkeypatch):
+    from vdock import config
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "c.yaml").write_text("base: {protocol: dbc, dbc_file: base.dbc}\n")
+    monkeypatch.chdir(tmp_path)
+    assert config.load("robot/c.yaml").base.dbc_file == "robot/base.dbc"
+
+
+def test_write_and_config_share_one_yaml_rule(tmp_path):
+    """--write refuses a duplicated key with the same words and line as config loading."""
+    from vdock import config
+    from vdock.calibration.config_edit import set_keys
+    from vdock.errors import VdockError
+
+    f = tmp_path / "c.yaml"
+    f.write_text("# robot\ndecision:\n  l_set_px: 80\n  l_set_px: 81\ndetector: {sat_min: 1e2}\n")
+    before = f.read_bytes()
+    with pytest.raises(VdockError) as a:
+        config.load(f)
+    with pytest.raises(VdockError) as b:
+        set_keys(f, {"decision.l_set_px": 90.0})
+    why = "duplicate key 'l_set_px' at line 4 (first at line 3)"
+    assert why in str(a.value) and why in str(b.value)
+    assert f.read_bytes() == before
+    f.write_text("# robot\ndetector: {sat_min: 1e2}\n")
+    set_keys(f, {"decision.l_set_px": 90.0})
+    c = config.load(f)
+    assert c.detector.sat_min == 100.0 and c.decision.l_set_px == 90.0 and f.read_text().startswith("# robot")

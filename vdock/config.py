@@ -20,6 +20,7 @@ from typing import Any, Optional
 
 import yaml
 
+from vdock import yamlfile
 from vdock.errors import ConfigError
 
 
@@ -36,16 +37,20 @@ def _f(default: Any, **meta: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- camera
+MIN_SIZE_PX = (64, 48)  # smaller frames cannot hold the marker's bands
+MAX_SIZE_PX = (4096, 4096)  # larger frames exhaust memory in the renderer and detector
+COORD_LIMIT_CM = 1000.0  # marker geometry: |coordinate| at most 10 m
 @dataclass
 class CameraConfig:
     """Table 1 camera: pinhole intrinsics, mounting height, optional distortion."""
 
-    width_px: int = _f(640, gt=0)
-    height_px: int = _f(480, gt=0)
+    # a size set without its principal point puts u0/v0 at the centre (derive_from)
+    width_px: int = _f(640, lo=MIN_SIZE_PX[0], hi=MAX_SIZE_PX[0])
+    height_px: int = _f(480, lo=MIN_SIZE_PX[1], hi=MAX_SIZE_PX[1])
     u0_px: float = _f(320.0)
     v0_px: float = _f(240.0)
-    kx_px: float = _f(692.8, gt=0)
-    ky_px: float = _f(692.8, gt=0)
+    kx_px: float = _f(692.8, gt=0, hi=1e5)
+    ky_px: float = _f(692.8, gt=0, hi=1e5)
     height_cm: float = _f(8.0, lo=0)  # h_c: camera above the robot origin
     # OpenCV order k1, k2, p1, p2, k3 (plumb-bob); zeros = pinhole.
     distortion: list = _f([0.0, 0.0, 0.0, 0.0, 0.0], length=5)
@@ -62,6 +67,25 @@ class CameraConfig:
     def has_distortion(self) -> bool:
         return any(abs(c) > 0 for c in self.distortion)
 
+    def derive_from(self, given: set) -> None:
+        """A resolution given without its principal point: the point is the image centre."""
+        if "width_px" in given and "u0_px" not in given:
+            self.u0_px = self.width_px / 2.0
+        if "height_px" in given and "v0_px" not in given:
+            self.v0_px = self.height_px / 2.0
+
+    def validate(self, prefix: str, src) -> None:
+        for key, value, size in (("u0_px", self.u0_px, self.width_px), ("v0_px", self.v0_px, self.height_px)):
+            if not 0.0 <= value <= size:
+                raise ConfigError(f"{prefix}.{key}", f"must lie in the image (0-{size}), got {value:g}", src)
+
+    def size_mismatch(self, width: int, height: int) -> str:
+        """'' when a frame of ``width`` x ``height`` is the configured size, else why it matters."""
+        if (width, height) == (self.width_px, self.height_px):
+            return ""
+        return (f"frames are {width}x{height} but camera.width_px/height_px are {self.width_px}x{self.height_px}: "
+                f"the intrinsics (u0, k_x, l_set) would not fit; set the camera's size or camera.calibration_file")
+
 
 # --------------------------------------------------------------------------- benchmark
 @dataclass
@@ -77,19 +101,40 @@ class ColoursConfig:
     back: list = _f([128, 128, 128], length=3, lo=0, hi=255)
 
 
+MIN_ARM_CM = 0.5  # L and R this far from B at least: the panels have a direction
+
+
 @dataclass
 class BenchmarkConfig:
     """The V marker: vertices in the ground frame (x_g, y_g), heights, bands."""
 
-    vertex_b_cm: list = _f([0.0, 0.0], length=2)
-    vertex_l_cm: list = _f([-5.0, 5.0], length=2)
-    vertex_r_cm: list = _f([5.0, 5.0], length=2)
-    height_cm: float = _f(15.0, gt=0)  # h_f (the paper's h_v)
-    border_cm: float = _f(5.0, gt=0)  # l_B: colour band height = border line length
-    panel_length_cm: float = _f(12.0, gt=0)
-    top_band_cm: float = _f(4.0, gt=0)
-    bottom_band_cm: float = _f(4.0, gt=0)
+    vertex_b_cm: list = _f([0.0, 0.0], length=2, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)
+    vertex_l_cm: list = _f([-5.0, 5.0], length=2, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)
+    vertex_r_cm: list = _f([5.0, 5.0], length=2, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)
+    height_cm: float = _f(15.0, gt=0, hi=COORD_LIMIT_CM)  # h_f (the paper's h_v)
+    border_cm: float = _f(5.0, gt=0, hi=COORD_LIMIT_CM)  # l_B: colour band height = border line length
+    panel_length_cm: float = _f(12.0, gt=0, hi=COORD_LIMIT_CM)
+    top_band_cm: float = _f(4.0, gt=0, hi=COORD_LIMIT_CM)
+    bottom_band_cm: float = _f(4.0, gt=0, hi=COORD_LIMIT_CM)
     colours: ColoursConfig = field(default_factory=ColoursConfig)
+
+    def validate(self, prefix: str, src) -> None:
+        """L and R each a panel's length from B at most, and not on B; the two panels apart."""
+        b = self.vertex_b_cm
+        arms = {}
+        for key in ("vertex_l_cm", "vertex_r_cm"):
+            v = getattr(self, key)
+            arms[key] = (v[0] - b[0], v[1] - b[1])
+            n = math.hypot(*arms[key])
+            if n < MIN_ARM_CM:
+                raise ConfigError(f"{prefix}.{key}", f"must be at least {MIN_ARM_CM:g} cm from vertex_b_cm "
+                                                     f"{b}, got {v}", src)
+            if n > self.panel_length_cm:
+                raise ConfigError(f"{prefix}.{key}", f"lies {n:g} cm from vertex_b_cm, beyond panel_length_cm "
+                                                     f"({self.panel_length_cm:g})", src)
+        (lx, ly), (rx, ry) = arms["vertex_l_cm"], arms["vertex_r_cm"]
+        if abs(lx * ry - ly * rx) < 1e-6 * math.hypot(lx, ly) * math.hypot(rx, ry):
+            raise ConfigError(f"{prefix}.vertex_r_cm", "the panels B-L and B-R are in one line: not a V", src)
 
 
 # --------------------------------------------------------------------------- decision
@@ -260,11 +305,12 @@ class RuntimeConfig:
 
 
 # --------------------------------------------------------------------------- sim
+MAX_SIM_CYCLES = 200_000  # a run longer than this would hold its whole log in memory for nothing
 @dataclass
 class SimConfig:
     """Pose refresher (eq. 8-10) and the simulated world."""
 
-    dt_s: float = _f(0.1, gt=0)  # the paper's Delta T
+    dt_s: float = _f(0.1, lo=0.005, hi=1.0)  # the paper's Delta T
     t_v_s: float = _f(0.1, gt=0)  # T_v
     t_w_s: float = _f(0.1, gt=0)  # T_w
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
@@ -273,6 +319,12 @@ class SimConfig:
     entrance_half_width_cm: float = _f(15.0, gt=0)  # outside it, y_g = park line is the mother's hull
     contact_lateral_cm: float = _f(3.0, gt=0)  # the charging contact closes only this well aligned
     contact_heading_deg: float = _f(10.0, gt=0)
+    dock_depth_cm: float = _f(5.0, gt=0)  # past the park line, deeper than this: inside the mother robot
+
+    def validate(self, prefix: str, src) -> None:
+        if self.t_max_s / self.dt_s > MAX_SIM_CYCLES:
+            raise ConfigError(f"{prefix}.t_max_s", f"t_max_s / dt_s is {self.t_max_s / self.dt_s:.0f} cycles, "
+                                                   f"more than {MAX_SIM_CYCLES}", src)
 
 
 @dataclass
@@ -383,6 +435,9 @@ def _build(cls: type, data: dict, prefix: str, src: str | None, base: Any) -> An
             _build(type(current), data[name], key, src, current)
         else:
             setattr(obj, name, _coerce(key, tp, data[name], dict(f.metadata), src))
+    derive = getattr(obj, "derive_from", None)
+    if callable(derive):
+        derive(set(data))
     check = getattr(obj, "validate", None)
     if callable(check):
         check(prefix, src)
@@ -412,25 +467,44 @@ def load(path: str | Path | None = None) -> Config:
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise ConfigError("(file)", f"cannot read: {exc.__class__.__name__}", str(p)) from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "somewhere"
-        raise ConfigError("(yaml)", f"not valid YAML at {where}", str(p)) from None
+        data = yamlfile.parse(text)
+    except yamlfile.YamlProblem as exc:
+        raise ConfigError("(yaml)", str(exc), str(p)) from None
     cfg = from_dict(data, cfg, str(p))
-    _apply_calibration_file(cfg, p.parent)
+    _apply_calibration_file(cfg, p.parent, str(p))
+    if cfg.base.dbc_file:  # like camera.calibration_file: relative to the config's folder
+        cfg.base.dbc_file = str(_beside(p.parent, cfg.base.dbc_file))
     return cfg
 
 
-def _apply_calibration_file(cfg: Config, base_dir: Path) -> None:
+def _beside(base_dir: Path, name: str) -> Path:
+    path = Path(name).expanduser()
+    return path if path.is_absolute() else base_dir / path
+
+
+# camera_info field -> the camera key it sets
+_CAMERA_INFO_KEYS = {"width_px": "image_width", "height_px": "image_height", "kx_px": "camera_matrix fx",
+                     "ky_px": "camera_matrix fy", "u0_px": "camera_matrix cx", "v0_px": "camera_matrix cy",
+                     "distortion": "distortion_coefficients"}
+
+
+def _apply_calibration_file(cfg: Config, base_dir: Path, src: str | None = None) -> None:
+    """Read the ROS camera_info file and check its values with the camera schema."""
     if not cfg.camera.calibration_file:
         return
     from vdock.calibration.camera_info import read_camera_info
 
-    path = Path(cfg.camera.calibration_file)
-    if not path.is_absolute():
-        path = base_dir / path
-    read_camera_info(path).apply_to(cfg.camera)
+    path = _beside(base_dir, cfg.camera.calibration_file)
+    info = read_camera_info(path)
+    K = info.K
+    values = {"width_px": info.width, "height_px": info.height, "kx_px": float(K[0, 0]), "ky_px": float(K[1, 1]),
+              "u0_px": float(K[0, 2]), "v0_px": float(K[1, 2]),
+              "distortion": [float(x) for x in (list(info.dist.ravel()) + [0.0] * 5)[:5]]}
+    try:
+        _build(CameraConfig, values, "camera", src, cfg.camera)
+    except ConfigError as exc:
+        name = _CAMERA_INFO_KEYS.get(exc.key.split(".", 1)[1].split("[")[0], exc.key)
+        raise ConfigError("camera.calibration_file", f"{path}: {name}: {exc.reason}", src) from None
 
 
 def to_dict(cfg: Any) -> Any:

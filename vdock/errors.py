@@ -21,6 +21,7 @@ class ConfigError(VdockError):
 
     def __init__(self, key: str, message: str, source: str | None = None):
         self.key = key
+        self.reason = message
         self.source = source
         where = f"{source}: " if source else ""
         super().__init__(f"config {where}{key}: {message}")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vdock import yamlfile
 from vdock.errors import ConfigError
 
 
@@ -44,11 +45,13 @@ def read_camera_info(path: str | Path) -> CameraInfo:
     p = Path(path)
     key = "camera.calibration_file"
     try:
-        d = yaml.safe_load(p.read_text())
+        d = yamlfile.parse(p.read_text())
     except FileNotFoundError:
         raise ConfigError(key, f"{p}: no such file") from None
-    except (yaml.YAMLError, UnicodeDecodeError, OSError):
-        raise ConfigError(key, f"{p}: not valid YAML") from None
+    except yamlfile.YamlProblem as exc:
+        raise ConfigError(key, f"{p}: {exc}") from None
+    except (UnicodeDecodeError, OSError) as exc:
+        raise ConfigError(key, f"{p}: cannot read ({exc.__class__.__name__})") from None
     try:
         K = np.array(d["camera_matrix"]["data"], float).reshape(3, 3)
         dist = np.array(d["distortion_coefficients"]["data"], float)

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from vdock import yamlfile
 from vdock.errors import InputError
 
 
@@ -15,7 +16,6 @@ def set_keys(path: str | Path, values: dict[str, Any]) -> None:
     missing); sections that are missing are added, everything else is left as it was."""
     from ruamel.yaml import YAML
     from ruamel.yaml.comments import CommentedMap
-    from ruamel.yaml.error import YAMLError
 
     p = Path(path)
     y = YAML()
@@ -23,9 +23,9 @@ def set_keys(path: str | Path, values: dict[str, Any]) -> None:
     data = None
     if p.exists():
         try:
-            data = y.load(p.read_text())
-        except YAMLError:
-            raise InputError(f"--write {p}: not valid YAML") from None
+            data = yamlfile.parse(p.read_text(), round_trip=True)
+        except yamlfile.YamlProblem as exc:
+            raise InputError(f"--write {p}: {exc}") from None
     if data is None:
         data = CommentedMap()
     if not hasattr(data, "get"):
