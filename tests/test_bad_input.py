@@ -141,3 +141,35 @@ def test_write_and_config_share_one_yaml_rule(tmp_path):
     set_keys(f, {"decision.l_set_px": 90.0})
     c = config.load(f)
     assert c.detector.sat_min == 100.0 and c.decision.l_set_px == 90.0 and f.read_text().startswith("# robot")
+
+
+# ------------------------------------------------------------------ scenarios and starts
+@pytest.mark.parametrize("text,needle", [
+    ("start: [.nan, -200, 90]\n", "start[0]"),
+    ("start: [100, .inf, 90]\n", "start[1]"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: 3, rotate_deg: .inf}\n", "events[0].rotate_deg"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: .nan, rotate_deg: 10}\n", "events[0].t_s"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: -1, rotate_deg: 10}\n", "events[0].t_s"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: 3, drag_to: [.nan, 0, 0]}\n", "events[0].drag_to[0]"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: 3, freeze_camera_s: -2}\n", "freeze_camera_s"),
+    ("start: [100, -200, 90]\nstart: [0, -100, 90]\n", "duplicate key 'start' at line 2"),
+    ("start: [100, -200, 90]\nevents:\n  - {t_s: 3, drag_to: [100, 50, 0]}\n", "the drag at 3 s"),
+    ("start: [0, 200, -90]\n", "inside the mother robot"),
+])
+def test_bad_scenarios_are_refused(capsys, tmp_path, text, needle):
+    (tmp_path / "s.yaml").write_text(text)
+    for cmd in (["sim", "--camera", "analytic", "--no-plots"], ["run", "--backend", "sim", "--fast"]):
+        _refused(capsys, *cmd, "--scenario", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "o"), needle=needle)
+
+
+@pytest.mark.parametrize("start,needle", [("--start=0,200,-90", "--start (0, 200, -90) is inside the mother robot,"),
+                                          ("--start=100,5,90", "inside the mother robot's hull"),
+                                          ("--start=0,0.5,90", "already docked")])
+def test_starts_inside_the_mother_robot_are_refused(capsys, tmp_path, start, needle):
+    _refused(capsys, "sim", "--camera", "analytic", "--no-plots", start, "--out", str(tmp_path), needle=needle)
+
+
+def test_undock_needs_a_docked_pose_not_one_inside_the_mother(capsys, tmp_path):
+    _refused(capsys, "undock", "--start=0,200,90", "--out", str(tmp_path), needle="not docked")
+    rc, out, _ = _run(capsys, "undock", "--start=0,0.5,90", "--out", str(tmp_path))
+    assert rc == 0 and "undocked" in out

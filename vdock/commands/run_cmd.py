@@ -84,7 +84,11 @@ def run(args) -> int:
         from vdock.sim import scenario as scen
         from vdock.sim.world import World
 
-        world = World(cfg, scen.load(args.scenario))
+        from vdock.sim.runner import check_scenario
+
+        sc = scen.load(args.scenario)
+        check_scenario(cfg, sc, f"the start of scenario {args.scenario}")
+        world = World(cfg, sc)
         cfg.camera.source = "sim"
         if args.backend == "sim":
             cfg.servo.protocol, cfg.base.protocol = "sim", "sim"

@@ -35,7 +35,8 @@ def run(args) -> int:
     sc = scen.load(args.scenario)
     if args.start is not None:
         sc.start = tuple(args.start)
-    from vdock.sim.runner import is_docked_pose
+    from vdock.sim.runner import check_scenario, is_docked_pose
+    check_scenario(cfg, sc, "--start" if args.start is not None else f"the start of scenario {args.scenario}")
     if is_docked_pose(cfg, sc.start[0], sc.start[1]):
         raise InputError(f"refused: already docked at ({sc.start[0]:g}, {sc.start[1]:g}); run `vdock undock` first")
     out = prepare_out_dir(args.out)

@@ -22,8 +22,9 @@ def run(args) -> int:
     cfg = config.load(args.config)
     x, y, h = args.start
     if not is_docked_pose(cfg, x, y):
-        raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y >= {cfg.sim.park_line_y_cm:g} cm "
-                         f"and |x| <= {cfg.sim.entrance_half_width_cm:g} cm)")
+        s = cfg.sim
+        raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y from {s.park_line_y_cm:g} to "
+                         f"{s.park_line_y_cm + s.dock_depth_cm:g} cm and |x| <= {s.entrance_half_width_cm:g} cm)")
     out = prepare_out_dir(args.out)
     source = None
     if args.camera == "rendered":

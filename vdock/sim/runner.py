@@ -91,9 +91,36 @@ def _r(x: Optional[float], nd: int = 3) -> Optional[float]:
 
 
 def is_docked_pose(cfg: Config, x_cm: float, y_cm: float) -> bool:
-    """In the station: past the park line, within the entrance."""
-    bx = cfg.benchmark.vertex_b_cm[0]
-    return y_cm >= cfg.sim.park_line_y_cm and abs(x_cm - bx) <= cfg.sim.entrance_half_width_cm
+    """In the station: past the park line (by at most the dock's depth), within the entrance."""
+    bx, s = cfg.benchmark.vertex_b_cm[0], cfg.sim
+    return (s.park_line_y_cm <= y_cm <= s.park_line_y_cm + s.dock_depth_cm
+            and abs(x_cm - bx) <= s.entrance_half_width_cm)
+
+
+def inside_mother(cfg: Config, x_cm: float, y_cm: float) -> str:
+    """Where in the mother robot the pose is ('' when the robot can stand there): past the park
+    line outside the entrance is its hull; deeper than the dock is the mother itself."""
+    s = cfg.sim
+    if y_cm <= s.park_line_y_cm:
+        return ""
+    if abs(x_cm - cfg.benchmark.vertex_b_cm[0]) > s.entrance_half_width_cm:
+        return (f"inside the mother robot's hull (y > {s.park_line_y_cm:g} cm outside the entrance, "
+                f"|x| > {s.entrance_half_width_cm:g} cm)")
+    if y_cm > s.park_line_y_cm + s.dock_depth_cm:
+        return f"inside the mother robot, {y_cm - s.park_line_y_cm:g} cm past the park line (the dock is " \
+               f"{s.dock_depth_cm:g} cm deep)"
+    return ""
+
+
+def check_scenario(cfg: Config, sc: Scenario, start_name: str) -> None:
+    """Refuse a start or a drag that puts the robot inside the mother robot, naming it."""
+    from vdock.errors import InputError
+
+    poses = [(start_name, sc.start)] + [(f"the drag at {e.t_s:g} s", e.drag_to) for e in sc.events if e.drag_to]
+    for name, (x, y, h) in poses:
+        where = inside_mother(cfg, x, y)
+        if where:
+            raise InputError(f"refused: {name} ({x:g}, {y:g}, {h:g}) is {where}")
 
 
 def _hull(cfg: Config, r: RobotState) -> RobotState:

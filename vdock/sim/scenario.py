@@ -14,12 +14,13 @@ Built in: ``sim1`` and ``sim2`` of the paper's Section 4.  A scenario YAML file:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-import yaml
-
+from vdock import yamlfile
+from vdock.argtypes import POSITION_LIMIT_CM
 from vdock.errors import InputError
 
 
@@ -64,11 +65,15 @@ def builtin(name: str) -> Scenario:
 
 
 BUILTINS = ("sim1", "sim2")
+VALUE_LIMIT = POSITION_LIMIT_CM  # cm, deg and s alike: beyond it a value is a typo
 
 
-def _num(v: object, key: str, src: str) -> float:
+def _num(v: object, key: str, src: str, lo: float = -VALUE_LIMIT) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(f"scenario {src}: {key}: expected a number, got {v!r}")
+    if not (math.isfinite(v) and lo <= v <= VALUE_LIMIT):
+        raise InputError(f"scenario {src}: {key}: must be a finite number from {lo:g} to {VALUE_LIMIT:g}, "
+                         f"got {v!r}")
     return float(v)
 
 
@@ -100,14 +105,14 @@ def from_dict(data: object, src: str) -> Scenario:
         if len(kinds) != 1 or kinds[0] not in ("rotate_deg", "drag_to", "freeze_camera_s", "fault"):
             raise InputError(f"scenario {src}: {key}: needs exactly one of rotate_deg, drag_to, freeze_camera_s, "
                              f"fault")
-        ev = Event(_num(e["t_s"], f"{key}.t_s", src))
+        ev = Event(_num(e["t_s"], f"{key}.t_s", src, lo=0.0))
         k = kinds[0]
         if k == "drag_to":
             ev.drag_to = _triple(e[k], f"{key}.drag_to", src)
         elif k == "fault":
             ev.fault = str(e[k])
         else:
-            setattr(ev, k, _num(e[k], f"{key}.{k}", src))
+            setattr(ev, k, _num(e[k], f"{key}.{k}", src, lo=0.0 if k == "freeze_camera_s" else -VALUE_LIMIT))
         sc.events.append(ev)
     sc.events.sort(key=lambda e: e.t_s)
     return sc
@@ -120,7 +125,9 @@ def load(name_or_path: str) -> Scenario:
     if not p.exists():
         raise InputError(f"scenario {name_or_path!r}: not a built-in (sim1, sim2) and no such file")
     try:
-        data = yaml.safe_load(p.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError, OSError) as exc:
+        data = yamlfile.parse(p.read_text())
+    except yamlfile.YamlProblem as exc:
+        raise InputError(f"scenario {p}: {exc}") from None
+    except (UnicodeDecodeError, OSError) as exc:
         raise InputError(f"scenario {p}: cannot read ({exc.__class__.__name__})") from None
     return from_dict(data, str(p))
