@@ -173,3 +173,11 @@ def test_undock_needs_a_docked_pose_not_one_inside_the_mother(capsys, tmp_path):
     _refused(capsys, "undock", "--start=0,200,90", "--out", str(tmp_path), needle="not docked")
     rc, out, _ = _run(capsys, "undock", "--start=0,0.5,90", "--out", str(tmp_path))
     assert rc == 0 and "undocked" in out
+
+
+def test_json_output_is_strict():
+    """NaN and infinities never reach the output as the invalid JSON tokens NaN/Infinity."""
+    from vdock.runlog import json_text
+    text = json_text({"a": float("nan"), "b": [1.5, float("inf")], "c": {"d": -float("inf")}, "e": "x"})
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [1.5, None],
+                                                                         "c": {"d": None}, "e": "x"}

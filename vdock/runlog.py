@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
@@ -84,5 +85,20 @@ def _parse(v: Optional[str]) -> object:
         return v
 
 
+def json_text(obj: object, indent: Optional[int] = None) -> str:
+    """Strict JSON: a NaN or infinity (which ``json.dumps`` writes as invalid ``NaN``) becomes null."""
+    return json.dumps(_finite(obj), indent=indent, allow_nan=False)
+
+
+def _finite(obj: object) -> object:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def write_json(path: str | Path, obj: object) -> None:
-    Path(path).write_text(json.dumps(obj, indent=2) + "\n")
+    Path(path).write_text(json_text(obj, indent=2) + "\n")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import cv2
 
 from vdock import config
 from vdock.errors import InputError
+from vdock.runlog import json_text
 from vdock.vision.annotate import annotate
 from vdock.vision.detector import MarkerDetector
 
@@ -59,7 +59,7 @@ def run(args) -> int:
             continue
         d = det.detect(img)
         rec = {"image": str(p), **d.features.as_dict()}
-        sys.stdout.write(json.dumps(rec) + "\n")
+        sys.stdout.write(json_text(rec) + "\n")
         sys.stdout.flush()
         if ann is not None:
             cv2.imwrite(str(ann / (p.stem + "_det.png")), annotate(img, d))

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import asdict
 
 from vdock import config
 from vdock.argtypes import integer, number
-from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.runlog import json_text, prepare_out_dir, write_json, write_rows
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -70,7 +69,7 @@ def run(args) -> int:
 
     plots = eval_plots(results, cfg, out)
     if args.json:
-        print(json.dumps(rep))
+        print(json_text(rep))
     else:
         lo, hi = rep["success_rate_ci95"]
         print(f"{rep['docked']}/{rep['runs']} docked: {100 * rep['success_rate']:.2f} % "

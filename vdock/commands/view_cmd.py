@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import math
 
 from vdock import config
 from vdock.benchmark import Marker
+from vdock.runlog import json_text
 from vdock.sim.virtual_camera import VirtualCamera
 
 
@@ -24,7 +24,7 @@ def run(args) -> int:
 
         out["render"] = write_render(cfg, x, y, h, args.servo, args.render)
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         print(f"pose ({x:g} cm, {y:g} cm, {h:g} deg), servo {args.servo:g} deg, area {area}")
         fmt = lambda v: "not seen" if v is None else f"{v:.2f}"  # noqa: E731
