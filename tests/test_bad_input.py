@@ -181,3 +181,50 @@ def test_json_output_is_strict():
     text = json_text({"a": float("nan"), "b": [1.5, float("inf")], "c": {"d": -float("inf")}, "e": "x"})
     assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [1.5, None],
                                                                          "c": {"d": None}, "e": "x"}
+
+
+# ------------------------------------------------------------------ replay of a damaged recording
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    (d / "near.yaml").write_text("start: [10, -110, 95]\n")
+    assert main(["sim", "--scenario", str(d / "near.yaml"), "--out", str(d / "o"), "--record", str(d / "rec"),
+                 "--no-plots"]) == 0
+    return d / "rec"
+
+
+def _cell(line, i, text):
+    cells = line.split(",")
+    cells[i] = text
+    return ",".join(cells)
+
+
+def _damaged(src, dst, edit):
+    import shutil
+    shutil.copytree(src, dst)
+    lines = (dst / "cycles.csv").read_text().splitlines(keepends=True)
+    (dst / "cycles.csv").write_text(edit(lines))
+    return dst
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda ls: ls[0], "no cycles in it"),  # header only
+    (lambda ls: "", "no column"),  # zero bytes
+    (lambda ls: "".join(ls[:-1]) + ",".join(ls[-1].split(",")[:6]), "B_f missing (truncated?)"),
+    (lambda ls: ls[0] + _cell(ls[1], 2, "fast") + "".join(ls[2:]), "line 2: dt_s not a finite number: 'fast'"),
+    (lambda ls: ls[0] + _cell(ls[1], 3, "nan") + "".join(ls[2:]), "line 2: servo_deg not a finite number"),
+    (lambda ls: ls[0] + ls[1].rstrip("\n") + ",1,2\n" + "".join(ls[2:]), "no differences"),  # extra cells: ignored
+    (lambda ls: "".join(ln.split(",", 1)[1] for ln in ls), "no column cycle"),
+])
+def test_replay_refuses_a_damaged_cycles_log(capsys, tmp_path, recording, edit, needle):
+    rec = _damaged(recording, tmp_path / "rec", edit)
+    if needle == "no differences":
+        rc, out, err = _run(capsys, "replay", str(rec))
+        assert rc == 0 and needle in out, err
+        return
+    _refused(capsys, "replay", str(rec), needle=needle)
+
+
+def test_replay_of_the_undamaged_recording(capsys, recording):
+    rc, out, _ = _run(capsys, "replay", str(recording))
+    assert rc == 0 and "no differences" in out

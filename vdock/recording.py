@@ -10,6 +10,8 @@ test made from field data.
 
 from __future__ import annotations
 
+import csv
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -81,6 +83,35 @@ def _num(x) -> Optional[float]:
     return None if x is None or x == "" else float(x)
 
 
+OPTIONAL = ("reset", *FEATURES)  # may be empty (a feature not seen); "reset" is absent in older recordings
+TEXT = ("state",)
+
+
+def read_cycles(path: Path) -> list[dict]:
+    """The cycles of a recording's log, each checked: every column there, every number a finite
+    number; a log without cycles, truncated or edited by hand is refused naming the line."""
+    try:
+        with open(path, newline="") as fh:
+            header = next(csv.reader(fh), None)
+        rows = read_rows(path)
+    except (OSError, UnicodeDecodeError, ValueError, csv.Error) as exc:
+        raise InputError(f"{path}: unreadable ({exc.__class__.__name__})") from None
+    missing = [f for f in REC_FIELDS if f != "reset" and f not in (header or [])]
+    if missing:
+        raise InputError(f"{path}: not a cycles log: no column {', '.join(missing)}")
+    if not rows:
+        raise InputError(f"{path}: no cycles in it (only the header): nothing to replay")
+    for i, row in enumerate(rows):
+        for name in REC_FIELDS:
+            v = row.get(name)
+            if name in TEXT or (v is None and name in OPTIONAL):
+                continue
+            if not isinstance(v, float) or not math.isfinite(v):
+                why = "missing (truncated?)" if v is None else f"not a finite number: {v!r}"
+                raise InputError(f"{path}: line {i + 2}: {name} {why}")
+    return rows
+
+
 def replay(folder: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) -> ReplayReport:
     d = Path(folder)
     for need in ("frames.mkv", "cycles.csv"):
@@ -88,10 +119,7 @@ def replay(folder: str | Path, cfg: Optional[Config] = None, tol: float = 1e-4) 
             raise InputError(f"{d}: not a recording (no {need})")
     if cfg is None:
         cfg = config_mod.load(d / "config.yaml") if (d / "config.yaml").exists() else Config()
-    try:
-        rows = read_rows(d / "cycles.csv")
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{d / 'cycles.csv'}: unreadable ({exc.__class__.__name__})") from None
+    rows = read_cycles(d / "cycles.csv")
     cap = cv2.VideoCapture(str(d / "frames.mkv"))
     if not cap.isOpened():
         raise InputError(f"{d / 'frames.mkv'}: not a readable video")

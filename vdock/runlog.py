@@ -72,7 +72,7 @@ def read_rows(path: str | Path) -> list[dict]:
     out = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
-            out.append({k: _parse(v) for k, v in r.items()})
+            out.append({k: _parse(v) for k, v in r.items() if k is not None})  # None: cells beyond the header
     return out
 
 
