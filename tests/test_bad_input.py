@@ -228,3 +228,103 @@ def test_replay_refuses_a_damaged_cycles_log(capsys, tmp_path, recording, edit, 
 def test_replay_of_the_undamaged_recording(capsys, recording):
     rc, out, _ = _run(capsys, "replay", str(recording))
     assert rc == 0 and "no differences" in out
+
+
+# ------------------------------------------------------------------ devices
+def _video(path, w, h, n=20):
+    import cv2
+    import numpy as np
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (w, h))
+    for k in range(n):
+        out.write(np.full((h, w, 3), (k * 10) % 255, np.uint8))
+    out.release()
+    return path
+
+
+def test_hw_check_probes_each_device_on_its_own(capsys, tmp_path):
+    (tmp_path / "g.txt").write_text("hello\n")
+    _video(tmp_path / "cam.avi", 320, 240)
+    (tmp_path / "hw.yaml").write_text(
+        "servo: {protocol: dynamixel2, port: /dev/vdock-no-such-port}\n"
+        "base: {protocol: dbc, dbc_file: g.txt, interface: virtual, channel: vdock-hw-test}\n"
+        f"camera: {{source: {tmp_path / 'cam.avi'}}}\n")
+    rc, out, err = _run(capsys, "hw", "check", "--config", str(tmp_path / "hw.yaml"))
+    assert rc == 3 and "Traceback" not in err, err
+    lines = out.splitlines()
+    assert [ln.split()[:2] for ln in lines] == [["servo", "FAIL"], ["base", "FAIL"], ["camera", "FAIL"]], out
+    assert "base.dbc_file" in lines[1] and "g.txt: not a DBC file" in lines[1] and str(tmp_path) in lines[1]
+    assert "frames are 320x240 but camera.width_px/height_px are 640x480" in lines[2]
+
+
+@pytest.fixture
+def robot(tmp_path):
+    """Emulated devices on their real transports: a Dynamixel on a pty and an AgileX on a virtual
+    CAN bus; ``robot(w, h, base=...)`` writes a config for them and a camera video of w x h."""
+    import uuid
+
+    from vdock.sim.emulators import AgileXEmulator, DynamixelEmulator
+    devices = [DynamixelEmulator(1)]
+
+    def make(w=640, h=480, base=True):
+        channel = f"bad-input-{uuid.uuid4().hex[:8]}"
+        if base:
+            devices.append(AgileXEmulator("virtual", channel))
+        _video(tmp_path / "cam.avi", w, h, n=200)
+        path = tmp_path / "robot.yaml"
+        path.write_text(f"servo: {{protocol: dynamixel2, port: {devices[0].port}}}\n"
+                        f"base: {{protocol: agilex, interface: virtual, channel: {channel}}}\n"
+                        f"camera: {{source: {tmp_path / 'cam.avi'}}}\nruntime: {{on_fault: exit}}\n")
+        return str(path)
+
+    yield make
+    for d in devices:
+        d.close()
+
+
+def test_run_with_a_silent_base_is_a_device_failure(capsys, tmp_path, robot):
+    """No feedback from the base at all: exit 3 at once (README: device failure), not 15 after 10 s."""
+    import time
+    cfg = robot(base=False)
+    t0 = time.monotonic()
+    rc, out, err = _run(capsys, "run", "--config", cfg, "--out", str(tmp_path / "o"))
+    assert rc == 3 and time.monotonic() - t0 < 5, (rc, err)
+    assert err.strip().splitlines()[-1].endswith("no feedback in 0.5 s") and "Traceback" not in err
+
+
+def test_run_camera_of_another_size_is_refused(capsys, tmp_path, robot):
+    """A camera that delivers frames of another size than the config's would steer with wrong intrinsics."""
+    rc, out, err = _run(capsys, "run", "--config", robot(320, 240), "--out", str(tmp_path / "o"))
+    assert rc == 3 and "frames are 320x240 but camera.width_px/height_px are 640x480" in err, err
+    rc, out, err = _run(capsys, "run", "--config", robot(640, 480), "--out", str(tmp_path / "o"),
+                        "--max-time", "1")
+    assert rc != 3 and "frames are" not in err, err  # the right size starts the loop
+
+
+def test_hil_with_the_default_config_drives_the_real_drivers(tmp_path):
+    """--backend hil with servo and base left at sim: emulated Dynamixel and AgileX, said on stderr."""
+    import subprocess
+    import sys
+    (tmp_path / "near.yaml").write_text("start: [0, -60, 90]\n")
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "run", "--backend", "hil", "--fast", "--scenario",
+                        str(tmp_path / "near.yaml"), "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "emulating a Dynamixel" in r.stderr and "emulating an AgileX base" in r.stderr
+    assert "servo XL430-W250" in r.stderr and "base base agilex on virtual:" in r.stderr
+
+
+def test_ctrl_c_says_interrupted(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "sim", "--out", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.monotonic() + 120
+    log = tmp_path / "log.csv"
+    while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") > 5):
+        time.sleep(0.1)  # the loop runs (and has its signal handlers)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and "Traceback" not in err, err
+    assert out.startswith("interrupted (SIGINT/SIGTERM): base stopped, not docked") and "None" not in out, out

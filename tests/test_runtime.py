@@ -184,7 +184,10 @@ def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "hil", "--config",
                           str(_hil_yaml(tmp_path)), "--out", str(tmp_path)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and not ((tmp_path / "log.csv").exists()
+                                            and (tmp_path / "log.csv").read_text().count("\n") > 10):
+        time.sleep(0.1)  # the loop runs (a fixed sleep raced the start-up on a loaded machine)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=20)
     assert p.returncode == 130, err

@@ -6,6 +6,7 @@ import time
 
 from vdock import config
 from vdock.drivers.interfaces import DeviceError
+from vdock.errors import VdockError
 
 
 def _servo(cfg) -> str:
@@ -18,16 +19,36 @@ def _servo(cfg) -> str:
         s.close()
 
 
+def await_feedback(b, wait_s: float = 0.5, whole: bool = False):
+    """The base's newest feedback and how many messages came since the call: at the first new one,
+    or after ``wait_s`` with ``whole`` (to measure the rate); none in ``wait_s``: DeviceError."""
+    f0 = b.feedback().seq
+    t_end = time.monotonic() + wait_s
+    while True:
+        f = b.feedback()
+        n = f.seq - f0
+        if (n and not whole) or time.monotonic() >= t_end:
+            break
+        time.sleep(0.01)
+    if n == 0:
+        raise DeviceError(b.name if hasattr(b, "name") else "base", f"no feedback in {wait_s:g} s")
+    return n, f
+
+
+def await_frame(cfg, c, timeout_s: float = 2.0):
+    """The camera's first frame, which must have the configured size; else DeviceError."""
+    f0 = c.wait_first(timeout_s)
+    mismatch = cfg.camera.size_mismatch(f0.image.shape[1], f0.image.shape[0])
+    if mismatch:
+        raise DeviceError(f"camera {cfg.camera.source}", mismatch)
+    return f0
+
+
 def _base(cfg) -> str:
     from vdock.drivers import make_base
     b = make_base(cfg)
     try:
-        f0 = b.feedback().seq
-        time.sleep(0.5)
-        f = b.feedback()
-        n = f.seq - f0
-        if n == 0:
-            raise DeviceError(b.name if hasattr(b, "name") else "base", "no feedback in 0.5 s")
+        n, f = await_feedback(b, 0.5, whole=True)
         state = "E-STOP" if f.estop else (f"fault {f.fault}" if f.fault else "normal")
         return f"{b.describe()}; state {state}; feedback {n / 0.5:.0f} msg/s"
     finally:
@@ -38,7 +59,7 @@ def _camera(cfg) -> str:
     from vdock.drivers import make_camera
     c = make_camera(cfg)
     try:
-        f0 = c.wait_first(2.0)
+        f0 = await_frame(cfg, c, 2.0)
         time.sleep(0.5)
         f1 = c.latest()
         fps = (f1.seq - f0.seq) / max(1e-6, f1.stamp_s - f0.stamp_s) if f1 is not None and f1.seq > f0.seq else 0.0
@@ -58,7 +79,7 @@ def run_check(args) -> int:
             continue
         try:
             print(f"{name:6s} OK   {probe(cfg)}", flush=True)
-        except DeviceError as exc:
+        except (DeviceError, VdockError, OSError, ValueError) as exc:  # each device on its own: go on
             print(f"{name:6s} FAIL {exc}", flush=True)
             ok = False
     return 0 if ok else 3

@@ -48,26 +48,45 @@ def open_devices(cfg, world=None):
     return camera, servo, base
 
 
+def wait_ready(cfg, camera, base) -> None:
+    """Before the loop: a device base must send feedback and a camera give a frame of the
+    configured size. One that does not is a device failure (exit 3), not a failed docking."""
+    from vdock.commands.hw_check import await_feedback, await_frame
+
+    try:
+        if cfg.base.protocol != "sim":
+            await_feedback(base, 0.5)
+        if cfg.camera.source != "sim":
+            await_frame(cfg, camera, 2.0)
+    except DeviceError as exc:
+        raise HardwareError(str(exc)) from None
+
+
 def start_emulators(cfg, world) -> list:
-    """Emulated devices for the configured protocols, moving ``world``; points the config at them."""
+    """Emulated devices for the configured protocols, moving ``world``; points the config at them.
+
+    Every run drives the real drivers: a servo or base left at ``sim`` (the default) is emulated
+    as a Dynamixel and an AgileX, and a ``dbc`` base (whose DBC has no emulator) as an AgileX;
+    each substitution is said on stderr."""
     from vdock.sim.emulators import AgileXEmulator, DynamixelEmulator, MaestroEmulator
 
     emus: list = []
-    sv = cfg.servo
+    sv, bs = cfg.servo, cfg.base
+    if sv.protocol not in ("dynamixel2", "maestro"):
+        print(f"vdock run: hil: servo.protocol {sv.protocol}: emulating a Dynamixel (protocol 2.0)", file=sys.stderr)
+        sv.protocol = "dynamixel2"
     if sv.protocol == "dynamixel2":
         emus.append(DynamixelEmulator(sv.id, world, sv.zero_offset_deg, sv.direction))
-    elif sv.protocol == "maestro":
+    else:
         emus.append(MaestroEmulator(sv.id, world, sv.maestro_center_us, sv.maestro_us_per_deg, sv.direction))
-    else:
-        sv.protocol = "sim"
-    if emus:
-        sv.port = emus[-1].port
-    if cfg.base.protocol == "agilex":
-        import uuid
-        cfg.base.interface, cfg.base.channel = "virtual", f"vdock-hil-{uuid.uuid4().hex[:8]}"
-        emus.append(AgileXEmulator("virtual", cfg.base.channel, world))
-    else:
-        cfg.base.protocol = "sim"
+    sv.port = emus[-1].port
+    if bs.protocol != "agilex":
+        why = "the DBC base has no emulator" if bs.protocol == "dbc" else f"base.protocol {bs.protocol}"
+        print(f"vdock run: hil: {why}: emulating an AgileX base on a virtual CAN bus", file=sys.stderr)
+        bs.protocol = "agilex"
+    import uuid
+    bs.interface, bs.channel = "virtual", f"vdock-hil-{uuid.uuid4().hex[:8]}"
+    emus.append(AgileXEmulator("virtual", bs.channel, world))
     return emus
 
 
@@ -100,6 +119,12 @@ def run(args) -> int:
         for e in emulators:
             e.close()
         raise
+    try:
+        wait_ready(cfg, camera, base)
+    except (HardwareError, KeyboardInterrupt):
+        for d in (camera, servo, base, *emulators):
+            d.close()
+        raise
     clock = SteppedClock() if (args.fast and world is not None) else RealClock()
     # no contact signal on this base: docking is confirmed by driving R_g past the gate
     odo = cfg.base.contact_signal == "none" or (cfg.base.protocol == "dbc" and not cfg.base.contact_signal)
@@ -126,7 +151,12 @@ def run(args) -> int:
     write_json(out / "summary.json", summ)
     for t, c in rep.faults:
         print(f"fault at {t:.2f} s: {c}", file=sys.stderr)
-    verdict = "docked" if rep.docked else f"NOT docked: {rep.reason} ({rep.detail})"
+    if rep.docked:
+        verdict = "docked"
+    elif rep.interrupted:
+        verdict = "interrupted (SIGINT/SIGTERM): base stopped, not docked"
+    else:
+        verdict = f"NOT docked: {rep.reason} ({rep.detail})"
     print(f"{verdict}; {rep.cycles} cycles, latency p50 {summ['latency_ms']['p50']} ms, "
           f"p99 {summ['latency_ms']['p99']} ms, {rep.deadline_misses} deadline misses; wrote {out}")
     return rep.exit_code

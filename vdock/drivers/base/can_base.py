@@ -46,9 +46,13 @@ class DbcBase(Base):
             if not cfg.dbc_file:
                 raise DeviceError(self.name, "base.dbc_file is not set")
             try:
-                db = cantools.database.load_file(cfg.dbc_file)
-            except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
-                raise DeviceError(self.name, f"cannot load {cfg.dbc_file}: {exc}") from None
+                # a DBC whatever its file name (cantools guesses the format from the extension)
+                db = cantools.database.load_file(cfg.dbc_file, database_format="dbc")
+            except OSError as exc:
+                raise DeviceError(self.name, f"base.dbc_file {cfg.dbc_file}: {exc.strerror}") from None
+            except Exception as exc:  # noqa: BLE001 - cantools' parsers raise many kinds on a bad file
+                raise DeviceError(self.name, f"base.dbc_file {cfg.dbc_file}: not a DBC file "
+                                             f"({exc.__class__.__name__})") from None
         self.db = db
         self._map = {}
         for key in ("cmd_v_signal", "cmd_w_signal", "fb_v_signal", "fb_w_signal", "estop_signal", "contact_signal"):
