@@ -328,3 +328,61 @@ def test_ctrl_c_says_interrupted(tmp_path):
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130 and "Traceback" not in err, err
     assert out.startswith("interrupted (SIGINT/SIGTERM): base stopped, not docked") and "None" not in out, out
+
+
+# ------------------------------------------------------------------ images and videos
+def _rendered_jpeg(path, cfg=None):
+    import cv2
+
+    from vdock.config import Config
+    from vdock.sim.renderer import Renderer
+    import math
+    img = Renderer(cfg or Config()).render(0.0, -60.0, math.radians(90.0), 0.0)
+    assert cv2.imwrite(str(path), img)
+    return path
+
+
+def test_detect_rejects_a_truncated_jpeg_and_png(capsys, tmp_path):
+    whole = _rendered_jpeg(tmp_path / "whole.jpg")
+    data = whole.read_bytes()
+    (tmp_path / "cut.jpg").write_bytes(data[: len(data) * 2 // 3])
+    png = _rendered_jpeg(tmp_path / "whole.png")
+    (tmp_path / "cut.png").write_bytes(png.read_bytes()[:-30])
+    rc, out, err = _run(capsys, "detect", str(whole), str(tmp_path / "cut.jpg"), str(png), str(tmp_path / "cut.png"))
+    assert rc == 2 and "Traceback" not in err
+    assert [json.loads(ln)["image"] for ln in out.splitlines()] == [str(whole), str(png)]
+    assert err.count("not a readable image (or cut short)") == 2 and "cut.jpg" in err and "cut.png" in err
+
+
+def test_frames_of_another_size_than_the_config_warn_once(capsys, tmp_path):
+    import cv2
+    _rendered_jpeg(tmp_path / "a.png")
+    img = cv2.imread(str(tmp_path / "a.png"))
+    for name in ("b.png", "c.png"):
+        cv2.imwrite(str(tmp_path / name), cv2.resize(img, (320, 240)))
+    rc, out, err = _run(capsys, "detect", str(tmp_path))
+    assert rc == 0 and len(out.splitlines()) == 3
+    assert err.count("warning") == 1 and "frames are 320x240 but camera.width_px/height_px are 640x480" in err
+    _video(tmp_path / "v.avi", 320, 240, n=5)
+    rc, out, err = _run(capsys, "video", str(tmp_path / "v.avi"))
+    assert rc == 0 and err.count("warning") == 1 and "frames are 320x240" in err
+
+
+def test_sim_log_is_on_disk_while_it_runs(tmp_path):
+    """runlog.py's promise: each row flushed, so a run that is stopped keeps what it logged."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "sim", "--no-plots", "--out", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log, rows = tmp_path / "log.csv", 0
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and p.poll() is None and rows < 30:
+        rows = log.read_text().count("\n") if log.exists() else 0
+        time.sleep(0.05)
+    assert p.poll() is None and rows >= 30  # rows on disk long before the run ends
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err and err.strip() == "vdock: interrupted"
+    assert log.read_text().count("\n") >= rows

@@ -6,7 +6,7 @@ import sys
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.runlog import prepare_out_dir, write_json, write_rows
+from vdock.runlog import CsvLog, prepare_out_dir, write_json
 from vdock.sim import scenario as scen
 from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
 
@@ -55,14 +55,15 @@ def run(args) -> int:
 
         cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
         recorder = Recorder(args.record, cfg)
+    log = CsvLog(out / "log.csv", LOG_FIELDS)  # flushed per cycle: a run that dies keeps its log
     try:
-        res = simulate(cfg, sc, source, camera, recorder=recorder)
+        res = simulate(cfg, sc, source, camera, recorder=recorder, on_cycle=lambda row, _f: log.write(row))
     finally:
+        log.close()
         if source is not None:
             source.close()
         if recorder is not None:
             recorder.close()
-    write_rows(out / "log.csv", res.rows, LOG_FIELDS)
     summary = res.summary()
     if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
         p = source.pipeline

@@ -71,6 +71,9 @@ def run(args) -> int:
                     continue
                 break
             misses = 0
+            mismatch = cfg.camera.size_mismatch(img.shape[1], img.shape[0]) if decoded == 0 else ""
+            if mismatch:  # said once, on the first frame
+                sys.stderr.write(f"vdock video: warning: {path}: {mismatch}\n")
             if writer is None and args.out:
                 from vdock.sim.rendered_source import VideoOut
                 writer = VideoOut(args.out, (img.shape[1], img.shape[0]), fps)
