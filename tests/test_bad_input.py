@@ -73,6 +73,7 @@ CAMERA_INFO = ("image_width: {w}\nimage_height: {h}\ncamera_matrix: {{rows: 3, c
     ("camera: {u0_px: 900}\n", "camera.u0_px"),
     ("sim: {dt_s: 0.000001}\n", "sim.dt_s"),
     ("sim: {dt_s: 0.01, t_max_s: 1e5}\n", "sim.t_max_s"),
+    ("sim: {substeps: 10000}\n", "sim.substeps"),
     ("decision: {l_set_px: 80}\ndecision: {c1_px: 3}\n", "duplicate key 'decision' at line 2 (first at line 1)"),
     ("decision:\n  l_set_px: 80\n  l_set_px: 81\n", "duplicate key 'l_set_px' at line 3"),
     ("decision: {l_set_px: [1,\n", "not valid YAML at line"),

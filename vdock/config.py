@@ -39,7 +39,8 @@ def _f(default: Any, **meta: Any) -> Any:
 # --------------------------------------------------------------------------- camera
 MIN_SIZE_PX = (64, 48)  # smaller frames cannot hold the marker's bands
 MAX_SIZE_PX = (4096, 4096)  # larger frames exhaust memory in the renderer and detector
-COORD_LIMIT_CM = 1000.0  # marker geometry: |coordinate| at most 10 m
+
+
 @dataclass
 class CameraConfig:
     """Table 1 camera: pinhole intrinsics, mounting height, optional distortion."""
@@ -102,6 +103,7 @@ class ColoursConfig:
 
 
 MIN_ARM_CM = 0.5  # L and R this far from B at least: the panels have a direction
+COORD_LIMIT_CM = 1000.0  # marker geometry: |coordinate| at most 10 m
 
 
 @dataclass
@@ -306,6 +308,9 @@ class RuntimeConfig:
 
 # --------------------------------------------------------------------------- sim
 MAX_SIM_CYCLES = 200_000  # a run longer than this would hold its whole log in memory for nothing
+MAX_SIM_SUBSTEPS = 20_000_000  # quadrature points of a whole run: beyond, a run takes minutes
+
+
 @dataclass
 class SimConfig:
     """Pose refresher (eq. 8-10) and the simulated world."""
@@ -325,6 +330,9 @@ class SimConfig:
         if self.t_max_s / self.dt_s > MAX_SIM_CYCLES:
             raise ConfigError(f"{prefix}.t_max_s", f"t_max_s / dt_s is {self.t_max_s / self.dt_s:.0f} cycles, "
                                                    f"more than {MAX_SIM_CYCLES}", src)
+        if self.t_max_s / self.dt_s * self.substeps > MAX_SIM_SUBSTEPS:
+            raise ConfigError(f"{prefix}.substeps", f"{self.substeps} per cycle over {self.t_max_s / self.dt_s:.0f} "
+                                                    f"cycles is more than {MAX_SIM_SUBSTEPS:.0e} steps", src)
 
 
 @dataclass
