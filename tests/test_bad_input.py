@@ -387,3 +387,15 @@ def test_sim_log_is_on_disk_while_it_runs(tmp_path):
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130 and "Traceback" not in err and err.strip() == "vdock: interrupted"
     assert log.read_text().count("\n") >= rows
+
+
+def test_run_gives_the_signal_handlers_back(capsys, tmp_path):
+    """In-process `vdock run` used to leave its SIGTERM handler behind: a multiprocessing pool
+    forked later could not terminate its workers (test_eval hung in Pool.terminate)."""
+    import signal
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    (tmp_path / "near.yaml").write_text("start: [0, -60, 90]\n")
+    rc, out, err = _run(capsys, "run", "--backend", "sim", "--fast", "--scenario", str(tmp_path / "near.yaml"),
+                        "--max-time", "0.3", "--out", str(tmp_path / "o"))
+    assert rc == 12, err
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before

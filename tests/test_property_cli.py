@@ -330,7 +330,7 @@ def test_eval_numbers(flag, value):
     root = _tmp()
     try:
         runs = [] if flag == "--runs" else ["--runs", "1"]
-        if flag == "--runs" and value.strip().isdigit() and int(value) > 2:
+        if flag in ("--runs", "--jobs") and value.strip().isdigit() and int(value) > 2:
             value = "2"  # a valid count: keep the run short
         invoke(["eval", *runs, "--json", "--out", "e", f"{flag}={value}"], root)
     finally:

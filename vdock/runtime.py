@@ -94,6 +94,7 @@ class RuntimeLoop:
         self._parking_cm = 0.0
         self.recorder = recorder
         self._reset_next = False
+        self._old_handlers: dict = {}
 
     # ------------------------------------------------------------------ health
     def _health(self, frame, last_seq: int, last_fresh: float, fb, last_fb_seq: int, last_fb: float,
@@ -241,6 +242,7 @@ class RuntimeLoop:
                 rep.interrupted = True
         finally:
             self._safe_stop()
+            self._restore_signal_handlers()
             rep.cycles = k
             if self.log:
                 self.log.close()
@@ -263,9 +265,14 @@ class RuntimeLoop:
             self.log.write(row)
 
     def install_signal_handlers(self) -> None:
-        """SIGINT and SIGTERM stop the base before the process exits."""
+        """SIGINT and SIGTERM stop the base before the process exits; the previous handlers come
+        back when :meth:`run` ends (a process that goes on, or forks workers, must not keep them)."""
         def handler(signum, frame):
             self.stop_event.set()
             self._safe_stop()
-        signal.signal(signal.SIGINT, handler)
-        signal.signal(signal.SIGTERM, handler)
+        self._old_handlers = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _restore_signal_handlers(self) -> None:
+        for s, h in self._old_handlers.items():
+            signal.signal(s, h)
+        self._old_handlers = {}

@@ -108,6 +108,7 @@ def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs
     cfg_d, set_d = to_dict(cfg), asdict(settings)
     work = [(i, seed, cfg_d, set_d) for i in range(runs)]
     wrap = progress or (lambda it: it)
+    jobs = min(jobs, runs)  # no idle workers
     if jobs <= 1:
         return [r for r in wrap(map(run_one, work))]
     import multiprocessing as mp
