@@ -58,3 +58,34 @@ def make_read_only(folder: Path) -> bool:
 def undo_read_only(folder: Path) -> None:
     subprocess.run(["chattr", "-i", str(folder)], capture_output=True)
     folder.chmod(0o755)
+
+
+def folder_recording(mcap: Path, folder: Path) -> Path:
+    """The recording folder of earlier versions (``frames.mkv`` FFV1, ``cycles.csv`` with the
+    folder format's columns in its order, ``config.yaml``), made from an MCAP recording."""
+    import cv2
+
+    from vdock.config import dump_yaml
+    from vdock.recording import REC_FIELDS
+    from vdock.runlog import CsvLog
+    from vdock.telemetry.mcap_read import McapRecording
+
+    rec = McapRecording(mcap)
+    d = Path(folder)
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(dump_yaml(rec.config))
+    video = None
+    log = CsvLog(d / "cycles.csv", REC_FIELDS, digits=17)  # exact, as the folder format wrote it
+    try:
+        for img, row in rec.frames():
+            if video is None:
+                video = cv2.VideoWriter(str(d / "frames.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 10.0,
+                                        (img.shape[1], img.shape[0]))
+            video.write(img)
+            log.write({k: row[k] for k in REC_FIELDS})
+    finally:
+        log.close()
+        rec.close()
+        if video is not None:
+            video.release()
+    return d

@@ -100,9 +100,12 @@ def test_run_record_keeps_an_earlier_recording(tmp_path):
     refused(cli("run", "--backend", "sim", "--fast", "--out", tmp_path / "o", "--record", rec), "--record")
     refused(cli("sim", "--out", tmp_path / "o2", "--record", rec), "--record")
     assert snapshot(rec) == before
-    # --force never clears the config the run reads
-    refused(cli("run", "--backend", "sim", "--fast", "--config", rec / "config.yaml", "--out", tmp_path / "o3",
-                "--record", rec, "--force"), "is an input")
+    # --force never replaces the config the run reads (a config named like a recording)
+    conf = tmp_path / "field.mcap"
+    conf.write_text((rec / "config.yaml").read_text())
+    refused(cli("run", "--backend", "sim", "--fast", "--config", conf, "--out", tmp_path / "o3",
+                "--record", conf, "--force"), "is an input")
+    assert conf.read_text() == (rec / "config.yaml").read_text()
     assert snapshot(rec) == before
     assert not (tmp_path / "o").exists()
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
@@ -67,7 +68,7 @@ def read_rows(path: str | Path) -> list[dict]:
     out = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
-            out.append({k: _parse(v) for k, v in r.items()})
+            out.append({k: _parse(v) for k, v in r.items() if k is not None})  # None: cells beyond the header
     return out
 
 
@@ -80,5 +81,20 @@ def _parse(v: Optional[str]) -> object:
         return v
 
 
+def json_text(obj: object, indent: Optional[int] = None, separators: Optional[tuple[str, str]] = None) -> str:
+    """Strict JSON: a NaN or infinity (which ``json.dumps`` writes as invalid ``NaN``) becomes null."""
+    return json.dumps(_finite(obj), indent=indent, separators=separators, allow_nan=False)
+
+
+def _finite(obj: object) -> object:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def write_json(path: str | Path, obj: object) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
+    atomic_write_text(path, json_text(obj, indent=2) + "\n")

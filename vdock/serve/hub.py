@@ -10,31 +10,19 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
-import math
 from typing import Optional
 
 import cv2
 
+from vdock.runlog import json_text
 from vdock.serve.service import DockingService, Refused
 from vdock.vision.annotate import annotate
 
 JPEG_QUALITY = 80
 
 
-def _finite(obj):
-    """``obj`` with NaN and infinities as None: JSON has no such numbers."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def status_bytes(status: dict) -> bytes:
-    return json.dumps(_finite(status), separators=(",", ":")).encode()
+    return json_text(status, separators=(",", ":")).encode()
 
 
 def encode_view(view: tuple) -> Optional[bytes]:
