@@ -9,6 +9,8 @@ turn rate, the contact signal, the features and decisions) and ``config.yaml``.
 
 from __future__ import annotations
 
+import csv
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Optional
@@ -24,6 +26,8 @@ from vdock.errors import InputError
 from vdock.runlog import read_rows
 from vdock.vision.pipeline import VisionPipeline
 
+REC_FIELDS = ("cycle", "t_s", "dt_s", "servo_deg", "cam_rate_rad_s", "contact", "reset", "state", "B_f", "u_L", "u_B",
+              "u_R", "dl", "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")  # an old folder's cycles.csv
 FEATURES = ("u_L", "u_B", "u_R", "dl")
 COMMANDS = ("v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg")
 
@@ -45,6 +49,35 @@ class ReplayReport:
 
 def _num(x) -> Optional[float]:
     return None if x is None or x == "" else float(x)
+
+
+OPTIONAL = ("reset", *FEATURES)  # may be empty (a feature not seen); "reset" is absent in older recordings
+TEXT = ("state",)
+
+
+def read_cycles(path: Path) -> list[dict]:
+    """The cycles of a recording's log, each checked: every column there, every number a finite
+    number; a log without cycles, truncated or edited by hand is refused naming the line."""
+    try:
+        with open(path, newline="") as fh:
+            header = next(csv.reader(fh), None)
+        rows = read_rows(path)
+    except (OSError, UnicodeDecodeError, ValueError, csv.Error) as exc:
+        raise InputError(f"{path}: unreadable ({exc.__class__.__name__})") from None
+    missing = [f for f in REC_FIELDS if f != "reset" and f not in (header or [])]
+    if missing:
+        raise InputError(f"{path}: not a cycles log: no column {', '.join(missing)}")
+    if not rows:
+        raise InputError(f"{path}: no cycles in it (only the header): nothing to replay")
+    for i, row in enumerate(rows):
+        for name in REC_FIELDS:
+            v = row.get(name)
+            if name in TEXT or (v is None and name in OPTIONAL):
+                continue
+            if not isinstance(v, float) or not math.isfinite(v):
+                why = "missing (truncated?)" if v is None else f"not a finite number: {v!r}"
+                raise InputError(f"{path}: line {i + 2}: {name} {why}")
+    return rows
 
 
 @dataclass
@@ -77,10 +110,7 @@ def _folder(d: Path) -> Opened:
         if not (d / need).exists():
             raise InputError(f"{d}: not a recording (no {need})")
     cfg = config_mod.load(d / "config.yaml") if (d / "config.yaml").exists() else Config()
-    try:
-        rows = read_rows(d / "cycles.csv")
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{d / 'cycles.csv'}: unreadable ({exc.__class__.__name__})") from None
+    rows = read_cycles(d / "cycles.csv")
     cap = cv2.VideoCapture(str(d / "frames.mkv"))
     if not cap.isOpened():
         raise InputError(f"{d / 'frames.mkv'}: not a readable video")

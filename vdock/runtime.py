@@ -141,6 +141,7 @@ class RuntimeLoop:
         self._parking_cm = 0.0
         self.sink = sink  # vdock.telemetry: recording, live view
         self._reset_next = False
+        self._old_handlers: dict = {}
         self.idle = idle  # no docking until asked, and the loop outlives each one
         self.sup: Optional[DockingSupervisor] = None if idle else self.sup
         self.mission: Optional[str] = None if idle else "dock"
@@ -377,6 +378,7 @@ class RuntimeLoop:
                 rep.interrupted = True
         finally:
             self._safe_stop()
+            self._restore_signal_handlers()
             rep.cycles = k
             if self.log:
                 self.log.close()
@@ -407,9 +409,14 @@ class RuntimeLoop:
             self.on_cycle(row, frame, det)
 
     def install_signal_handlers(self) -> None:
-        """SIGINT and SIGTERM stop the base before the process exits."""
+        """SIGINT and SIGTERM stop the base before the process exits; the previous handlers come
+        back when :meth:`run` ends (a process that goes on, or forks workers, must not keep them)."""
         def handler(signum, frame):
             self.stop_event.set()
             self._safe_stop()
-        signal.signal(signal.SIGINT, handler)
-        signal.signal(signal.SIGTERM, handler)
+        self._old_handlers = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _restore_signal_handlers(self) -> None:
+        for s, h in self._old_handlers.items():
+            signal.signal(s, h)
+        self._old_handlers = {}

@@ -6,6 +6,7 @@ import io
 from pathlib import Path
 from typing import Any, Iterable
 
+from vdock import yamlfile
 from vdock.errors import InputError
 from vdock.fileio import atomic_write_text, check_output
 
@@ -14,18 +15,17 @@ def _load(p: Path, flag: str):
     """(the YAML round-tripper, the file's top-level mapping; empty when the file is missing)."""
     from ruamel.yaml import YAML
     from ruamel.yaml.comments import CommentedMap
-    from ruamel.yaml.error import YAMLError
 
     y = YAML()
     y.preserve_quotes = True
     data = None
     if p.exists():
         try:
-            data = y.load(p.read_text(encoding="utf-8"))
+            data = yamlfile.parse(p.read_text(encoding="utf-8"), round_trip=True)
         except UnicodeDecodeError:
             raise InputError(f"{flag} {p}: not a text file") from None
-        except YAMLError:
-            raise InputError(f"{flag} {p}: not valid YAML") from None
+        except yamlfile.YamlProblem as exc:
+            raise InputError(f"{flag} {p}: {exc}") from None
         except OSError as exc:
             raise InputError(f"{flag} {p}: cannot read ({exc.strerror})") from None
     if data is None:

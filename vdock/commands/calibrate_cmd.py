@@ -49,7 +49,7 @@ def add_parser(sub, add_config, triple) -> None:
                                       "marker in this light; finds the marker by its bands when the classes do not")
     _sources(c)
     c.add_argument("--margin", type=float, default=8.0,
-                   help="OpenCV hue units (0-180 a full turn) added each side of the seen span, 0-20 (default 8)")
+                   help="OpenCV hue units (0-180 a full turn) added each side of the seen span, 0-15 (default 8)")
     c.add_argument("--region", type=_region, metavar="X0,Y0,X1,Y1",
                    help="where the marker is in the views (pixels), for finding it by its bands")
     c.add_argument("--hues-only", action="store_true",

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
+from typing import Optional
 
 import cv2
 import numpy as np
@@ -13,6 +13,7 @@ import numpy as np
 from vdock import config
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output, check_writable_dir
+from vdock.runlog import json_text
 
 IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
 
@@ -85,6 +86,19 @@ def _write_image(path: Path, flag: str, img: np.ndarray) -> None:
     with atomic_path(path, flag) as tmp:
         if not cv2.imwrite(str(tmp), img):
             raise InputError(f"{flag} {path}: cannot write")
+def read_image(path: Path) -> Optional[np.ndarray]:
+    """The image at ``path`` in BGR, or None when it is not a whole image. A JPEG or PNG cut
+    short still decodes (grey or garbage at the bottom), so its end marker is checked first."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    tail = data.rstrip(b"\0\r\n ")
+    if data[:2] == b"\xff\xd8" and not tail.endswith(b"\xff\xd9"):
+        return None  # JPEG without its end-of-image marker
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+        return None  # PNG without its end chunk
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
 
 
 def run(args) -> int:
@@ -101,16 +115,21 @@ def run(args) -> int:
     masks = _output_folder(Path(args.masks), "--masks", files, "_classes.png", args.force) if args.masks else []
     explain = args.explain or bool(masks)
     bad = 0
+    warned = False  # about a frame size that differs from the config: once
     for i, p in enumerate(files):
         if not p.exists():
             sys.stderr.write(f"vdock detect: {p}: no such file\n")
             bad += 1
             continue
-        img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        img = read_image(p)
         if img is None:
-            sys.stderr.write(f"vdock detect: {p}: not a readable image\n")
+            sys.stderr.write(f"vdock detect: {p}: not a readable image (or cut short)\n")
             bad += 1
             continue
+        mismatch = cfg.camera.size_mismatch(img.shape[1], img.shape[0])
+        if mismatch and not warned:
+            sys.stderr.write(f"vdock detect: warning: {p}: {mismatch}\n")
+            warned = True
         d = det.detect(img, explain=explain)
         rec = {"image": str(p), **d.features.as_dict()}
         if args.explain:
@@ -120,6 +139,6 @@ def run(args) -> int:
             rec["annotated"] = str(outputs[i])
         if masks:
             _write_image(masks[i], "--masks", class_image(*det.last_masks))
-        sys.stdout.write(json.dumps(rec) + "\n")
+        sys.stdout.write(json_text(rec) + "\n")
         sys.stdout.flush()
     return 2 if bad else 0

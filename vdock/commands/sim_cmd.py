@@ -8,7 +8,7 @@ from contextlib import ExitStack
 from vdock import config
 from vdock.errors import InputError
 from vdock.fileio import atomic_path, check_output, check_run_dir, prepare_run_dir
-from vdock.runlog import SIM_FILES, write_json, write_rows
+from vdock.runlog import SIM_FILES, CsvLog, write_json
 from vdock.sim import scenario as scen
 from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
 
@@ -39,7 +39,8 @@ def run(args) -> int:
     sc = scen.load(args.scenario)
     if args.start is not None:
         sc.start = tuple(args.start)
-    from vdock.sim.runner import is_docked_pose
+    from vdock.sim.runner import check_scenario, is_docked_pose
+    check_scenario(cfg, sc, "--start" if args.start is not None else f"the start of scenario {args.scenario}")
     if is_docked_pose(cfg, sc.start[0], sc.start[1]):
         raise InputError(f"refused: already docked at ({sc.start[0]:g}, {sc.start[1]:g}); run `vdock undock` first")
     camera = args.camera or "rendered"
@@ -67,8 +68,9 @@ def run(args) -> int:
             video = stack.enter_context(atomic_path(args.video, "--video")) if args.video else None
             source = RenderedSource(cfg, video_path=video)
             stack.callback(source.close)
-        res = simulate(cfg, sc, source, camera, sink=sink)
-    write_rows(out / "log.csv", res.rows, LOG_FIELDS)
+        log = CsvLog(out / "log.csv", LOG_FIELDS)  # flushed per cycle: a run that dies keeps its log
+        stack.callback(log.close)
+        res = simulate(cfg, sc, source, camera, on_cycle=lambda row, _f: log.write(row), sink=sink)
     summary = res.summary()
     if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
         p = source.pipeline

@@ -95,6 +95,9 @@ def _run(args, cfg, path: Path, video_tmp, csv_tmp) -> int:
                     continue
                 break
             misses = 0
+            mismatch = cfg.camera.size_mismatch(img.shape[1], img.shape[0]) if decoded == 0 else ""
+            if mismatch:  # said once, on the first frame
+                sys.stderr.write(f"vdock video: warning: {path}: {mismatch}\n")
             if writer is None and video_tmp:
                 from vdock.sim.rendered_source import VideoOut
                 writer = VideoOut(video_tmp, (img.shape[1], img.shape[0]), fps)

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 import numpy as np
-import yaml
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -17,6 +16,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
 from vdock import config as config_mod
+from vdock import yamlfile
 from vdock.config import Config
 from vdock.errors import InputError
 from vdock.telemetry import messages as m
@@ -93,8 +93,8 @@ class McapRecording:
             if att.name == CONFIG_ATTACHMENT:
                 where = f"{self.path}:{CONFIG_ATTACHMENT}"
                 try:
-                    return config_mod.from_dict(yaml.safe_load(att.data.decode()), source=where)
-                except (yaml.YAMLError, UnicodeDecodeError):
+                    return config_mod.from_dict(yamlfile.parse(att.data.decode()), source=where)
+                except (yamlfile.YamlProblem, UnicodeDecodeError):
                     raise InputError(f"{where}: not valid YAML") from None
         return Config()
 
