@@ -234,3 +234,11 @@ def test_colours_margin_out_of_range_leaves_the_config(tmp_path):
     for bad in ("90", "1000", "-1", "nan", "inf"):
         refused(cli("calibrate", "colours", "--images", d, "--margin", bad, "--write", conf), "--margin")
     assert digest(conf) == before
+
+
+def test_a_video_name_no_writer_takes_is_refused_first(tmp_path):
+    """sim --video x.txt: one line naming the user's file (not a temporary one), before the run
+    folder is made."""
+    r = cli("sim", "--no-plots", "--out", tmp_path / "o", "--video", tmp_path / "x.txt", "--start=0,-60,90")
+    refused(r, "x.txt: name it .mp4 or .avi")
+    assert ".tmp" not in r.stderr and not (tmp_path / "o").exists()

@@ -51,6 +51,8 @@ def run(args) -> int:
     inputs = (args.config, args.scenario)
     check_run_dir(args.out, "--out", args.force, SIM_FILES, inputs)
     if args.video:
+        from vdock.sim.rendered_source import check_video_name
+        check_video_name(args.video, "--video")
         check_output(args.video, "--video", args.force, inputs)
     from vdock.telemetry import sinks_from_args
 

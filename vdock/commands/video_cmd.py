@@ -53,6 +53,9 @@ def run(args) -> int:
     for flag, out in (("--out", args.out), ("--csv", args.csv)):
         if out:
             check_output(out, flag, args.force, inputs)
+    if args.out:
+        from vdock.sim.rendered_source import check_video_name
+        check_video_name(args.out, "--out")
     check_outputs_differ({"--out": args.out, "--csv": args.csv, "--record": args.record})
     if args.record:
         from vdock.telemetry.mcap_file import recording_path

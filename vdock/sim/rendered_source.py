@@ -21,6 +21,15 @@ from vdock.vision.pipeline import VisionPipeline
 from vdock.vision.tracker import camera_rate
 
 
+VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi")
+
+
+def check_video_name(path: str | Path, flag: str) -> None:
+    """Refuse, before any work, a video output whose name no writer here takes."""
+    if Path(path).suffix.lower() not in VIDEO_SUFFIXES:
+        raise InputError(f"{flag} {path}: name it .mp4 or .avi")
+
+
 class VideoOut:
     """An mp4 (or avi) writer that refuses paths it cannot write."""
 
