@@ -127,6 +127,13 @@ def test_the_colour_model_needs_no_calibration_for_a_tinted_light(cfg):
     assert all(f.B_f and f.u_L is not None and f.u_R is not None for f in found)
 
 
+def _write_views(cfg, d, n):
+    """The first ``n`` neutral-light views as PNGs in a new folder ``d``."""
+    d.mkdir()
+    for i, img in enumerate(_cast_views(cfg, (1.0, 1.0, 1.0))[:n]):
+        cv2.imwrite(str(d / f"v{i}.png"), img)
+
+
 def _odd_print_views(cfg):
     """Views of a print whose red came out magenta (hue 314 deg, outside the default red class)."""
     import copy
@@ -162,9 +169,7 @@ def test_colour_classes_for_an_odd_print_found_by_its_bands(cfg, tmp_path, capsy
 @pytest.mark.parametrize("margin", ["90", "1000", "-1", "nan"])
 def test_colours_margin_out_of_range_is_refused_and_nothing_written(cfg, tmp_path, margin):
     d = tmp_path / "views"
-    d.mkdir()
-    for i, img in enumerate(_cast_views(cfg, (1.0, 1.0, 1.0))[:3]):
-        cv2.imwrite(str(d / f"v{i}.png"), img)
+    _write_views(cfg, d, 3)
     conf = tmp_path / "robot.yaml"
     conf.write_text("detector:\n  downsample: 2\n")
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d),
@@ -222,9 +227,7 @@ def test_colours_that_find_fewer_views_are_not_written(cfg, tmp_path, monkeypatc
     the config file byte for byte unchanged."""
     import vdock.calibration.colours as colours
     d = tmp_path / "views"
-    d.mkdir()
-    for i, img in enumerate(_cast_views(cfg, (1.0, 1.0, 1.0))[:4]):
-        cv2.imwrite(str(d / f"v{i}.png"), img)
+    _write_views(cfg, d, 4)
     conf = tmp_path / "robot.yaml"
     conf.write_text("detector:\n  downsample: 2   # mine\n")
     fit = colours.fit_classes
@@ -240,3 +243,13 @@ def test_colours_that_find_fewer_views_are_not_written(cfg, tmp_path, monkeypatc
     err = capsys.readouterr().err
     assert "not written" in err and "is unchanged" in err and err.count("\n") == 1, err
     assert conf.read_text() == "detector:\n  downsample: 2   # mine\n"
+
+
+def test_colours_on_images_too_small_for_the_marker(tmp_path):
+    """A folder of 1x1 images: found in none, one line, no traceback (the band finder's resize)."""
+    d = tmp_path / "views"
+    d.mkdir()
+    cv2.imwrite(str(d / "a.png"), np.full((1, 1, 3), 9, np.uint8))
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "found in none" in r.stderr and r.stderr.count("\n") == 1, r.stderr

@@ -99,6 +99,7 @@ def test_detect_on_images_too_small_for_the_marker(tmp_path, capsys):
     import numpy as np
     for i, (h, w) in enumerate([(1, 1), (1, 640), (480, 1), (10, 10)]):
         cv2.imwrite(str(tmp_path / f"s{i}.png"), np.full((h, w, 3), 200, np.uint8))
-    assert main(["detect", str(tmp_path), "--explain"]) == 0
+    assert main(["detect", str(tmp_path), "--explain", "--masks", str(tmp_path / "m")]) == 0
     recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert len(recs) == 4 and not any(r["B_f"] for r in recs)
+    assert cv2.imread(str(tmp_path / "m" / "s0_classes.png")).shape == (1, 2, 3)  # its own, empty classes

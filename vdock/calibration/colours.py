@@ -125,6 +125,8 @@ def find_by_bands(img: np.ndarray, cfg, region: Optional[tuple[int, int, int, in
     from vdock.vision.kernels import banded_runs
 
     d = cfg.detector
+    if img.shape[0] < 16 or img.shape[1] < 16:  # too small to hold the marker's bands
+        return None
     any_hue = np.ones(256, np.uint8)
     small = np.ascontiguousarray(cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA))
     lab, kref, wref = banded_runs(small, any_hue, float(d.chroma_min), float(d.run_jump), float(d.black_ratio),

@@ -21,7 +21,8 @@ from vdock.vision.pipeline import VisionPipeline
 from vdock.vision.tracker import camera_rate
 
 
-VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi")
+MP4_SUFFIXES = (".mp4", ".m4v", ".mov")  # written as mp4v; .avi as MJPG
+VIDEO_SUFFIXES = (*MP4_SUFFIXES, ".avi")
 
 
 def check_video_name(path: str | Path, flag: str) -> None:
@@ -37,7 +38,7 @@ class VideoOut:
         p = Path(path)
         if p.parent and not p.parent.exists():
             p.parent.mkdir(parents=True, exist_ok=True)
-        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if p.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"))
+        fourcc = cv2.VideoWriter_fourcc(*("mp4v" if p.suffix.lower() in MP4_SUFFIXES else "MJPG"))
         self.w = cv2.VideoWriter(str(p), fourcc, fps, size)
         if not self.w.isOpened():
             raise InputError(f"--video {p}: cannot open for writing (use .mp4 or .avi)")

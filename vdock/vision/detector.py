@@ -114,6 +114,8 @@ class MarkerDetector:
         ds = self.d.downsample
         if H < 8 * ds or W < 8 * ds:  # too small to hold the marker's bands: nothing to find
             self._why = None
+            if explain:  # this image's (empty) classes, never the previous image's
+                self.last_masks = (img.copy(), np.zeros((H, W), np.uint8))
             return Detection(Features.none(), explain=["image too small to search"] if explain else None)
         if window is not None:
             x0, y0, x1, y1 = window
