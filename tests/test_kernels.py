@@ -64,6 +64,19 @@ def test_columns_are_independent_and_runs_of_two_colours_split():
     assert not _lab(img).any()
 
 
+def test_a_faint_tinted_black_splits_from_a_dark_ink_by_its_chroma():
+    """A print's black ink a tinted grey nearly as bright as a dark, faded blue's brightest
+    channel (measured on a rendered print under a lamp): their levels differ by less than the
+    run's jump, their chroma by a factor of five, so the run splits there and the blue is judged
+    against that black."""
+    black, blue, paper = (70, 75, 78), (100, 50, 45), (137, 148, 162)
+    col = _column((7, 13), 4, above=black, below=paper, H=18)
+    col[7:13] = blue
+    col[:3] = (150, 150, 150)  # the wall above the marker
+    lab = _lab(col)
+    assert lab[:, 0].tolist() == [0] * 7 + [4] * 6 + [0] * 5
+
+
 def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     """A detection after the detector's warm-up compiles nothing more: no first-frame stall."""
     from vdock.config import Config

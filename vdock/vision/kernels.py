@@ -90,10 +90,14 @@ def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat
 
 @njit(cache=True)
 def _differs(ref_mx, ref_mn, mx, mn, jump, slack):
-    """Has a pixel's brightest (``mx``) or darkest (``mn``) channel left the run's (a factor
-    ``jump``, plus ``slack`` levels of noise on the small darkest channel of a saturated colour)?"""
+    """Has a pixel's brightest (``mx``) or darkest (``mn``) channel, or its chroma (mx - mn), left
+    the run's (a factor ``jump``, plus ``slack`` levels of noise on the small darkest channel of a
+    saturated colour)?  The chroma splits a tinted black ink from a dark, faded ink of about its
+    brightness."""
+    ch, ref_ch = mx - mn, ref_mx - ref_mn
     return (mx > jump * ref_mx + 0.25 * slack or ref_mx > jump * mx + 0.25 * slack
-            or mn > jump * ref_mn + slack or ref_mn > jump * mn + slack)
+            or mn > jump * ref_mn + slack or ref_mn > jump * mn + slack
+            or ch > jump * ref_ch + slack or ref_ch > jump * ch + slack)
 
 
 @njit(cache=True)
@@ -104,7 +108,7 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
     run was judged against.
 
     A run is a vertical stretch of chromatic pixels (max - min channel >= ``chroma_min``)
-    whose brightest and darkest channels stay within a factor ``jump`` of the run's mean: black ink, the colour and a tinted white split there even when the light makes
+    whose brightest and darkest channels and chroma stay within a factor ``jump`` of the run's mean: black ink, the colour and a tinted white split there even when the light makes
     all three chromatic.  A run of 2 rows or more, ending inside the image, is judged by
     :func:`band_class` on its interior mean, the pixel above it and the pixel below it (one row
     further out for runs of 3 rows or more, past their anti-aliased ends)."""
