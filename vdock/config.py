@@ -245,6 +245,14 @@ class DetectorConfig:
     # frames refined straight from the previous frame's segments (no coarse search) before a
     # search in the window looks again (and finds a vertex that came into view); 0: always search
     track_frames: int = _f(5, lo=0)
+    # online adaptation (vision/colour_adapt.py): confident tracked detections widen each colour
+    # class towards the marker's colours under the current light, by at most adapt_max_shift_deg
+    # of hue and never into another class; the saturation floor lowers to adapt_sat_floor at
+    # the least; back to the configured classes when the marker is lost for adapt_reset_s
+    adapt: bool = _f(False)
+    adapt_max_shift_deg: float = _f(10.0, lo=0, hi=30)
+    adapt_sat_floor: float = _f(0.2, gt=0, hi=1)
+    adapt_reset_s: float = _f(2.0, gt=0)
 
 
 @dataclass

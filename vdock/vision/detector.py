@@ -28,8 +28,9 @@ import numpy as np
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
+from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import band_class, banded_runs, classify_patch, warm_up
+from vdock.vision.kernels import banded_runs, classify_patch, column_band_class, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 
@@ -59,14 +60,8 @@ class Detection:
 
 
 def _hue_lut(cfg) -> np.ndarray:
-    lut = np.zeros(256, np.uint8)
-    for i, name in enumerate(_CLASSES, start=1):
-        c = getattr(cfg, name)
-        lo, hi = int(round(c.hue_lo)), int(round(c.hue_hi))
-        idx = np.arange(181)
-        sel = (idx >= lo) & (idx <= hi) if lo <= hi else (idx >= lo) | (idx <= hi)
-        lut[:181][sel] = i
-    return lut
+    """The class (1-4, 0 none) of each OpenCV hue 0-180 under the configured hue ranges."""
+    return lut_of(configured_ranges(cfg))
 
 
 class MarkerDetector:
@@ -78,6 +73,7 @@ class MarkerDetector:
         self._why: Optional[list] = None
         self._close = np.ones((1, 3), np.uint8)
         self.last_masks = None
+        self._refs_of_frame = None  # (lab, kref, wref) of the last coarse search
         d = self.d
         # the colour model's parameters, in the kernels' order (chroma_min and run_jump first)
         self._model = (float(d.chroma_min), float(d.run_jump), float(d.black_ratio), float(d.black_white_ratio),
@@ -99,6 +95,14 @@ class MarkerDetector:
         xd, yd = distort_normalized(x, y, list(self._dist))
         ud, vd = self._K[0, 0] * xd, self._K[1, 1] * yd
         return (ud[1::2] - ud[::2]) / (vd[1::2] - vd[::2])
+
+    def set_colour_classes(self, lut: Optional[np.ndarray] = None, norm_sat_min: Optional[float] = None) -> None:
+        """Classify with ``lut`` (class of each OpenCV hue) and ``norm_sat_min`` from now on
+        (online adaptation, vision/colour_adapt.py); None: the configured ones."""
+        self._lut = _hue_lut(self.d) if lut is None else lut
+        m = list(self._model)
+        m[5] = float(self.d.norm_sat_min if norm_sat_min is None else norm_sat_min)
+        self._model = tuple(m)
 
     # ------------------------------------------------------------------ public
     def detect(self, img: np.ndarray, window: Optional[tuple[int, int, int, int]] = None,
@@ -178,11 +182,22 @@ class MarkerDetector:
                 sub = mask[y:y + bh, x:x + bw]
                 seg = self._segment(name, sub, x, y, bw, bh, ds, ox, oy)
                 if seg is not None:
-                    sel = sub.astype(bool)
-                    seg.kref = tuple(np.median(kref[y:y + bh, x:x + bw][sel], axis=0).tolist())
-                    seg.wref = tuple(np.median(wref[y:y + bh, x:x + bw][sel], axis=0).tolist())
+                    seg.coarse = (x, y, bw, bh, cid)
                     segs.append(seg)
+        self._refs_of_frame = (lab, kref, wref)
         return segs, small, lab
+
+    def _refs(self, seg: Segment) -> Optional[tuple]:
+        """``seg``'s black and white references (BGR): the medians of those its coarse pixels
+        were judged against, taken from this frame's coarse search when first needed."""
+        if seg.kref is None and seg.coarse is not None and self._refs_of_frame is not None:
+            lab, kref, wref = self._refs_of_frame
+            x, y, bw, bh, cid = seg.coarse
+            sel = lab[y:y + bh, x:x + bw] == cid  # (not the pixels the closing added: they have none)
+            if sel.any():
+                seg.kref = tuple(np.median(kref[y:y + bh, x:x + bw][sel], axis=0).tolist())
+                seg.wref = tuple(np.median(wref[y:y + bh, x:x + bw][sel], axis=0).tolist())
+        return None if seg.kref is None else (seg.kref, seg.wref)
 
     @staticmethod
     def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:
@@ -233,10 +248,11 @@ class MarkerDetector:
             xs = slice(min(lab.shape[1], x1 + columns.start), min(lab.shape[1], x1 + columns.stop))
         patch = lab[max(0, yt):max(0, yb), xs]
         if patch.ndim == 3:
-            if seg.kref is None or not patch.size:
+            refs = self._refs(seg) if patch.size else None
+            if refs is None:
                 return False
-            patch = classify_patch(np.ascontiguousarray(patch), np.array(seg.kref), np.array(seg.wref), self._lut,
-                                   self.d.norm_sat_min)
+            patch = classify_patch(np.ascontiguousarray(patch), np.array(refs[0]), np.array(refs[1]), self._lut,
+                                   self._model[5])
         if not patch.size:
             return False
         hit = patch == cid
@@ -414,10 +430,8 @@ class MarkerDetector:
         v0, v1 = math.ceil(f.v) + 1, math.floor(f.v_bottom)
         if v1 <= v0:
             v0, v1 = int(round(0.5 * (f.v + f.v_bottom))), int(round(0.5 * (f.v + f.v_bottom))) + 1
-        k = np.median(img[t0:t1, c].astype(np.float64), axis=0)
-        w = np.median(img[b0:b1, c].astype(np.float64), axis=0)
-        col = np.median(img[v0:v1, c].astype(np.float64), axis=0)
-        return band_class(k, col, w, self._lut, *self._model[2:], 9.0) > 0  # (no grey test: see the kernel)
+        # (no grey test of the black: see the kernel)
+        return column_band_class(img, c, t0, t1, v0, v1, b0, b1, self._lut, *self._model[2:]) > 0
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:

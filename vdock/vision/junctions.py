@@ -15,7 +15,7 @@ the cost is the number of numpy calls, not the pixels.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -55,6 +55,9 @@ class Segment:
     # model classifies what lies beside the segment against them (same panel, same light)
     kref: Optional[tuple] = None
     wref: Optional[tuple] = None
+    # the coarse box (x, y, w, h) and class id it was found as, for taking kref / wref from the
+    # coarse search's reference images when they are first needed
+    coarse: Optional[tuple] = field(default=None, repr=False)
 
     @property
     def left(self) -> float:

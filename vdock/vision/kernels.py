@@ -188,6 +188,20 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
 
 
 @njit(cache=True)
+def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_k, white_k, sat_min,
+                      white_sat_max, white_cast_sat_max):
+    """:func:`band_class` of column ``c``'s medians over rows t0..t1 (black), v0..v1 (colour) and
+    b0..b1 (white) of ``img`` (BGR uint8), without the black's grey test."""
+    k, col, w = np.empty(3), np.empty(3), np.empty(3)
+    for ch in range(3):
+        k[ch] = np.median(img[t0:t1, c, ch].astype(np.float64))
+        col[ch] = np.median(img[v0:v1, c, ch].astype(np.float64))
+        w[ch] = np.median(img[b0:b1, c, ch].astype(np.float64))
+    return band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
+                      9.0)
+
+
+@njit(cache=True)
 def classify_patch(patch, k, w, lut, sat_min):
     """Colour classes of a patch's pixels after the two-point normalisation against the black
     ``k`` and white ``w`` references of the segment it lies beside (same panel, same light)."""
@@ -424,6 +438,7 @@ def warm_up() -> None:
     banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     classify_patch(u8, np.zeros(3), np.ones(3), lut, 0.3)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
+    column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),

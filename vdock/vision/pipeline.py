@@ -10,6 +10,7 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.features import Features
+from vdock.vision.colour_adapt import ColourAdapter
 from vdock.vision.detector import Detection, MarkerDetector
 from vdock.vision.tracker import FeatureTracker
 
@@ -24,6 +25,7 @@ class VisionPipeline:
         self.windowed = 0  # frames found inside the search window
         self.full = 0  # frames that needed the full frame
         self._run = 0  # consecutive tracked frames
+        self.adapter = ColourAdapter(cfg.detector) if cfg.detector.adapt else None
 
     def _window(self, cam_rate_rad_s: float, dt: float) -> Optional[tuple[int, int, int, int]]:
         if self.last is None or self.last.bbox is None:
@@ -62,4 +64,7 @@ class VisionPipeline:
     def process(self, img: np.ndarray, dt: float, cam_rate_rad_s: float = 0.0) -> tuple[Features, Detection]:
         """Detect in ``img`` and update the tracker; returns (tracked features, raw detection)."""
         det = self.detect(img, dt, cam_rate_rad_s)
+        if self.adapter is not None and self.adapter.observe(img, det, dt):
+            a = self.adapter
+            self.detector.set_colour_classes(a.lut() if a.adapted else None, a.sat_min() if a.adapted else None)
         return self.tracker.update(det.features, dt, cam_rate_rad_s), det
