@@ -155,6 +155,17 @@ def test_a_wide_yellow_box_without_bands_does_not_make_a_blue_box_a_silhouette(c
                                                          (270, 180))).features.B_f
 
 
+def test_a_silhouettes_yellow_may_take_its_banding_a_few_columns_out(cfg):
+    """Rendered real-light view (seed 0, view 195 of the accuracy set, 65 cm, S1; crop put back):
+    a horizontal motion blur mixes the blue and yellow into a grey two coarse columns wide at R,
+    so the yellow's banding starts three columns out.  It is still the panel's yellow (looked
+    for as far out as half the band, like the colour itself): B is found.  Before, the banding
+    was looked for in the first three columns only and B was missed."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s1_yellow_banded_past_a_blurred_border.png", (200, 120)))
+    # truth 236.3 px; the blur (wider than the edge window) biases the edge by ~3.7 px
+    assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=5.0)
+
+
 @pytest.mark.parametrize("name, offset", [("false_b_edge_on_s2.png", (284, 182)),
                                           ("false_b_edge_on_s1.png", (370, 60))])
 def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, offset):

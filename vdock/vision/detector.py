@@ -236,10 +236,11 @@ class MarkerDetector:
         b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
         yt, yb = t + (b - t) // 4, b - (b - t) // 4 + 1
         # three columns: the one next to the segment is often a mixed colour (green+red
-        # anti-aliases to yellow); classified against the segment's bands, as many columns as
-        # half the band is tall (up to 8), since a horizontal motion blur mixes a wider stretch
-        # (blue and yellow blur to a green), and one of them mostly of the colour is enough
-        wide = lab.ndim == 3 and columns == slice(0, 3)
+        # anti-aliases to yellow); as many columns as half the band is tall (up to 8), since a
+        # horizontal motion blur mixes a wider stretch (blue and yellow blur to a green or a
+        # grey), and one of them mostly of the colour is enough; in the class image too (the
+        # banding of a silhouette's other colour may start past the mixed columns)
+        wide = columns == slice(0, 3)
         if wide:
             columns = slice(0, int(max(3, min(8, (b - t) // 2))))
         if side == "left":
