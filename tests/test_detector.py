@@ -166,6 +166,16 @@ def test_a_silhouettes_yellow_may_take_its_banding_a_few_columns_out(cfg):
     assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=5.0)
 
 
+def test_the_full_resolution_band_check_looks_past_a_blurred_border(cfg):
+    """Rendered real-light view (seed 0, view 23 of the accuracy set, S3 at ~70 cm; crop put
+    back): a motion blur mixes the columns next to the spine, and the pair's and the blue
+    silhouette's band checks fail there; the red silhouette's is made half the border line
+    inside the red (as deep as half the segment), where its bands are clean: B is found at its
+    truth (414.57 px).  Before, that check sat 2 px from the border and B was missed."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("bands_checked_inside_a_blurred_segment.png", (323, 106))).features
+    assert f.u_B == pytest.approx(414.57, abs=0.5)
+
+
 @pytest.mark.parametrize("name, offset", [("false_b_edge_on_s2.png", (284, 182)),
                                           ("false_b_edge_on_s1.png", (370, 60))])
 def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, offset):

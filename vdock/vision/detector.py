@@ -343,7 +343,7 @@ class MarkerDetector:
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
-        if not self._bands_ok(img, fb, kind, b):
+        if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
@@ -403,7 +403,8 @@ class MarkerDetector:
         return fb.colour_rows >= 2 or (fb.black_rows >= 2 and fb.white_rows >= 2)
 
     # ------------------------------------------------------------------ fine
-    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None) -> bool:
+    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None,
+                  seg: Optional[Segment] = None) -> bool:
         """Full-resolution check of B's banding: a black band at least ~half as tall as the
         border line above it and a white one below, with the colour model's relations
         (vision/kernels.band_class) to the colour band between them."""
@@ -418,9 +419,15 @@ class MarkerDetector:
             if blue is not None:
                 c = max(c, int(math.floor(blue.x + min(2.0, 0.5 * blue.w))))
         elif kind == "S1":
+            # as deep inside as half the border line or half the segment: a motion blur mixes
+            # the background into the columns next to a silhouette's border
             c = math.ceil(f.u - 0.5) + 2
+            if seg is not None:
+                c = max(c, int(math.floor(f.u + min(0.5 * dl, 0.5 * (seg.x + seg.w - f.u)))))
         else:
             c = math.floor(f.u + 0.5) - 2
+            if seg is not None:
+                c = min(c, int(math.ceil(f.u - min(0.5 * dl, 0.5 * (f.u - seg.x)))))
         t1 = math.floor(f.v) - 1
         b0 = math.ceil(f.v_bottom) + 2
         t0, b1 = t1 - m, b0 + m
