@@ -115,12 +115,13 @@ def test_a_clutter_blob_beside_a_silhouette_does_not_hide_it(cfg):
 
 
 def _edge_on_strip(colour, wall, x=300):
-    """A panel seen edge-on: a 2-px strip of black over ``colour`` over white, on ``wall``."""
+    """A panel seen edge-on: a 2-px strip of black over ``colour`` over white, on ``wall``, in
+    the marker's proportions (bands 4 cm, colour 5 cm: 32, 40 and 32 rows)."""
     import numpy as np
     img = np.full((480, 640, 3), wall, np.uint8)
-    cv2.rectangle(img, (x, 160), (x + 1, 219), (10, 10, 10), -1)
+    cv2.rectangle(img, (x, 188), (x + 1, 219), (10, 10, 10), -1)
     cv2.rectangle(img, (x, 220), (x + 1, 259), colour, -1)
-    cv2.rectangle(img, (x, 260), (x + 1, 319), (235, 235, 235), -1)
+    cv2.rectangle(img, (x, 260), (x + 1, 291), (235, 235, 235), -1)
     return img
 
 
@@ -135,6 +136,21 @@ def test_a_panel_seen_edge_on_is_a_silhouette(cfg, kind, wall):
     assert d.kind == kind
     assert d.features.u_B == pytest.approx(299.5 if kind == "S1" else 301.5, abs=0.05)
     assert d.features.dl == pytest.approx(40.0, abs=0.1)
+
+
+@pytest.mark.parametrize("kind", ["S1", "S2"])
+@pytest.mark.parametrize("black_rows, white_rows", [(60, 32), (32, 60), (12, 32)])
+def test_an_edge_on_strip_needs_the_markers_band_heights(cfg, kind, black_rows, white_rows):
+    """A one-column strip between a black and a white band of the wrong heights (a dark blob
+    over a light one with a sliver of colour between, as in rendered empty scenes under real
+    light, 4 of 6 false B on seeds 0-5) is no panel seen edge-on."""
+    import numpy as np
+    colour = (200, 60, 30) if kind == "S1" else (30, 30, 220)
+    img = np.full((480, 640, 3), (128, 128, 128), np.uint8)
+    cv2.rectangle(img, (300, 220 - black_rows), (301, 219), (10, 10, 10), -1)
+    cv2.rectangle(img, (300, 220), (301, 259), colour, -1)
+    cv2.rectangle(img, (300, 260), (301, 259 + white_rows), (235, 235, 235), -1)
+    assert not MarkerDetector(cfg).detect(img).features.B_f
 
 
 def _crop_in_frame(name: str, offset: tuple[int, int]):

@@ -349,6 +349,9 @@ class MarkerDetector:
         if edge_on and not self._edge_on_spine_seen(fb):
             self._reject(kind, r, b, "edge-on strip whose spine edge is not seen")
             return None
+        if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
+            self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
+            return None
         if self._why is not None:
             self._reject(kind, r, b, "accepted")
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
@@ -402,17 +405,52 @@ class MarkerDetector:
         away from the dock."""
         return fb.colour_rows >= 2 or (fb.black_rows >= 2 and fb.white_rows >= 2)
 
-    # ------------------------------------------------------------------ fine
-    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None,
-                  seg: Optional[Segment] = None) -> bool:
-        """Full-resolution check of B's banding: a black band at least ~half as tall as the
-        border line above it and a white one below, with the colour model's relations
-        (vision/kernels.band_class) to the colour band between them."""
-        H, W = img.shape[:2]
+    def _band_heights_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment],
+                         seg: Optional[Segment]) -> bool:
+        """An edge-on strip's black band ends where the marker's does, ``top_band_cm / border_cm``
+        times the border line above B, and its white band ``bottom_band_cm / border_cm`` times it
+        below the line's end, within 45 % (or where the frame ends).  A strip has too little
+        else to tell it from a dark blob over a light one with a sliver of colour between; the
+        bands' heights do not change with light or blur."""
+        H = img.shape[0]
+        c = self._band_column(f, kind, blue, seg)
+        if not 0 <= c < img.shape[1]:
+            return False
+        b = self.cfg.benchmark
         dl = f.v_bottom - f.v
-        m = max(1, int(round(0.55 * dl)))
-        # a column inside the segment (right of B in S3 and S1, left in S2); a border on a pixel
-        # boundary rounds towards the segment, so that a 2-px strip (a panel seen edge-on) holds it
+        col = img[:, c].astype(np.float64)
+        t1, b0 = math.floor(f.v) - 1, math.ceil(f.v_bottom) + 1
+        exp_k, exp_w = dl * b.top_band_cm / b.border_cm, dl * b.bottom_band_cm / b.border_cm
+        ka, wb = max(0, int(t1 - 0.5 * exp_k)), min(H, int(b0 + 0.5 * exp_w) + 1)
+        if t1 - ka < 1 or wb - b0 < 1:
+            return False
+        k, w = np.median(col[ka:t1], axis=0), np.median(col[b0:wb], axis=0)
+        scale = np.maximum(w - k, 8.0)
+
+        def extent(start: int, step: int, ref: np.ndarray) -> tuple[int, bool]:
+            """Rows like ``ref`` from ``start`` on (a single odd row is noise), and whether the frame ended first."""
+            r, miss, n = start, 0, 0
+            while 0 <= r < H:
+                if np.max(np.abs(col[r] - ref) / scale) <= 0.3:
+                    n, miss = n + 1 + miss, 0
+                elif miss:
+                    return n, False
+                else:
+                    miss = 1
+                r += step
+            return n, True
+
+        hk, k_clipped = extent(t1, -1, k)
+        hw, w_clipped = extent(b0, 1, w)
+        return ((k_clipped or 0.55 * exp_k <= hk + 1 <= 1.45 * exp_k)
+                and (w_clipped or 0.55 * exp_w <= hw + 1 <= 1.45 * exp_w))
+
+    # ------------------------------------------------------------------ fine
+    def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
+        """The column inside the segment where B's bands are checked (right of B in S3 and S1,
+        left in S2); a border on a pixel boundary rounds towards the segment, so that a 2-px
+        strip (a panel seen edge-on) holds it."""
+        dl = f.v_bottom - f.v
         if kind == "pair":
             # inside the blue segment: a blurred spine is a purple of neither colour next to B
             c = int(round(f.u)) + 1
@@ -428,6 +466,17 @@ class MarkerDetector:
             c = math.floor(f.u + 0.5) - 2
             if seg is not None:
                 c = min(c, int(math.ceil(f.u - min(0.5 * dl, 0.5 * (f.u - seg.x)))))
+        return c
+
+    def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None,
+                  seg: Optional[Segment] = None) -> bool:
+        """Full-resolution check of B's banding: a black band at least ~half as tall as the
+        border line above it and a white one below, with the colour model's relations
+        (vision/kernels.band_class) to the colour band between them."""
+        H, W = img.shape[:2]
+        dl = f.v_bottom - f.v
+        m = max(1, int(round(0.55 * dl)))
+        c = self._band_column(f, kind, blue, seg)
         t1 = math.floor(f.v) - 1
         b0 = math.ceil(f.v_bottom) + 2
         t0, b1 = t1 - m, b0 + m
