@@ -192,6 +192,24 @@ def test_the_full_resolution_band_check_looks_past_a_blurred_border(cfg):
     assert f.u_B == pytest.approx(414.57, abs=0.5)
 
 
+def test_a_far_silhouettes_green_may_lie_five_columns_out(cfg):
+    """Rendered real-light view (seed 0, view 205 of the accuracy set: S2, dl 13.9 px, a
+    horizontal motion blur; crop put back): the blur mixes red and green around L over four
+    coarse columns, more than half the (7-row) band, so the green's banding starts five columns
+    out.  The other colour is looked for at least five columns out: B is found at its truth
+    (276.86 px).  Before, three columns, and B was missed."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("s2_green_banded_past_a_blurred_L.png", (216, 180))).features
+    assert f.u_B == pytest.approx(276.86, abs=0.5)
+
+
+def test_an_edge_on_panel_under_sensor_noise_keeps_its_band_heights(cfg):
+    """Rendered real-light view (seed 0, view 67: an S2 panel seen edge-on at dl 63 px, read
+    noise of ~10 levels in its black band; crop put back): the band heights are measured with
+    up to two noisy rows in a row, and B is found at its truth (164.56 px)."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("edge_on_s2_under_sensor_noise.png", (43, 50))).features
+    assert f.u_B == pytest.approx(164.56, abs=0.6)
+
+
 @pytest.mark.parametrize("name, offset", [("false_b_edge_on_s2.png", (284, 182)),
                                           ("false_b_edge_on_s1.png", (370, 60))])
 def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, offset):

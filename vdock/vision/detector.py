@@ -242,7 +242,7 @@ class MarkerDetector:
         # banding of a silhouette's other colour may start past the mixed columns)
         wide = columns == slice(0, 3)
         if wide:
-            columns = slice(0, int(max(3, min(8, (b - t) // 2))))
+            columns = slice(0, int(max(5, min(8, (b - t) // 2))))
         if side == "left":
             xs = slice(max(0, x0 - columns.stop), max(0, x0 - columns.start))
         else:
@@ -409,7 +409,7 @@ class MarkerDetector:
                          seg: Optional[Segment]) -> bool:
         """An edge-on strip's black band ends where the marker's does, ``top_band_cm / border_cm``
         times the border line above B, and its white band ``bottom_band_cm / border_cm`` times it
-        below the line's end, within 45 % (or where the frame ends).  A strip has too little
+        below the line's end, within 30 % (or where the frame ends).  A strip has too little
         else to tell it from a dark blob over a light one with a sliver of colour between; the
         bands' heights do not change with light or blur."""
         H = img.shape[0]
@@ -427,23 +427,26 @@ class MarkerDetector:
         k, w = np.median(col[ka:t1], axis=0), np.median(col[b0:wb], axis=0)
         scale = np.maximum(w - k, 8.0)
 
-        def extent(start: int, step: int, ref: np.ndarray) -> tuple[int, bool]:
-            """Rows like ``ref`` from ``start`` on (a single odd row is noise), and whether the frame ended first."""
+        like = lambda ref: np.max(np.abs(col - ref) / scale, axis=1) <= 0.4  # noqa: E731
+
+        def extent(start: int, step: int, ok: np.ndarray) -> tuple[int, bool]:
+            """Rows like the band from ``start`` on (up to two odd rows in a row are noise), and
+            whether the frame ended first."""
             r, miss, n = start, 0, 0
             while 0 <= r < H:
-                if np.max(np.abs(col[r] - ref) / scale) <= 0.3:
+                if ok[r]:
                     n, miss = n + 1 + miss, 0
-                elif miss:
+                elif miss == 2:
                     return n, False
                 else:
-                    miss = 1
+                    miss += 1
                 r += step
             return n, True
 
-        hk, k_clipped = extent(t1, -1, k)
-        hw, w_clipped = extent(b0, 1, w)
-        return ((k_clipped or 0.55 * exp_k <= hk + 1 <= 1.45 * exp_k)
-                and (w_clipped or 0.55 * exp_w <= hw + 1 <= 1.45 * exp_w))
+        hk, k_clipped = extent(t1, -1, like(k))
+        hw, w_clipped = extent(b0, 1, like(w))
+        return ((k_clipped or 0.7 * exp_k <= hk + 1 <= 1.3 * exp_k)
+                and (w_clipped or 0.7 * exp_w <= hw + 1 <= 1.3 * exp_w))
 
     # ------------------------------------------------------------------ fine
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
