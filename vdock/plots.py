@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from vdock.benchmark import Marker  # noqa: E402
 from vdock.config import Config  # noqa: E402
+from vdock.fileio import atomic_path  # noqa: E402
 from vdock.runlog import EVAL_PLOTS, RUN_PLOTS  # noqa: E402
 
 STATE_COLOURS = {"Blind": "#7f7f7f", "Aiming": "#1f77b4", "Adistance": "#2ca02c", "Atangent": "#ff7f0e",
@@ -198,3 +199,53 @@ def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
     fig.savefig(p2, dpi=110)
     plt.close(fig)
     return [p1, p2]
+
+
+def sweep_plots(points: Sequence[dict], keys: Sequence[str], out: Path) -> list[Path]:
+    """Per swept key, ``sweep_<key>.png``: the success rate with its 95 % interval against the
+    key's value, one line per combination of the other keys' values."""
+    paths = []
+    for key in keys:
+        others = [k for k in keys if k != key]
+        values = list(dict.fromkeys(_plot_value(p["overrides"][key]) for p in points))
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        pos = {v: (v if numeric else i) for i, v in enumerate(values)}
+        groups: dict[tuple, list[dict]] = {}
+        for p in points:
+            groups.setdefault(tuple(_plot_value(p["overrides"][k]) for k in others), []).append(p)
+        span = (max(pos.values()) - min(pos.values())) or 1.0
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for n, (rest, members) in enumerate(groups.items()):
+            members = sorted(members, key=lambda p: pos[_plot_value(p["overrides"][key])])
+            dodge = (n - (len(groups) - 1) / 2) * 0.012 * span  # lines of equal results stay apart
+            xs = [pos[_plot_value(p["overrides"][key])] + dodge for p in members]
+            rate = [100 * (p["report"]["success_rate"] or 0.0) for p in members]
+            lo = [r - 100 * p["report"]["success_rate_ci95"][0] for r, p in zip(rate, members)]
+            hi = [100 * p["report"]["success_rate_ci95"][1] - r for r, p in zip(rate, members)]
+            label = ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, rest)) or None
+            ax.errorbar(xs, rate, yerr=[lo, hi], marker="o", capsize=4, lw=1.2, label=label,
+                        color=f"C{n % 10}")
+        ax.set_xticks(list(pos.values()), [str(v) for v in values])
+        ax.set_xlabel(key)
+        ax.set_ylabel("docked (%), 95 % interval")
+        ax.set_ylim(min(ax.get_ylim()[0], 90.0), 101.0)
+        ax.set_title(f"Sweep over {key}")
+        ax.grid(alpha=0.3)
+        if others:
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"sweep_{key}.png"
+        with atomic_path(path, "--out") as tmp:
+            fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _plot_value(v):
+    """A hashable, printable form of an override's value (lists as tuples, mappings as JSON)."""
+    if isinstance(v, dict):
+        import json
+
+        return json.dumps(v, sort_keys=True)
+    return tuple(v) if isinstance(v, list) else v

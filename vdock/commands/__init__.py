@@ -18,7 +18,7 @@ def register_extra(sub, add_config, triple) -> None:
 _EXTRA: dict[str, str] = {"detect": "detect_cmd", "marker": "marker_cmd", "undock": "undock_cmd",
                           "eval": "eval_cmd", "run": "run_cmd", "hw": "run_cmd",
                           "replay": "replay_cmd", "video": "video_cmd", "calibrate": "calibrate_cmd",
-                          "serve": "serve_cmd"}
+                          "serve": "serve_cmd", "sweep": "sweep_cmd"}
 
 
 def dispatch(args: argparse.Namespace) -> int:

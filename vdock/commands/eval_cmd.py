@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import asdict
+from typing import Callable, Iterator
 
 from vdock import config
 from vdock.argtypes import integer, number
@@ -15,14 +17,26 @@ from vdock.runlog import EVAL_FILES, json_text, write_json, write_rows
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("eval", help="success rate and errors over many random dockings")
-    p.add_argument("--runs", type=integer(1, 1_000_000), default=200, help="number of dockings (default 200)")
-    p.add_argument("--jobs", type=integer(1, 256), default=1, help="worker processes (default 1)")
+    add_eval_arguments(p, default_runs=200)
+    p.add_argument("--out", default="runs/eval", metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    add_force(p)
+    add_config(p)
+
+
+def add_eval_arguments(p, default_runs: int) -> None:
+    """The flags of one evaluation (``vdock eval``, and each point of ``vdock sweep``)."""
+    p.add_argument("--runs", type=integer(1, 1_000_000), default=default_runs,
+                   help=f"number of dockings (default {default_runs})")
+    p.add_argument("--jobs", type=integer(1, 256), default=None, help="worker processes (default 1)")
+    p.add_argument("--cluster", metavar="ADDRESS",
+                   help="run on the Dask scheduler at ADDRESS (tcp://host:8786) instead of local processes")
+    p.add_argument("--retries", type=integer(0, 100), default=2,
+                   help="with --cluster: times a run that raises is tried again (default 2)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
     from vdock.cli import add_light
     add_light(p)
     p.add_argument("--seed", type=integer(0, 2**32 - 1), default=0)
-    p.add_argument("--out", default="runs/eval", metavar="DIR")
-    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--noise-px", type=number(0, 100), default=None,
                    help="feature noise (default 1.0 px with the analytic camera, 0 with the rendered one)")
     p.add_argument("--drop", type=number(0, 1), default=None,
@@ -35,8 +49,6 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--kick-max-deg", type=number(0, 180), default=None, help="largest kick (default 90)")
     p.add_argument("--drags", type=number(0, 1), default=None, help="share of runs with a drag (default 0)")
     p.add_argument("--drag-max-cm", type=number(0, 1000), default=None, help="longest drag (default 100)")
-    add_force(p)
-    add_config(p)
 
 
 _MAP = {"noise_px": "feature_noise_px", "drop": "drop_prob", "latency": "latency_cycles",
@@ -44,14 +56,16 @@ _MAP = {"noise_px": "feature_noise_px", "drop": "drop_prob", "latency": "latency
         "kick_max_deg": "kick_max_deg", "drags": "drag_prob", "drag_max_cm": "drag_max_cm"}
 
 
-def run(args) -> int:
-    from vdock.sim.evaluation import EvalSettings, report, run_many
+def eval_settings(args, cfg: config.Config):
+    """The evaluation's settings from the flags; ``--light`` goes into ``cfg``."""
+    from vdock.sim.evaluation import EvalSettings
 
-    cfg = config.load(args.config)
     if args.light is not None:
         if args.camera != "rendered":
             raise InputError("--light needs --camera rendered")
         cfg.sim.real_light = args.light
+    if args.cluster is not None and args.jobs is not None:
+        raise InputError("--jobs and --cluster: give one (a cluster has its own workers)")
     s = EvalSettings(camera=args.camera)
     if args.camera == "rendered":
         # the rendered camera has its own noise and misses, and its own tracker: no feature-level extras
@@ -60,21 +74,76 @@ def run(args) -> int:
         v = getattr(args, a)
         if v is not None:
             setattr(s, k, v)
-    check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
-    out = prepare_run_dir(args.out, "--out", EVAL_FILES)
+    return s
+
+
+Runner = Callable[..., list]  # (cfg, settings, runs, seed, progress) -> results in index order
+
+
+@contextmanager
+def open_runner(args, notify: Callable[[str], None]) -> Iterator[tuple[Runner, str]]:
+    """The runs' executor for the flags: local processes (``--jobs``) or a Dask cluster (``--cluster``),
+    and its description for the summary line."""
+    from vdock.sim.evaluation import run_many
+
+    if args.cluster is None:
+        jobs = args.jobs or 1
+        yield (lambda cfg, s, runs, seed, progress: run_many(cfg, s, runs, seed, jobs, progress)), f"{jobs} job(s)"
+        return
+    from vdock.sim.cluster import Cluster
+
+    with Cluster(args.cluster, retries=args.retries, notify=notify) as c:
+        yield c.run_many, f"cluster {args.cluster} ({c.workers()} workers)"
+
+
+def progress_bar(total: int, desc: str, unit: str = "run", leave: bool = False):
+    """A tqdm bar on stderr (hidden when stderr is not a terminal) as an iterable wrapper."""
     from tqdm import tqdm
 
-    bar = lambda it: tqdm(it, total=args.runs, desc="dockings", unit="run", file=sys.stderr,  # noqa: E731
-                          disable=None, leave=False)
-    t0 = time.perf_counter()
-    results = run_many(cfg, s, args.runs, args.seed, args.jobs, bar)
-    wall = time.perf_counter() - t0
-    rep = report(results)
-    write_json(out / "report.json", {**rep, "seed": args.seed, "settings": asdict(s), "wall_s": round(wall, 2)})
+    return lambda it: tqdm(it, total=total, desc=desc, unit=unit, file=sys.stderr, disable=None, leave=leave)
+
+
+def say(msg: str) -> None:
+    """A line on stderr that does not break a progress bar."""
+    from tqdm import tqdm
+
+    tqdm.write(msg, file=sys.stderr)
+
+
+def report_errors(results: list) -> None:
+    """Say on stderr which runs raised (they are counted as failed runs)."""
+    from vdock.sim.evaluation import errors_of
+
+    bad = errors_of(results)
+    if bad:
+        say(f"{len(bad)} run(s) raised an error and count as failed: "
+            + "; ".join(f"run {r.index}: {r.reason}" for r in bad[:5]) + ("; ..." if len(bad) > 5 else ""))
+
+
+def write_runs(path, results: list) -> None:
+    """The runs, one row each (start, outcome, final errors), as CSV."""
     rows = [{"index": r.index, "x0_cm": r.start[0], "y0_cm": r.start[1], "heading0_deg": r.start[2],
              "docked": int(r.docked), "reason": r.reason or "", "t_s": r.t_s, "x_cm": r.x_cm,
              "heading_err_deg": r.heading_err_deg, "retries": r.retries} for r in results]
-    write_rows(out / "runs.csv", rows, list(rows[0]))
+    write_rows(path, rows, list(rows[0]))
+
+
+def run(args) -> int:
+    from vdock.sim.evaluation import report
+
+    cfg = config.load(args.config)
+    s = eval_settings(args, cfg)
+    check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
+    with open_runner(args, say) as (run_many, where):
+        out = prepare_run_dir(args.out, "--out", EVAL_FILES)
+        t0 = time.perf_counter()
+        results = run_many(cfg, s, args.runs, args.seed, progress_bar(args.runs, "dockings"))
+        wall = time.perf_counter() - t0
+    report_errors(results)
+    rep = report(results)
+    write_json(out / "report.json", {**rep, "seed": args.seed, "settings": asdict(s), "wall_s": round(wall, 2),
+                                     "executor": where})
+    write_runs(out / "runs.csv", results)
     from vdock.plots import eval_plots
 
     plots = eval_plots(results, cfg, out)
@@ -83,7 +152,7 @@ def run(args) -> int:
     else:
         lo, hi = rep["success_rate_ci95"]
         print(f"{rep['docked']}/{rep['runs']} docked: {100 * rep['success_rate']:.2f} % "
-              f"(95 % interval {100 * lo:.2f}-{100 * hi:.2f} %), {wall:.1f} s wall, {args.jobs} job(s)")
+              f"(95 % interval {100 * lo:.2f}-{100 * hi:.2f} %), {wall:.1f} s wall, {where}")
         for k, unit in (("time_s", "s"), ("lateral_cm", "cm"), ("heading_deg", "deg")):
             v = rep[k]
             print(f"  {k:12s} " + "  ".join(f"{n} {x:.3f} {unit}" for n, x in v.items() if x is not None))

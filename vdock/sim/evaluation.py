@@ -103,20 +103,52 @@ def run_one(args: tuple[int, int, dict, dict]) -> RunResult:
                      wrap_deg(f["heading_deg"] - 90.0), res.retries, [e["event"] for e in res.summary()["events"]])
 
 
+def error_reason(exc: BaseException) -> str:
+    """A run's failure reason for an exception: ``error: <type>: <first line>``."""
+    text = str(exc).strip().splitlines()
+    return f"error: {type(exc).__name__}" + (f": {text[0][:200]}" if text else "")
+
+
+def failed_run(i: int, seed: int, set_d: dict, reason: str) -> RunResult:
+    """The record of run ``i`` that raised (or was lost) instead of giving a result: not docked,
+    ``reason`` as given, its planned start where the plan itself can be drawn."""
+    try:
+        start = plan_run(i, seed, EvalSettings(**set_d))[0].start
+    except Exception:  # noqa: BLE001 - the settings themselves may be what failed
+        start = (math.nan, math.nan, math.nan)
+    return RunResult(i, start, False, reason, math.nan, math.nan, math.nan, 0)
+
+
+def run_one_recorded(args: tuple[int, int, dict, dict]) -> RunResult:
+    """:func:`run_one`, an exception recorded as a failed run (one bad run does not end the eval)."""
+    try:
+        return run_one(args)
+    except Exception as exc:  # noqa: BLE001 - any error in a run is that run's failure
+        i, seed, _, set_d = args
+        return failed_run(i, seed, set_d, error_reason(exc))
+
+
 def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
              progress: Optional[Callable[[Iterable], Iterable]] = None) -> list[RunResult]:
+    """Runs 0..runs-1 in ``jobs`` forked processes, in index order; a run that raises is a failed
+    run with an ``error: ...`` reason (see :func:`errors_of`)."""
     cfg_d, set_d = to_dict(cfg), asdict(settings)
     work = [(i, seed, cfg_d, set_d) for i in range(runs)]
     wrap = progress or (lambda it: it)
     jobs = min(jobs, runs)  # no idle workers
     if jobs <= 1:
-        return [r for r in wrap(map(run_one, work))]
+        return [r for r in wrap(map(run_one_recorded, work))]
     import multiprocessing as mp
 
     ctx = mp.get_context("fork") if hasattr(mp, "get_context") else mp
     with ctx.Pool(jobs) as pool:
-        out = list(wrap(pool.imap(run_one, work, chunksize=max(1, min(16, runs // (8 * jobs) or 1)))))
+        out = list(wrap(pool.imap(run_one_recorded, work, chunksize=max(1, min(16, runs // (8 * jobs) or 1)))))
     return out
+
+
+def errors_of(results: list[RunResult]) -> list[RunResult]:
+    """The runs that raised rather than docking or failing for a docking reason."""
+    return [r for r in results if (r.reason or "").startswith("error:")]
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -1,0 +1,139 @@
+"""``vdock sweep``: one ``vdock eval`` per point of a grid of config overrides, ranked.
+
+The sweep folder (``--out``) holds ``sweep.json`` (what the sweep is), ``points/<id>.json`` and
+``.csv`` (each point's report and runs, written when the point is done), ``results.csv`` and
+``results.json`` (ranked) and ``sweep_<key>.png``.  Rerun with the same ``--out``, the same sweep
+resumes: points already there are reused.  A folder holding anything else (another sweep, other
+files) is refused unless ``--force``, which replaces vdock's sweep files but keeps the points the
+new sweep shares (a point's name is a hash of its config, settings, runs and seed) and never
+touches other files.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from vdock import config
+from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
+                                     say, write_runs)
+from vdock.errors import InputError
+from vdock.fileio import add_force, atomic_path, check_run_dir
+from vdock.runlog import write_json, write_rows
+from vdock.sweep import (POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file, load_point,
+                         ranked, read_sweep, result_row)
+
+
+def add_parser(sub, add_config, triple) -> None:
+    p = sub.add_parser("sweep", help="vdock eval over a grid of config overrides, ranked (resumable)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a config key and its values (repeat for a grid: every combination is a point)")
+    p.add_argument("--zip", action="store_true",
+                   help="a list instead of a grid: point i takes the i-th value of every --set")
+    add_eval_arguments(p, default_runs=100)
+    p.add_argument("--out", default="runs/sweep", metavar="DIR", help="sweep folder (default runs/sweep)")
+    add_force(p)
+    add_config(p)
+
+
+def _check_out(out: Path, sweep_id: str, args) -> dict | None:
+    """Refuse or accept ``--out`` before any work; returns the earlier sweep found there, if any."""
+    prev = read_sweep(out) if out.is_dir() else None
+    same = prev is not None and prev["sweep"] == sweep_id
+    if prev is not None and not same and not args.force:
+        raise InputError(f"--out {out}: holds another sweep ({len(prev.get('points', []))} points over "
+                         f"{', '.join(prev.get('keys', []))}); add --force to replace it (points the two share "
+                         f"are kept), or choose another folder")
+    check_run_dir(out, "--out", args.force or same, (SWEEP_FILE, *RESULT_FILES), (args.config,))
+    return prev
+
+
+def _prepare(out: Path, prev: dict | None, record: dict) -> None:
+    """Create the folder, clear the earlier sweep's own files that this one does not share, and
+    write ``sweep.json`` first (an interrupted sweep is then resumed as the same sweep)."""
+    points = out / POINTS_DIR
+    try:
+        points.mkdir(parents=True, exist_ok=True)
+        if prev is not None and prev["sweep"] != record["sweep"]:
+            keep = {p["id"] for p in record["points"]}
+            old = [out / n for n in RESULT_FILES]
+            old += [out / n for n in prev.get("plots", []) if isinstance(n, str) and n.startswith("sweep_")
+                    and n.endswith(".png") and "/" not in n]
+            old += [q for q in points.iterdir() if is_point_file(q) and q.stem not in keep]
+            for q in old:
+                if q.is_file() or q.is_symlink():
+                    q.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out}: {exc.strerror}") from None
+    write_json(out / SWEEP_FILE, record)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from vdock.plots import sweep_plots
+    from vdock.sim.evaluation import report
+
+    base = config.load(args.config)
+    s = eval_settings(args, base)
+    keys, points = build_points(base, args.sets, args.zip)
+    sweep_id = assign_ids(points, s, args.runs, args.seed)
+    out = Path(args.out)
+    prev = _check_out(out, sweep_id, args)
+    record = {"sweep": sweep_id, "keys": keys, "set": args.sets, "zip": args.zip, "runs": args.runs,
+              "seed": args.seed, "settings": asdict(s), "config_file": args.config,
+              "points": [{"id": p.id, "overrides": p.overrides} for p in points],
+              "plots": [f"sweep_{k}.png" for k in keys]}
+    done, reused = [], 0
+    t0 = time.perf_counter()
+    with open_runner(args, say) as (run_many, where):
+        _prepare(out, prev, record)
+        bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
+        for k, p in enumerate(points):
+            stored = out / POINTS_DIR / f"{p.id}.json"
+            d = load_point(stored, p.id)
+            if d is None:
+                t1 = time.perf_counter()
+                results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"))
+                report_errors(results)
+                d = {"id": p.id, "overrides": p.overrides, "runs": args.runs, "seed": args.seed,
+                     "report": report(results), "wall_s": round(time.perf_counter() - t1, 2), "executor": where}
+                with atomic_path(stored.with_suffix(".csv"), "--out") as tmp:
+                    write_runs(tmp, results)
+                write_json(stored, d)  # last: a point is done when its JSON is there
+            else:
+                reused += 1
+            done.append({"id": p.id, "overrides": p.overrides, "report": d["report"], "wall_s": d.get("wall_s")})
+            bar.update()
+        bar.close()
+    wall = time.perf_counter() - t0
+    best = ranked(done)
+    write_json(out / "results.json", {"sweep": sweep_id, "keys": keys, "runs": args.runs, "seed": args.seed,
+                                      "settings": asdict(s), "points": best})
+    rows = [result_row(p, keys) for p in best]
+    with atomic_path(out / "results.csv", "--out") as tmp:
+        write_rows(tmp, rows, list(rows[0]))
+    plots = sweep_plots(best, keys, out)
+    _print_summary(best, keys, reused, wall, where, out, plots)
+    return 0
+
+
+def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, where: str, out: Path,
+                   plots: list[Path]) -> None:
+    n = len(best)
+    print(f"{n} point(s) x {best[0]['report']['runs']} runs: {n - reused} computed, {reused} reused "
+          f"(already in {out}), {wall:.1f} s wall, {where}")
+    for p in best:
+        r = p["report"]
+        lo, hi = r["success_rate_ci95"]
+        over = " ".join(f"{k}={p['overrides'][k]}" for k in keys)
+        hd, lat, ts = r["heading_deg"]["p95"], r["lateral_cm"]["p95"], r["time_s"]["median"]
+        extra = f", heading p95 {hd:.2f} deg, lateral p95 {lat:.3f} cm, time median {ts:.1f} s" if hd is not None else ""
+        fails = (", failures: " + ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items()))
+                 if r["failures"] else "")
+        print(f"  {p['rank']:3d}. {over}: {r['docked']}/{r['runs']} docked "
+              f"({100 * lo:.1f}-{100 * hi:.1f} %){extra}{fails}")
+    print("wrote " + ", ".join(str(q) for q in [out / "results.csv", out / "results.json", *plots]))
+
