@@ -113,11 +113,16 @@ def build_points(base: Config, sets: list[str], zip_lists: bool = False) -> tupl
         combos = list(zip(*parsed.values()))
     else:
         combos = list(itertools.product(*parsed.values()))
-    points = []
+    points, seen = [], {}
     for combo in combos:
         cfg = _apply(base, dict(zip(keys, combo)))
         d = to_dict(cfg)
-        points.append(Point({k: _get(d, k) for k in keys}, cfg))
+        p = Point({k: _get(d, k) for k in keys}, cfg)
+        same = seen.setdefault(json.dumps(d, sort_keys=True), p)
+        if same is not p:
+            raise InputError(f"--set: {_shown(same.overrides)} and {_shown(p.overrides)} give the same config; "
+                             f"give each value once")
+        points.append(p)
     return keys, points
 
 
@@ -129,15 +134,9 @@ def point_id(cfg: Config, settings: Any, runs: int, seed: int) -> str:
 
 
 def assign_ids(points: list[Point], settings: Any, runs: int, seed: int) -> str:
-    """Give each point its identity; returns the sweep's own (a hash of its points' in order).
-    Two points with the same config are refused."""
-    seen: dict[str, Point] = {}
+    """Give each point its identity; returns the sweep's own (a hash of its points', in order)."""
     for p in points:
         p.id = point_id(p.cfg, settings, runs, seed)
-        if p.id in seen:
-            raise InputError(f"--set: {_shown(seen[p.id].overrides)} and {_shown(p.overrides)} "
-                             f"give the same config; give each value once")
-        seen[p.id] = p
     return hashlib.sha256("\n".join(p.id for p in points).encode()).hexdigest()[:_ID_LEN]
 
 

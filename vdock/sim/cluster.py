@@ -37,6 +37,24 @@ def _distributed():
     return distributed
 
 
+def _check_address(address: str) -> None:
+    """Refuse an address Dask cannot parse before a client is made (a client that fails on its
+    address is left half-built and stalls the interpreter's exit)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    try:
+        scheme, where = parse_address(address, strict=False)
+        get_backend(scheme)
+        if scheme in ("tcp", "tls", "ws", "wss"):
+            host, port = parse_host_port(where)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError("a host and a port from 1 to 65535")
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"--cluster {address}: not a scheduler address ({str(exc).splitlines()[0]}); "
+                         f"give tcp://HOST:PORT") from None
+
+
 def run_task(i: int, seed: int, cfg_d: dict, set_d: dict, tag: str) -> RunResult:
     """One run on a worker; an exception is reported on the event topic, then raised for Dask to retry."""
     try:
@@ -62,6 +80,7 @@ class Cluster:
         self._tag = ""
         self._keys: dict[str, int] = {}
         self._attempts: dict[int, int] = {}
+        _check_address(address)
         try:
             self.client = distributed.Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:

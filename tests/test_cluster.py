@@ -1,0 +1,138 @@
+"""``vdock eval --cluster`` and ``vdock sweep --cluster`` on a real Dask LocalCluster of 2 worker processes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from clitools import ROOT, cli, refused
+from vdock.config import Config
+from vdock.sim.evaluation import EvalSettings, run_many
+
+distributed = pytest.importorskip("distributed")
+
+from vdock.sim.cluster import NEEDS_DASK, Cluster  # noqa: E402
+
+SETTINGS = EvalSettings(feature_noise_px=1.0, drop_prob=0.05, kick_prob=0.5, drag_prob=0.5)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """2 worker processes (1 thread each) under nannies; none is left when the module ends."""
+    import psutil
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as lc:
+        yield lc.scheduler_address
+    def alive() -> list:
+        return [p for p in psutil.Process().children(recursive=True)
+                if p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+                and "resource_tracker" not in " ".join(p.cmdline())]  # multiprocessing's, lives as long as pytest
+
+    deadline = time.monotonic() + 10
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive(), f"processes left behind: {[p.cmdline()[:3] for p in alive()]}"
+
+
+def _wait_workers(c: Cluster, n: int) -> None:
+    deadline = time.monotonic() + 20
+    while c.workers() < n and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert c.workers() == n
+
+
+def test_same_results_as_local_with_a_worker_killed_midway(cluster):
+    """A worker process is SIGKILLed after the first run finishes: the nanny restarts it, the scheduler
+    runs its tasks again, the results are complete and equal to the local run's, and the loss is reported."""
+    local = run_many(Config(), SETTINGS, 16, seed=5, jobs=2)
+    notes: list[str] = []
+    with Cluster(cluster, notify=notes.append) as c:
+        _wait_workers(c, 2)
+        pids = c.client.run(os.getpid)
+        killed: list[int] = []
+
+        def kill_after_first(it):
+            for k, item in enumerate(it):
+                if k == 0:
+                    killed.append(next(iter(pids.values())))
+                    os.kill(killed[0], signal.SIGKILL)
+                yield item
+
+        got = c.run_many(Config(), SETTINGS, 16, seed=5, progress=kill_after_first)
+        deadline = time.monotonic() + 5
+        while not any("died running" in n for n in notes) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert got == local
+        assert [r.index for r in got] == list(range(16))
+        assert any("died running run(s)" in n and "runs them again" in n for n in notes), notes
+        _wait_workers(c, 2)  # the nanny brought it back
+        assert killed[0] not in c.client.run(os.getpid).values()
+
+
+def test_a_run_that_raises_is_retried_then_a_failed_run(cluster):
+    bad = Config()
+    bad.sim.dt_s = -1.0  # past the schema's check: run_one raises on the worker when it loads the config
+    notes: list[str] = []
+    with Cluster(cluster, retries=1, notify=notes.append) as c:
+        got = c.run_many(bad, EvalSettings(), 2, seed=0)
+        deadline = time.monotonic() + 5
+        while sum("raised on" in n for n in notes) < 4 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    local = run_many(bad, EvalSettings(), 2, seed=0)
+    assert [r.index for r in got] == [0, 1]
+    for g, loc in zip(got, local):
+        assert not g.docked and g.reason.startswith("error: ConfigError: config sim.dt_s"), g.reason
+        assert g.reason == loc.reason and g.start == loc.start
+    assert sum("(attempt 1 of 2)" in n and "retrying" in n for n in notes) == 2, notes
+    assert sum("(attempt 2 of 2)" in n for n in notes) == 2, notes
+    assert sum("failed on the cluster" in n for n in notes) == 2, notes
+
+
+def test_cli_cluster_matches_jobs(cluster, tmp_path):
+    args = ["eval", "--runs", "6", "--seed", "3", "--kicks", "0.5", "--json"]
+    a = cli(*args, "--cluster", cluster, "--out", tmp_path / "c")
+    b = cli(*args, "--jobs", "2", "--out", tmp_path / "j")
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr[-2000:], b.stderr[-2000:])
+    assert json.loads(a.stdout) == json.loads(b.stdout)
+    assert (tmp_path / "c" / "runs.csv").read_text() == (tmp_path / "j" / "runs.csv").read_text()
+    rep = json.loads((tmp_path / "c" / "report.json").read_text())
+    assert rep["executor"] == f"cluster {cluster} (2 workers)"
+
+
+def test_cli_sweep_on_the_cluster_matches_local(cluster, tmp_path):
+    args = ["sweep", "--set", "decision.pid_w.kp=0.004,0.006", "--runs", "3", "--seed", "1"]
+    a = cli(*args, "--cluster", cluster, "--out", tmp_path / "c")
+    b = cli(*args, "--out", tmp_path / "j")
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr[-2000:], b.stderr[-2000:])
+    ra, rb = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("c", "j"))
+    assert [(p["id"], p["report"]) for p in ra["points"]] == [(p["id"], p["report"]) for p in rb["points"]]
+
+
+def test_bad_addresses_refused_in_one_line(tmp_path, capsys):
+    from vdock.cli import main
+    from vdock.errors import InputError
+
+    for addr in ("foo://x", "tcp://", "host:notaport", ":8786", "h:99999"):
+        with pytest.raises(InputError, match="not a scheduler address"):
+            Cluster(addr)
+    refused(cli("eval", "--runs", "2", "--cluster", "foo://x", "--out", tmp_path / "o"), "not a scheduler address")
+    assert not (tmp_path / "o").exists()
+    capsys.readouterr()
+    assert main(["eval", "--runs", "2", "--cluster", "tcp://127.0.0.1:1", "--jobs", "2",
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--jobs and --cluster" in err, err
+
+
+def test_without_dask_one_line():
+    code = ("import sys; sys.modules['distributed'] = None\n"  # what an install without the extra sees
+            "from vdock.cli import main\n"
+            "raise SystemExit(main(['eval', '--runs', '2', '--cluster', 'tcp://127.0.0.1:8786', '--out', 'x']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    refused(r, NEEDS_DASK)
