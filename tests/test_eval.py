@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from vdock.sim.evaluation import EvalSettings, report, run_many, wilson
+from vdock.sim.evaluation import EvalSettings, errors_of, plan_run, report, run_many, wilson
 
 
 def test_1000_noisy_analytic_runs(cfg):
@@ -29,6 +29,17 @@ def test_same_results_whatever_the_jobs(cfg):
     assert [(r.docked, r.t_s, r.x_cm) for r in a] == [(r.docked, r.t_s, r.x_cm) for r in b]
     c = run_many(cfg, s, 24, seed=6, jobs=1)
     assert [r.start for r in a] != [r.start for r in c]
+
+
+def test_a_run_that_raises_is_a_failed_run_not_the_end_of_the_eval(cfg):
+    """An exception in a run (here a config the worker's schema check refuses) is that run's failure."""
+    cfg.sim.dt_s = -1.0
+    for jobs in (1, 2):
+        res = run_many(cfg, EvalSettings(), 3, seed=0, jobs=jobs)
+        assert [r.index for r in res] == [0, 1, 2] and not any(r.docked for r in res)
+        assert {r.reason for r in res} == {"error: ConfigError: config sim.dt_s: must be >= 0.005, got -1.0"}
+        assert errors_of(res) == res and res[0].start == plan_run(0, 0, EvalSettings())[0].start
+        assert report(res)["failures"] == {res[0].reason: 3}
 
 
 def test_wilson_interval():

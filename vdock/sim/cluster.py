@@ -121,6 +121,8 @@ class Cluster:
         keys = [f"vdock-run-{i}-{self._tag}" for i in range(runs)]
         self._keys = {k: i for i, k in enumerate(keys)}
         self._attempts = {}
+        if self.workers() == 0:
+            self.notify(f"the scheduler at {self.address} has no workers yet: the runs wait for them")
         futures = self.client.map(run_task, range(runs), [seed] * runs, [cfg_d] * runs, [set_d] * runs,
                                   [self._tag] * runs, key=keys, retries=self.retries, pure=False)
         done = distributed.as_completed(futures, with_results=True, raise_errors=False, loop=self.client.loop)

@@ -1,0 +1,116 @@
+"""`vdock eval --cluster` on a local Dask cluster against the `--jobs` baseline, in one process.
+
+Analytic dockings with 1 px feature noise and 5 % dropped frames (as benchmarks/eval_speed.py).
+Each round times, interleaved: run_many with 2 jobs (the baseline) and 1 job, and the same runs on
+a cluster of 1 and of 2 worker processes (1 thread each; each cluster warmed up once first),
+each started as the README says, `dask scheduler` and `dask worker` in processes of their own
+(a LocalCluster's scheduler would share this process, and its GIL, with the in-process baseline).
+It checks that every cluster run gives the baseline's results, and prints medians over the rounds,
+their ratios to the 2-job baseline, and the per-run overhead that decides how it scales: the
+cluster's cost per run on one worker beyond the in-process run, and the scheduler's own cost per
+task (no-op tasks), which bounds the number of workers it can keep busy.
+
+    python3 benchmarks/cluster.py [--runs 200] [--rounds 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from vdock.config import Config
+from vdock.sim.cluster import Cluster
+from vdock.sim.evaluation import EvalSettings, run_many
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def _timed(fn) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def scheduler_cost_s(c: Cluster, tasks: int = 2000) -> float:
+    """Wall time per no-op task through the scheduler and back (submit, run, gather)."""
+    t, _ = _timed(lambda: c.client.gather(c.client.map(_noop, range(tasks), pure=False)))
+    return t / tasks
+
+
+@contextmanager
+def dask_cluster(workers: int):
+    """``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` as child processes; the address."""
+    with tempfile.TemporaryDirectory() as tmp:
+        info = Path(tmp) / "scheduler.json"
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+        quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                   "--port", "0", "--no-dashboard", "--scheduler-file", str(info)], **quiet)]
+        try:
+            while not info.exists():
+                time.sleep(0.1)
+            time.sleep(0.2)  # written in full
+            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                           str(info), "--nworkers", str(workers), "--nthreads", "1",
+                                           "--no-dashboard"], **quiet))
+            import json
+
+            address = json.loads(info.read_text())["address"]
+            yield address
+        finally:
+            for p in reversed(procs):
+                p.terminate()
+                p.wait(timeout=30)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=5)
+    a = ap.parse_args()
+    cfg, s = Config(), EvalSettings(feature_noise_px=1.0, drop_prob=0.05)
+    base = run_many(cfg, s, a.runs, seed=0, jobs=2)
+    times: dict[str, list[float]] = {"jobs 2": [], "jobs 1": [], "cluster 1 worker": [], "cluster 2 workers": []}
+    with dask_cluster(1) as a1, dask_cluster(2) as a2, Cluster(a1) as c1, Cluster(a2) as c2:
+        for c, n in ((c1, 1), (c2, 2)):  # wait for the workers; they import vdock on their first run
+            while c.workers() < n:
+                time.sleep(0.1)
+            assert c.run_many(cfg, s, 8, seed=0) == base[:8]
+        for r in range(a.rounds):
+            for name, fn in (("jobs 2", lambda: run_many(cfg, s, a.runs, seed=0, jobs=2)),
+                             ("jobs 1", lambda: run_many(cfg, s, a.runs, seed=0, jobs=1)),
+                             ("cluster 1 worker", lambda: c1.run_many(cfg, s, a.runs, seed=0)),
+                             ("cluster 2 workers", lambda: c2.run_many(cfg, s, a.runs, seed=0))):
+                t, res = _timed(fn)
+                assert res == base, f"{name}: results differ from the --jobs 2 run"
+                times[name].append(t)
+            print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items()), flush=True)
+        sched = [scheduler_cost_s(c2) for _ in range(3)]
+    med = {k: statistics.median(v) for k, v in times.items()}
+    ref = med["jobs 2"]
+    print(f"\n{a.runs} analytic runs, {a.rounds} rounds, results identical to --jobs 2 in every run")
+    for k, v in med.items():
+        print(f"  {k:18s} median {v:6.2f} s  ({1e3 * v / a.runs:6.1f} ms/run)  {v / ref:.2f}x the --jobs 2 time")
+    per_run = med["jobs 1"] / a.runs
+    over1 = (med["cluster 1 worker"] - med["jobs 1"]) / a.runs
+    over2 = (2 * med["cluster 2 workers"] - med["jobs 1"]) / a.runs
+    print(f"  in-process run {1e3 * per_run:.1f} ms; cluster overhead per run {1e3 * over1:.2f} ms on 1 worker, "
+          f"{1e3 * over2:.2f} ms per run-worker on 2 (worker-time beyond the run itself)")
+    print(f"  scaling 1 -> 2 workers {med['cluster 1 worker'] / med['cluster 2 workers']:.2f}x "
+          f"(--jobs 1 -> 2: {med['jobs 1'] / ref:.2f}x)")
+    sc = statistics.median(sched)
+    print(f"  scheduler cost per task (no-op tasks, median of 3 x 2000) {1e3 * sc:.2f} ms: it can keep about "
+          f"{per_run / sc:.0f} workers busy with {1e3 * per_run:.0f} ms runs")
+
+
+if __name__ == "__main__":
+    main()
