@@ -16,6 +16,7 @@ task (no-op tasks), which bounds the number of workers it can keep busy.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -23,7 +24,9 @@ import sys
 import tempfile
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 from vdock.config import Config
 from vdock.sim.cluster import Cluster
@@ -46,9 +49,35 @@ def scheduler_cost_s(c: Cluster, tasks: int = 2000) -> float:
     return t / tasks
 
 
+def _tree_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process and its live children."""
+    import psutil
+
+    root = psutil.Process(pid)
+    total = 0.0
+    for p in [root, *root.children(recursive=True)]:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+@dataclass
+class DaskProcesses:
+    address: str
+    scheduler_pid: int
+    workers_pid: int  # ``dask worker``: its nannies, and their worker processes as children
+
+    def cpu_s(self) -> tuple[float, float]:
+        """(scheduler, workers with their nannies) CPU seconds so far."""
+        return _tree_cpu_s(self.scheduler_pid), _tree_cpu_s(self.workers_pid)
+
+
 @contextmanager
-def dask_cluster(workers: int):
-    """``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` as child processes; the address."""
+def dask_cluster(workers: int) -> Iterator[DaskProcesses]:
+    """``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` as child processes."""
     with tempfile.TemporaryDirectory() as tmp:
         info = Path(tmp) / "scheduler.json"
         env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
@@ -62,10 +91,7 @@ def dask_cluster(workers: int):
             procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
                                            str(info), "--nworkers", str(workers), "--nthreads", "1",
                                            "--no-dashboard"], **quiet))
-            import json
-
-            address = json.loads(info.read_text())["address"]
-            yield address
+            yield DaskProcesses(json.loads(info.read_text())["address"], procs[0].pid, procs[1].pid)
         finally:
             for p in reversed(procs):
                 p.terminate()
@@ -80,36 +106,47 @@ def main() -> None:
     cfg, s = Config(), EvalSettings(feature_noise_px=1.0, drop_prob=0.05)
     base = run_many(cfg, s, a.runs, seed=0, jobs=2)
     times: dict[str, list[float]] = {"jobs 2": [], "jobs 1": [], "cluster 1 worker": [], "cluster 2 workers": []}
-    with dask_cluster(1) as a1, dask_cluster(2) as a2, Cluster(a1) as c1, Cluster(a2) as c2:
+    cpu: dict[str, list[tuple[float, float, float]]] = {"jobs 1": [], "cluster 1 worker": [],
+                                                         "cluster 2 workers": []}
+    with dask_cluster(1) as d1, dask_cluster(2) as d2, Cluster(d1.address) as c1, Cluster(d2.address) as c2:
         for c, n in ((c1, 1), (c2, 2)):  # wait for the workers; they import vdock on their first run
             while c.workers() < n:
                 time.sleep(0.1)
             assert c.run_many(cfg, s, 8, seed=0) == base[:8]
         for r in range(a.rounds):
-            for name, fn in (("jobs 2", lambda: run_many(cfg, s, a.runs, seed=0, jobs=2)),
-                             ("jobs 1", lambda: run_many(cfg, s, a.runs, seed=0, jobs=1)),
-                             ("cluster 1 worker", lambda: c1.run_many(cfg, s, a.runs, seed=0)),
-                             ("cluster 2 workers", lambda: c2.run_many(cfg, s, a.runs, seed=0))):
+            for name, fn, procs in (("jobs 2", lambda: run_many(cfg, s, a.runs, seed=0, jobs=2), None),
+                                    ("jobs 1", lambda: run_many(cfg, s, a.runs, seed=0, jobs=1), None),
+                                    ("cluster 1 worker", lambda: c1.run_many(cfg, s, a.runs, seed=0), d1),
+                                    ("cluster 2 workers", lambda: c2.run_many(cfg, s, a.runs, seed=0), d2)):
+                sched0, work0 = procs.cpu_s() if procs else (0.0, 0.0)
+                me0 = time.process_time()
                 t, res = _timed(fn)
+                me = time.process_time() - me0
+                sched1, work1 = procs.cpu_s() if procs else (0.0, 0.0)
                 assert res == base, f"{name}: results differ from the --jobs 2 run"
                 times[name].append(t)
-            print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items()), flush=True)
+                if name in cpu:  # CPU per run: (this process: the run or the client, scheduler, workers)
+                    cpu[name].append((me / a.runs, (sched1 - sched0) / a.runs, (work1 - work0) / a.runs))
+            print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items())
+                  + f"  (load {os.getloadavg()[0]:.1f})", flush=True)
         sched = [scheduler_cost_s(c2) for _ in range(3)]
     med = {k: statistics.median(v) for k, v in times.items()}
     ref = med["jobs 2"]
     print(f"\n{a.runs} analytic runs, {a.rounds} rounds, results identical to --jobs 2 in every run")
     for k, v in med.items():
         print(f"  {k:18s} median {v:6.2f} s  ({1e3 * v / a.runs:6.1f} ms/run)  {v / ref:.2f}x the --jobs 2 time")
-    per_run = med["jobs 1"] / a.runs
-    over1 = (med["cluster 1 worker"] - med["jobs 1"]) / a.runs
-    over2 = (2 * med["cluster 2 workers"] - med["jobs 1"]) / a.runs
-    print(f"  in-process run {1e3 * per_run:.1f} ms; cluster overhead per run {1e3 * over1:.2f} ms on 1 worker, "
-          f"{1e3 * over2:.2f} ms per run-worker on 2 (worker-time beyond the run itself)")
     print(f"  scaling 1 -> 2 workers {med['cluster 1 worker'] / med['cluster 2 workers']:.2f}x "
           f"(--jobs 1 -> 2: {med['jobs 1'] / ref:.2f}x)")
+    run_cpu = statistics.median(x[0] for x in cpu["jobs 1"])
+    print(f"  CPU per run (median over rounds; not slowed by other load): in-process {1e3 * run_cpu:.1f} ms")
+    for k in ("cluster 1 worker", "cluster 2 workers"):
+        client, sch, work = (statistics.median(x[j] for x in cpu[k]) for j in range(3))
+        print(f"    {k:18s} workers {1e3 * work:.1f} ms, scheduler {1e3 * sch:.2f} ms, client {1e3 * client:.2f} ms:"
+              f" overhead {1e3 * (work + sch + client - run_cpu):.2f} ms/run "
+              f"({100 * (work + sch + client - run_cpu) / run_cpu:.0f} %)")
     sc = statistics.median(sched)
-    print(f"  scheduler cost per task (no-op tasks, median of 3 x 2000) {1e3 * sc:.2f} ms: it can keep about "
-          f"{per_run / sc:.0f} workers busy with {1e3 * per_run:.0f} ms runs")
+    print(f"  scheduler round trip per no-op task (median of 3 x 2000) {1e3 * sc:.2f} ms: one scheduler keeps about "
+          f"{run_cpu / sc:.0f} workers busy with {1e3 * run_cpu:.0f} ms runs")
 
 
 if __name__ == "__main__":
