@@ -130,6 +130,12 @@ def main() -> None:
             print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items())
                   + f"  (load {os.getloadavg()[0]:.1f})", flush=True)
         sched = [scheduler_cost_s(c2) for _ in range(3)]
+        idle = {}  # CPU seconds per second that the processes burn doing nothing (heartbeats, monitors)
+        for k, d in (("cluster 1 worker", d1), ("cluster 2 workers", d2)):
+            s0, w0 = d.cpu_s()
+            time.sleep(5.0)
+            s1, w1 = d.cpu_s()
+            idle[k] = ((s1 - s0) / 5.0, (w1 - w0) / 5.0)
     med = {k: statistics.median(v) for k, v in times.items()}
     ref = med["jobs 2"]
     print(f"\n{a.runs} analytic runs, {a.rounds} rounds, results identical to --jobs 2 in every run")
@@ -141,9 +147,12 @@ def main() -> None:
     print(f"  CPU per run (median over rounds; not slowed by other load): in-process {1e3 * run_cpu:.1f} ms")
     for k in ("cluster 1 worker", "cluster 2 workers"):
         client, sch, work = (statistics.median(x[j] for x in cpu[k]) for j in range(3))
+        over = work + sch + client - run_cpu
+        idle_per_run = (idle[k][0] + idle[k][1]) * med[k] / a.runs  # what idling for the run's wall time costs
         print(f"    {k:18s} workers {1e3 * work:.1f} ms, scheduler {1e3 * sch:.2f} ms, client {1e3 * client:.2f} ms:"
-              f" overhead {1e3 * (work + sch + client - run_cpu):.2f} ms/run "
-              f"({100 * (work + sch + client - run_cpu) / run_cpu:.0f} %)")
+              f" overhead {1e3 * over:.2f} ms/run ({100 * over / run_cpu:.0f} %), of which idle processes "
+              f"{1e3 * idle_per_run:.2f} ms (workers+nannies {1e3 * idle[k][1]:.0f} ms/s, scheduler "
+              f"{1e3 * idle[k][0]:.0f} ms/s); per task {1e3 * (over - idle_per_run):.2f} ms")
     sc = statistics.median(sched)
     print(f"  scheduler round trip per no-op task (median of 3 x 2000) {1e3 * sc:.2f} ms: one scheduler keeps about "
           f"{run_cpu / sc:.0f} workers busy with {1e3 * run_cpu:.0f} ms runs")
