@@ -4,16 +4,9 @@ import cv2
 import numpy as np
 import pytest
 
-from vdock.sim.renderer import Renderer, _inset
+from vdock.sim.renderer import Renderer
 from vdock.sim.virtual_camera import VirtualCamera
 from vdock.vision.edges import step_positions
-
-
-def test_inset_undoes_half_pixel_widening():
-    img = np.zeros((40, 40), np.uint8)
-    sq = np.array([[10.0, 10.0], [30.0, 10.0], [30.0, 30.0], [10.0, 30.0]])
-    cv2.fillPoly(img, [np.round(_inset(sq, 0.5) * 64).astype(np.int32)], 1, cv2.LINE_8, shift=6)
-    assert int(img.sum()) == 20 * 20  # pixel centres 10.5..29.5 would be 20 per side; widening makes 21
 
 
 def test_spine_edge_lands_on_the_camera_model(cfg):

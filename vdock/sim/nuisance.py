@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vdock.sim.light_kernels import add_noise, noise_bank
 
 
 def box_kernel(length_px: float) -> np.ndarray:
@@ -58,7 +59,8 @@ class Nuisance:
         """Return a new uint8 BGR image with the nuisances applied.
 
         Gain, cast and gamma are pointwise, so they are one per-channel lookup table;
-        the noise comes from OpenCV's generator seeded with ``seed`` (fast and repeatable).
+        the noise is read from the fixed bank of normals at places drawn by ``seed``
+        (:func:`vdock.sim.light_kernels.add_noise`: fast and repeatable).
         """
         x = np.arange(256, dtype=np.float64)
         lut = np.empty((256, 1, 3), np.uint8)
@@ -71,10 +73,7 @@ class Nuisance:
         if self.defocus_sigma_px > 0.05:
             out = cv2.GaussianBlur(out, (0, 0), self.defocus_sigma_px)
         if self.noise_sigma > 0:
-            noise = np.empty(out.shape, np.int16)
-            cv2.setRNGSeed(int(self.seed) & 0x7FFFFFFF)
-            cv2.randn(noise.reshape(out.shape[0], -1), 0.0, float(self.noise_sigma))  # every channel
-            out = cv2.add(out, noise, dtype=cv2.CV_8U)
+            add_noise(out.reshape(out.shape[0], -1), noise_bank(), int(self.seed) & 0x7FFFFFFF, float(self.noise_sigma))
         if self.jpeg_quality:
             ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
             out = cv2.imdecode(buf, cv2.IMREAD_COLOR)

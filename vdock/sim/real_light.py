@@ -30,31 +30,12 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from vdock.sim.light_kernels import curves, expose, noise_bank
 from vdock.sim.nuisance import box_kernel
 
 _INKS = ("red", "green", "blue", "yellow")
 # the groups of effects, for ablation (the accuracy table per effect): all on by default
 EFFECTS = frozenset({"ink", "illuminant", "shade", "sensor"})
-
-# sRGB <-> linear, as 8-bit lookup tables (encode through a 4096-step table)
-_DECODE = np.array([((i / 255.0) / 12.92 if i / 255.0 <= 0.04045 else ((i / 255.0 + 0.055) / 1.055) ** 2.4)
-                    for i in range(256)], np.float32)
-_ENC_N = 4096
-_ENCODE = np.array([255.0 * (x * 12.92 if x <= 0.0031308 else 1.055 * x ** (1 / 2.4) - 0.055)
-                    for x in np.linspace(0.0, 1.0, _ENC_N)], np.float32)
-_ENCODE = np.clip(_ENCODE + 0.5, 0, 255).astype(np.uint8)
-
-
-def srgb_to_linear(img: np.ndarray) -> np.ndarray:
-    """uint8 sRGB -> float32 linear in [0, 1]."""
-    return cv2.LUT(img, _DECODE) if img.ndim == 3 else _DECODE[img]
-
-
-def linear_to_srgb(lin: np.ndarray) -> np.ndarray:
-    """float32 linear (clipped to [0, 1]) -> uint8 sRGB."""
-    idx = np.clip(lin * (_ENC_N - 1) + 0.5, 0, _ENC_N - 1).astype(np.uint16)
-    return _ENCODE[idx]
-
 
 def blackbody_rgb(kelvin: float) -> np.ndarray:
     """Linear RGB of a blackbody at ``kelvin`` relative to 6500 K (= (1, 1, 1)).
@@ -126,7 +107,6 @@ class Light:
     read_sigma: float = 0.0  # read noise sd, 8-bit levels at linear full scale
     effects: frozenset = EFFECTS
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
-    _gain: Optional[np.ndarray] = field(default=None, repr=False)
 
     @staticmethod
     def of(rng: np.random.Generator, severity: float, gloss: float = 0.0, effects: frozenset = EFFECTS) -> "Light":
@@ -160,72 +140,89 @@ class Light:
         rgb = rgb / rgb[1]  # balance keeps green
         return (self.exposure * rgb[::-1]).astype(np.float32)
 
-    def _vignette(self, h: int, w: int) -> np.ndarray:
-        if self._gain is None or self._gain.shape != (h, w):
-            yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-            r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
-            self._gain = (1.0 - self.vignetting * r2).astype(np.float32)
-        return self._gain
-
     def _shadow(self, h: int, w: int) -> np.ndarray:
-        """A soft-edged half-plane of shade (down to 35 % of the light) at a random angle."""
+        """A soft-edged half-plane of shade (down to 35 % of the light) at a random angle:
+        depth, cos, sin of its normal, edge width, a point on its edge (what :func:`expose` takes)."""
         rng, s = self.rng, self.severity
         depth = 1.0 - s * rng.uniform(0.2, 0.65)
         ang = rng.uniform(0, 2 * math.pi)
         width = rng.uniform(4.0, 60.0)
         cx, cy = rng.uniform(0.15, 0.85) * w, rng.uniform(0.15, 0.85) * h
-        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-        d = (xx - cx) * math.cos(ang) + (yy - cy) * math.sin(ang)
-        t = np.clip(0.5 + d / width, 0.0, 1.0)
-        t = t * t * (3 - 2 * t)
-        return (1.0 - (1.0 - depth) * t).astype(np.float32)
+        return np.array([depth, math.cos(ang), math.sin(ang), width, cx, cy])
 
     def apply(self, img: np.ndarray, marker_alpha: Optional[np.ndarray] = None, blur_px: Optional[float] = None,
-              jpeg: bool = True) -> np.ndarray:
+              jpeg: bool = True, alpha_at: tuple[int, int] = (0, 0)) -> np.ndarray:
         """The camera's uint8 BGR frame of the scene ``img`` (uint8 BGR, as under white light).
 
-        ``marker_alpha`` (H x W float32 or None): where the print is, for its highlights.
+        ``marker_alpha`` (float32 or None): where the print is, for its highlights; the whole
+        frame, or a box of it whose top-left pixel is ``alpha_at`` (x, y).
         ``blur_px``: horizontal motion blur during the exposure; None draws one at random."""
         if self.severity <= 0:
             return img
         rng, s = self.rng, self.severity
         h, w = img.shape[:2]
-        lin = srgb_to_linear(img)
-        gain = self._vignette(h, w)
         shade, sensor = "shade" in self.effects, "sensor" in self.effects
+        shadow = _NO_SHADOW
         if shade and rng.random() < 1.0 / 3.0:
-            gain = gain * self._shadow(h, w)
-        lin *= gain[:, :, None]
-        lin *= self.channel_gains()[None, None, :]
+            shadow = self._shadow(h, w)
+        blob = _NO_BLOB
         if marker_alpha is not None and self.gloss > 0 and rng.random() < 0.4:
             ys, xs = np.nonzero(marker_alpha > 0.5)
             if len(xs):
                 i = int(rng.integers(len(xs)))
                 sig = rng.uniform(3.0, 25.0)
-                x0, y0 = float(xs[i]), float(ys[i])
-                r = int(3 * sig) + 1
-                ya, yb, xa, xb = max(0, int(y0) - r), min(h, int(y0) + r + 1), max(0, int(x0) - r), min(w, int(x0) + r + 1)
-                yy, xx = np.mgrid[ya:yb, xa:xb].astype(np.float32)
-                blob = np.exp(-((xx - x0) ** 2 + (yy - y0) ** 2) / (2 * sig * sig)) * marker_alpha[ya:yb, xa:xb]
-                lin[ya:yb, xa:xb] += (self.gloss * rng.uniform(0.3, 1.0) * self.exposure * blob)[:, :, None]
+                amp = self.gloss * rng.uniform(0.3, 1.0) * self.exposure
+                blob = np.array([amp, xs[i] + alpha_at[0], ys[i] + alpha_at[1], sig])
         if blur_px is None:
             blur_px = s * rng.uniform(0.0, 15.0) if sensor and rng.random() < 0.5 else 0.0
-        if blur_px >= 0.5:
-            lin = cv2.filter2D(lin, -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)
+        box = box_kernel(blur_px)[0] if blur_px >= 0.5 else np.ones(1, np.float32)
+        taps = np.ones(1, np.float32)
         if sensor and rng.random() < 0.5:
-            lin = cv2.GaussianBlur(lin, (0, 0), 0.2 + s * rng.uniform(0.0, 0.7))
-        # shot noise (signal dependent) and read noise, in linear units
-        np.clip(lin, 0.0, 1.0, out=lin)
-        sd = np.sqrt(lin / self.shot_full_well + (self.read_sigma / 255.0) ** 2)
-        noise = np.empty(lin.shape, np.float32)
-        cv2.setRNGSeed(int(rng.integers(1 << 31)))
-        cv2.randn(noise.reshape(h, -1), 0.0, 1.0)
-        lin += noise * sd
-        out = linear_to_srgb(lin)
+            sigma = 0.2 + s * rng.uniform(0.0, 0.7)
+            # cv2.GaussianBlur's kernel for a float image
+            taps = cv2.getGaussianKernel(int(np.rint(sigma * 8 + 1)) | 1, sigma, cv2.CV_32F)[:, 0]
+        seed = int(rng.integers(1 << 31))
+        alpha = _NO_ALPHA if marker_alpha is None else np.ascontiguousarray(marker_alpha, np.float32)
+        out = expose(img.reshape(h, -1), curves(), self.channel_gains(), float(self.vignetting), shadow,
+                     blob, alpha, int(alpha_at[0]), int(alpha_at[1]), box, taps, noise_bank(), seed,
+                     1.0 / self.shot_full_well, (self.read_sigma / 255.0) ** 2).reshape(h, w, 3)
         if jpeg and sensor and rng.random() < 0.7:
-            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.uniform(60, 95))])
-            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+            quality = int(rng.uniform(60, 95))
+            if marker_alpha is not None:  # where the print's colours spread to, blurred
+                reach = len(box) // 2 + len(taps) // 2 + 1
+                ys, xs = np.nonzero(marker_alpha > 0)
+                if len(xs):
+                    x0, y0 = int(xs.min()) + alpha_at[0], int(ys.min()) + alpha_at[1]
+                    x1, y1 = int(xs.max()) + alpha_at[0] + 1, int(ys.max()) + alpha_at[1] + 1
+                    jpeg_box(out, quality, (x0 - reach, y0 - reach, x1 + reach, y1 + reach))
         return out
+
+
+_MCU_PX = 16  # a JPEG macro block with 4:2:0 chroma, OpenCV's default
+
+
+def jpeg_box(img: np.ndarray, quality: int, box: tuple[int, int, int, int]) -> None:
+    """JPEG at ``quality`` in the blocks of ``img`` that ``box`` (x0, y0, x1, y1) touches, in place.
+
+    Those pixels come out exactly as from a JPEG of the whole frame: the blocks are coded on
+    their own, and the decoder's chroma upsampling, the one step that looks across a block
+    edge, reads at most one chroma sample beyond it, so the image is coded with one more
+    macro block all round and only the inner blocks are kept.  The rest of the frame gets
+    no JPEG artefacts (a whole frame's JPEG of a noisy frame costs ~3 ms)."""
+    h, w = img.shape[:2]
+    m = _MCU_PX
+    x0, y0 = max(0, box[0] // m * m), max(0, box[1] // m * m)
+    x1, y1 = min(w, -(-box[2] // m) * m), min(h, -(-box[3] // m) * m)
+    if x1 <= x0 or y1 <= y0:
+        return
+    cx0, cy0, cx1, cy1 = max(0, x0 - m), max(0, y0 - m), min(w, x1 + m), min(h, y1 + m)
+    ok, buf = cv2.imencode(".jpg", img[cy0:cy1, cx0:cx1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    img[y0:y1, x0:x1] = cv2.imdecode(buf, cv2.IMREAD_COLOR)[y0 - cy0:y1 - cy0, x0 - cx0:x1 - cx0]
+
+
+_NO_SHADOW = np.array([1.0, 1.0, 0.0, 1.0, 0.0, 0.0])
+_NO_BLOB = np.zeros(4)
+_NO_ALPHA = np.zeros((1, 1), np.float32)
 
 
 def palette_config(cfg, look: PrintLook):

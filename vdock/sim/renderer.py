@@ -4,10 +4,11 @@
   config's lens distortion; each band edge is subdivided so distorted edges bend.
 - Hidden faces: a panel shows its printed face only from in front of it
   (benchmark.md), its grey back otherwise; panels are painted far to near.
-- Anti-aliasing: the marker is drawn supersampled in its bounding box and
-  area-averaged.  Pixel centres follow OpenCV ((0, 0) is the centre of the
-  top-left pixel); ``cv2.fillPoly`` widens a polygon by half a pixel of the
-  grid it draws on, so every polygon is first inset by that half pixel.
+- Anti-aliasing: each pixel gets the exact area of every polygon in its square
+  (:mod:`vdock.sim.raster`); pixel centres follow OpenCV ((0, 0) is the centre
+  of the top-left pixel, which spans -0.5..0.5).  A far panel's polygons are cut
+  by the near panel's outline first, so abutting polygons share a pixel in
+  proportion to their areas.
 - Background: a seeded 360-degree panorama (wall, floor, clutter with marker
   colours among it) that turns with the camera.
 """
@@ -15,7 +16,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import cv2
@@ -26,35 +27,15 @@ from vdock.config import Config
 from vdock.geometry import CameraPose
 from vdock.sim.lens import project_camera_points
 from vdock.sim.nuisance import Nuisance
+from vdock.sim.raster import composite, coverage
 from vdock.sim.real_light import Light
 
-_SHIFT = 6  # fillPoly fractional bits
 _NEAR_CM = 1.0
 _EDGE_SUBDIV = 6
 
 
 def _bgr(rgb: list[float]) -> tuple[float, float, float]:
     return (float(rgb[2]), float(rgb[1]), float(rgb[0]))
-
-
-def _inset(poly: np.ndarray, d: float) -> np.ndarray:
-    """Offset a polygon's edges inward by ``d`` (miter join); orientation-agnostic."""
-    p = poly
-    area2 = float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
-    e = np.roll(p, -1, axis=0) - p
-    ln = np.hypot(e[:, 0], e[:, 1])
-    keep = ln > 1e-9
-    if not keep.all():
-        p, e, ln = p[keep], e[keep], ln[keep]
-        if len(p) < 3:
-            return poly
-    t = e / ln[:, None]
-    sign = 1.0 if area2 > 0 else -1.0  # inward normal side depends on orientation
-    n = sign * np.stack([-t[:, 1], t[:, 0]], axis=1)
-    n_prev = np.roll(n, 1, axis=0)
-    denom = 1.0 + np.sum(n * n_prev, axis=1)
-    denom = np.where(denom < 0.2, 0.2, denom)  # cap very sharp miters
-    return p + d * (n + n_prev) / denom[:, None]
 
 
 def _clip_near(pc: np.ndarray, near: float) -> np.ndarray:
@@ -92,6 +73,20 @@ class Quad:
         z = np.concatenate([np.full(k, self.z0), zs[:-1], np.full(k, self.z1), zs[::-1][:-1]])
         p = self.panel
         return np.stack([p.spine[0] + s * p.direction[0], p.spine[1] + s * p.direction[1], z], axis=1)
+
+
+@dataclass
+class Side:
+    """One side of a panel as the renderer draws it: its quads' outlines one after another."""
+
+    quads: list[Quad]
+    points: np.ndarray = field(init=False)  # ground frame (N x 3)
+    starts: np.ndarray = field(init=False)  # quad k is points[starts[k]:starts[k + 1]]
+
+    def __post_init__(self) -> None:
+        outlines = [q.outline() for q in self.quads]
+        self.points = np.concatenate(outlines)
+        self.starts = np.cumsum([0] + [len(o) for o in outlines])
 
 
 def panorama(cfg: Config, seed: int, clutter: int = 60, distractors: bool = True,
@@ -135,29 +130,28 @@ class Renderer:
     """Renders frames of the marker from a robot pose.  One instance per scene (seed)."""
 
     def __init__(self, cfg: Config, seed: int = 0, background: Optional[np.ndarray] = None,
-                 clutter: int = 60, supersample: int = 8):
+                 clutter: int = 60):
         self.cfg = cfg
         self.cam = cfg.camera
         self.marker = Marker.of(cfg.benchmark)
-        self.ss = supersample
         self.background = background if background is not None else panorama(cfg, seed, clutter)
         b, c = cfg.benchmark, cfg.benchmark.colours
         z_col0, z_col1 = b.height_cm - b.border_cm, b.height_cm
         z_top, z_bot = b.height_cm + b.top_band_cm, z_col0 - b.bottom_band_cm
         self._z = (z_bot, z_top)
-        self._front: dict[str, list[Quad]] = {}
-        self._back: dict[str, list[Quad]] = {}
+        self._front: dict[str, Side] = {}
+        self._back: dict[str, Side] = {}
         inner = {"left": _bgr(c.red), "right": _bgr(c.blue)}
         outer = {"left": _bgr(c.green), "right": _bgr(c.yellow)}
         for p in (self.marker.left, self.marker.right):
             L, sv = p.length_cm, p.vertex_offset_cm
-            self._front[p.name] = [
+            self._front[p.name] = Side([
                 Quad(p, 0, L, z_col1, z_top, _bgr(c.black)),
                 Quad(p, 0, sv, z_col0, z_col1, inner[p.name]),
                 Quad(p, sv, L, z_col0, z_col1, outer[p.name]),
                 Quad(p, 0, L, z_bot, z_col0, _bgr(c.white)),
-            ]
-            self._back[p.name] = [Quad(p, 0, L, z_bot, z_top, _bgr(c.back))]
+            ])
+            self._back[p.name] = Side([Quad(p, 0, L, z_bot, z_top, _bgr(c.back))])
 
     # ------------------------------------------------------------------ geometry
     def _to_camera(self, pose: CameraPose, pts: np.ndarray) -> np.ndarray:
@@ -165,24 +159,32 @@ class Renderer:
         dx, dy = pts[:, 0] - pose.x_cm, pts[:, 1] - pose.y_cm
         return np.stack([dx * s - dy * c, pose.z_cm - pts[:, 2], dx * c + dy * s], axis=1)
 
-    def _polygons(self, pose: CameraPose) -> list[tuple[np.ndarray, tuple[float, float, float]]]:
-        """Projected (distorted) polygons of the visible panel sides, far to near."""
+    def _polygons(self, pose: CameraPose) -> list[list[tuple[np.ndarray, tuple[float, float, float]]]]:
+        """Projected (distorted) polygons of the visible panel sides, one list per panel, far to near."""
         cam = self.cam
         panels = []
         for p in (self.marker.left, self.marker.right):
             mid = p.point(p.length_cm / 2)
             dist = math.hypot(mid[0] - pose.x_cm, mid[1] - pose.y_cm)
-            quads = self._front[p.name] if p.face_seen_from(pose.x_cm, pose.y_cm) else self._back[p.name]
-            panels.append((dist, quads))
+            side = self._front[p.name] if p.face_seen_from(pose.x_cm, pose.y_cm) else self._back[p.name]
+            panels.append((dist, side))
         panels.sort(key=lambda t: -t[0])
         out = []
-        for _, quads in panels:
-            for q in quads:
-                pc = _clip_near(self._to_camera(pose, q.outline()), _NEAR_CM)
-                if len(pc) < 3:
-                    continue
+        for _, side in panels:
+            polys = []
+            pc = self._to_camera(pose, side.points)
+            if pc[:, 2].min() >= _NEAR_CM:  # all in front of the camera: project once, split
                 uv = project_camera_points(pc, cam.kx_px, cam.ky_px, cam.u0_px, cam.v0_px, cam.distortion)
-                out.append((uv, q.bgr))
+                for k, q in enumerate(side.quads):
+                    polys.append((uv[side.starts[k]:side.starts[k + 1]], q.bgr))
+            else:
+                for k, q in enumerate(side.quads):
+                    qc = _clip_near(pc[side.starts[k]:side.starts[k + 1]], _NEAR_CM)
+                    if len(qc) >= 3:
+                        polys.append((project_camera_points(qc, cam.kx_px, cam.ky_px, cam.u0_px, cam.v0_px,
+                                                            cam.distortion), q.bgr))
+            if polys:
+                out.append(polys)
         return out
 
     # ------------------------------------------------------------------ drawing
@@ -194,53 +196,50 @@ class Renderer:
     def render_layers(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
                       marker: bool = True) -> tuple[np.ndarray, Optional[np.ndarray]]:
         """The noiseless view and the marker's coverage (H x W float32 0..1, None when not drawn)."""
+        img, a, (x0, y0) = self._layers(x_cm, y_cm, heading_rad, servo_deg, marker)
+        if a is None:
+            return img, None
+        alpha = np.zeros(img.shape[:2], np.float32)
+        alpha[y0:y0 + a.shape[0], x0:x0 + a.shape[1]] = a
+        return img, alpha
+
+    def _layers(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
+                marker: bool) -> tuple[np.ndarray, Optional[np.ndarray], tuple[int, int]]:
+        """The noiseless view, the marker's coverage in its box (None when not drawn) and the box's corner."""
         cam = self.cam
         pose = CameraPose.of(x_cm, y_cm, heading_rad, servo_deg, cam.height_cm)
         img = self._background_view(pose.bearing_rad)
-        polys = self._polygons(pose) if marker else []
-        if not polys:
-            return img, None
+        panels = self._polygons(pose) if marker else []
+        if not panels:
+            return img, None, (0, 0)
+        polys = [pc for panel in panels for pc in panel]
         allpts = np.concatenate([p for p, _ in polys])
-        x0 = max(0, int(math.floor(allpts[:, 0].min())) - 2)
-        y0 = max(0, int(math.floor(allpts[:, 1].min())) - 2)
-        x1 = min(cam.width_px, int(math.ceil(allpts[:, 0].max())) + 3)
-        y1 = min(cam.height_px, int(math.ceil(allpts[:, 1].max())) + 3)
+        x0 = max(0, int(math.floor(allpts[:, 0].min())) - 1)
+        y0 = max(0, int(math.floor(allpts[:, 1].min())) - 1)
+        x1 = min(cam.width_px, int(math.ceil(allpts[:, 0].max())) + 2)
+        y1 = min(cam.height_px, int(math.ceil(allpts[:, 1].max())) + 2)
         if x1 <= x0 or y1 <= y0:
-            return img, None
-        s = self.ss
-        w, h = x1 - x0, y1 - y0
-        while s > 2 and w * h * s * s > 6_000_000:
-            s //= 2
-        canvas = np.zeros((h * s, w * s, 3), np.uint8)
-        mask = np.zeros((h * s, w * s), np.uint8)
-        scale = 1 << _SHIFT
-        lim = (2**31 - 1) / scale / 4
-        for uv, bgr in polys:
-            # final pixel u -> supersampled coordinate s*(u - x0) + (s - 1)/2
-            q = np.empty_like(uv)
-            q[:, 0] = s * (uv[:, 0] - x0) + (s - 1) / 2.0
-            q[:, 1] = s * (uv[:, 1] - y0) + (s - 1) / 2.0
-            q = _inset(q, 0.5)
-            q = np.clip(q, -lim, lim)
-            pts = np.round(q * scale).astype(np.int32)
-            cv2.fillPoly(canvas, [pts], bgr, cv2.LINE_8, shift=_SHIFT)
-            cv2.fillPoly(mask, [pts], 255, cv2.LINE_8, shift=_SHIFT)
-        col = cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
-        a = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)[:, :, None] / 255.0
-        roi = img[y0:y1, x0:x1].astype(np.float32)
-        # canvas is premultiplied (black where empty), so composite = bg * (1 - a) + col
-        img[y0:y1, x0:x1] = np.clip(roi * (1.0 - a) + col + 0.5, 0, 255).astype(np.uint8)
-        alpha = np.zeros((cam.height_px, cam.width_px), np.float32)
-        alpha[y0:y1, x0:x1] = a[:, :, 0]
-        return img, alpha
+            return img, None, (0, 0)
+        # box coordinates: pixel u spans u - 0.5 .. u + 0.5, i.e. x0 + i spans i .. i + 1
+        pts = allpts - np.array([x0 - 0.5, y0 - 0.5])
+        starts = np.cumsum([0] + [len(p) for p, _ in polys]).astype(np.int64)
+        colours = np.array([bgr for _, bgr in polys], np.float64)
+        far = np.array([len(panels) > 1 and k < len(panels[0]) for k in range(len(polys))])
+        hull = np.zeros((0, 2))
+        if len(panels) > 1:  # the near panel's outline, which hides the far one's polygons
+            near = pts[starts[len(panels[0])]:]
+            hull = near[cv2.convexHull(near.astype(np.float32), returnPoints=False)[:, 0]]
+        cov = coverage(pts, starts, colours, far, np.ascontiguousarray(hull), y1 - y0, x1 - x0)
+        return img, composite(img, cov, x0, y0), (x0, y0)
 
     def _background_view(self, bearing_rad: float) -> np.ndarray:
         bg = self.background
-        W = bg.shape[1]
+        W, w = bg.shape[1], self.cam.width_px
         # columns left-to-right look from bearing + half FOV to bearing - half FOV
         start = int(round((-bearing_rad * self.cam.kx_px) - self.cam.u0_px)) % W
-        cols = (start + np.arange(self.cam.width_px)) % W
-        return bg[:, cols].copy()
+        if start + w <= W:
+            return bg[:, start:start + w].copy()
+        return np.concatenate([bg[:, start:], bg[:, :start + w - W]], axis=1)  # the strip's seam
 
     def render(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
                nuisance: Optional[Nuisance] = None, marker: bool = True, light: Optional[Light] = None,
@@ -248,7 +247,7 @@ class Renderer:
         """A camera frame: the clean view, then either the real-light camera model (``light``,
         with ``blur_px`` of motion blur, None = drawn at random) or the simple ``nuisance``."""
         if light is not None and light.severity > 0:
-            img, alpha = self.render_layers(x_cm, y_cm, heading_rad, servo_deg, marker)
-            return light.apply(img, alpha, blur_px)
-        img = self.render_clean(x_cm, y_cm, heading_rad, servo_deg, marker)
+            img, alpha, corner = self._layers(x_cm, y_cm, heading_rad, servo_deg, marker)
+            return light.apply(img, alpha, blur_px, alpha_at=corner)
+        img = self._layers(x_cm, y_cm, heading_rad, servo_deg, marker)[0]
         return nuisance.apply(img) if nuisance is not None else img

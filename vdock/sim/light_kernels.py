@@ -1,0 +1,234 @@
+"""The real-light camera model's per-frame pixel work in one compiled pass (numba).
+
+:meth:`vdock.sim.real_light.Light.apply` draws the frame's random parameters and
+hands them here; this does, row by row and without full-frame temporaries, what
+used to be a dozen float32 numpy passes: sRGB decode, vignetting and shadow
+gain, channel gains, the specular highlight, the horizontal motion blur (a
+running sum, BORDER_REPLICATE as ``cv2.filter2D`` had), the defocus (a separable
+Gaussian with OpenCV's taps and BORDER_REFLECT_101, as ``cv2.GaussianBlur``),
+shot plus read noise and sRGB encode.  The noise is read from a fixed bank of
+standard normals at a random place per row (:func:`noise_bank`), not drawn anew.
+The sRGB curves are polynomials (errors below 6e-6 decoding and 3e-4 of a level
+encoding, against the exact curve), not lookup tables: the compiler vectorises
+arithmetic, not table look-ups, and that is most of the speed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+def _fit(f, lo: float, deg: int) -> tuple[float, float, np.ndarray]:
+    """A polynomial for ``f`` on [lo, 1] in z = (t - mid) / half: (mid, half, coefficients high first)."""
+    t = np.linspace(lo, 1.0, 20001)
+    mid, half = (1.0 + lo) / 2, (1.0 - lo) / 2
+    return mid, half, np.polyfit((t - mid) / half, f(t), deg).astype(np.float32)
+
+
+# decode: u = level / 255 above 0.04045 -> linear; encode: t = x ** 0.25 above 0.0031308 -> level 0..255
+_DEC = _fit(lambda u: ((u + 0.055) / 1.055) ** 2.4, 0.04045, 7)
+_ENC = _fit(lambda t: 255.0 * (1.055 * t ** (4 / 2.4) - 0.055), 0.0031308 ** 0.25, 7)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _horner(c, z):
+    """Degree 7, unrolled (a loop here would keep the caller's loop from vectorising)."""
+    return ((((((c[0] * z + c[1]) * z + c[2]) * z + c[3]) * z + c[4]) * z + c[5]) * z + c[6]) * z + c[7]
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def decode(level, dmid, dinv, dc):
+    """sRGB level (0-255) -> linear 0..1."""
+    u = np.float32(level) * np.float32(1.0 / 255.0)
+    curve = _horner(dc, (u - dmid) * dinv)
+    return u * np.float32(1.0 / 12.92) if u <= np.float32(0.04045) else curve
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def encode(x, emid, einv, ec):
+    """Linear x -> sRGB level, rounded and clipped to 0..255 (as a float)."""
+    x = min(max(x, np.float32(0.0)), np.float32(1.0))
+    curve = _horner(ec, (np.sqrt(np.sqrt(x)) - emid) * einv)
+    v = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
+    return min(max(v + np.float32(0.5), np.float32(0.0)), np.float32(255.0))
+
+
+def curves() -> tuple:
+    """The polynomial sRGB curves' constants, as :func:`expose` takes them."""
+    return (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2],
+            np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
+
+
+BANK_SIZE = 1 << 22  # standard normals (16 MB): a frame reads 921,600 of them
+_bank: np.ndarray | None = None
+
+
+def noise_bank() -> np.ndarray:
+    """The process's bank of standard normals (float32, fixed seed: the same in every process)."""
+    global _bank
+    if _bank is None:
+        _bank = np.random.default_rng(20261215).standard_normal(BANK_SIZE, dtype=np.float32)
+    return _bank
+
+
+@njit(cache=True)
+def _splitmix(z):
+    z = (z + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = ((z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    z = ((z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def _bank_row(bank, seed, y, n):
+    """``n`` consecutive normals of the bank from a place drawn by (seed, row)."""
+    start = int(_splitmix(np.uint64(seed) * np.uint64(1000003) + np.uint64(y)) % np.uint64(bank.shape[0] - n))
+    return bank[start:start + n]
+
+
+@njit(cache=True, fastmath=True)
+def add_noise(img, bank, seed, sigma):
+    """``img`` (uint8, H x 3W) plus Gaussian noise of ``sigma`` levels, rounded and saturated, in place."""
+    sg = np.float32(sigma)
+    for y in range(img.shape[0]):
+        noise = _bank_row(bank, seed, y, img.shape[1])
+        row = img[y]
+        for i in range(img.shape[1]):
+            v = np.float32(row[i]) + sg * noise[i] + np.float32(0.5)
+            row[i] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
+
+
+@njit(cache=True, fastmath=True)
+def _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, row):
+    """Row ``y`` of the scene in linear light times the gains, plus the highlight: into ``row`` (3W, BGR BGR ..)."""
+    H, W = img.shape[0], img.shape[1] // 3
+    dmid, dinv, dc = cur[0], cur[1], cur[2]
+    cx, cy = np.float32(0.5 * (W - 1)), np.float32(0.5 * (H - 1))
+    k = np.float32(vig / (cx * cx + cy * cy))
+    dy2 = np.float32((y - cy) * (y - cy))
+    c0, c1, c2 = cg[0], cg[1], cg[2]
+    shade = shadow[0] < 1.0
+    fade = np.float32(1.0 - shadow[0])
+    ca = np.float32(shadow[1] / shadow[3])
+    t0 = np.float32(0.5 + ((0 - shadow[4]) * shadow[1] + (y - shadow[5]) * shadow[2]) / shadow[3])
+    one = np.float32(1.0)
+    src = img[y]
+    for x in range(W):
+        dx = np.float32(x) - cx
+        g = one - k * (dx * dx + dy2)
+        if shade:
+            t = min(max(t0 + np.float32(x) * ca, np.float32(0.0)), one)
+            g *= one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t))
+        row[3 * x] = decode(src[3 * x], dmid, dinv, dc) * (g * c0)
+        row[3 * x + 1] = decode(src[3 * x + 1], dmid, dinv, dc) * (g * c1)
+        row[3 * x + 2] = decode(src[3 * x + 2], dmid, dinv, dc) * (g * c2)
+    amp = blob[0]
+    if amp > 0.0:  # a Gaussian highlight times the print's coverage, inside its +-3 sigma box
+        bx, by, sig = blob[1], blob[2], blob[3]
+        r = int(3 * sig) + 1
+        if int(by) - r <= y < int(by) + r + 1:
+            kb = 1.0 / (2.0 * sig * sig)
+            ey = (y - by) * (y - by)
+            ya = y - ay
+            if 0 <= ya < alpha.shape[0]:
+                for x in range(max(0, int(bx) - r), min(W, int(bx) + r + 1)):
+                    xa = x - ax
+                    if 0 <= xa < alpha.shape[1]:
+                        v = np.float32(amp * math.exp(-((x - bx) * (x - bx) + ey) * kb) * alpha[ya, xa])
+                        row[3 * x] += v
+                        row[3 * x + 1] += v
+                        row[3 * x + 2] += v
+
+
+@njit(cache=True)
+def _edge(i, n, reflect):
+    """Index ``i`` folded into 0..n-1: BORDER_REFLECT_101 or BORDER_REPLICATE."""
+    if not reflect:
+        return min(max(i, 0), n - 1)
+    if n == 1:
+        return 0
+    while i < 0 or i >= n:
+        i = -i if i < 0 else 2 * n - 2 - i
+    return i
+
+
+@njit(cache=True, fastmath=True)
+def _hfilter_row(src, dst, taps, reflect):
+    """A horizontal filter (correlation with ``taps``, odd length) of one BGR row (3W values)."""
+    W = src.shape[0] // 3
+    r = taps.shape[0] // 2
+    lo, hi = min(r, W), max(W - r, min(r, W))
+    n = 3 * (hi - lo)
+    d = dst[3 * lo:3 * hi]
+    d[:] = 0.0
+    for j in range(taps.shape[0]):  # inside: no border; taps outermost, views so every index is >= 0
+        t = taps[j]
+        s = src[3 * (lo + j - r):3 * (lo + j - r) + n]
+        for i in range(n):
+            d[i] += t * s[i]
+    for x in range(lo):
+        _hfilter_px(src, dst, taps, x, W, r, reflect)
+    for x in range(hi, W):
+        _hfilter_px(src, dst, taps, x, W, r, reflect)
+
+
+@njit(cache=True, fastmath=True)
+def _hfilter_px(src, dst, taps, x, W, r, reflect):
+    for c in range(3):
+        s = np.float32(0.0)
+        for j in range(-r, r + 1):
+            s += taps[j + r] * src[3 * _edge(x + j, W, reflect) + c]
+        dst[3 * x + c] = s
+
+
+@njit(cache=True, fastmath=True)
+def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
+    """Clip, add shot + read noise (sd = sqrt(x / full well + read^2)), encode to sRGB uint8."""
+    n3 = lin.shape[0]
+    emid, einv, ec = cur[3], cur[4], cur[5]
+    noise = _bank_row(bank, seed, y, n3)
+    o = out[y]
+    ifw, rv = np.float32(inv_full_well), np.float32(read_var)
+    for i in range(n3):
+        v = min(max(lin[i], np.float32(0.0)), np.float32(1.0))
+        v += noise[i] * np.sqrt(v * ifw + rv)
+        o[i] = np.uint8(encode(v, emid, einv, ec))
+
+
+@njit(cache=True)
+def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed, inv_full_well, read_var):
+    """The camera's uint8 frame of the uint8 scene ``img`` (H x 3W, see the module docstring).
+
+    ``cur``: :func:`curves`; ``shadow``: depth (1 = none), cos, sin, width, centre x, y; ``blob``:
+    amplitude (0 = none), x, y, sigma; ``alpha``: the print's coverage with its corner at (ax, ay);
+    ``box``: the motion blur's taps, ``taps`` the defocus kernel's (length 1 = none)."""
+    H, W3 = img.shape[0], img.shape[1]
+    out = np.empty((H, W3), np.uint8)
+    a = np.empty(W3, np.float32)
+    b = np.empty(W3, np.float32)
+    blur = box.shape[0] > 1
+    defocus = taps.shape[0] > 1
+    tmp = np.empty((H if defocus else 1, W3), np.float32)
+    for y in range(H):
+        _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
+        src = a
+        if blur:
+            _hfilter_row(a, b, box, False)
+            src = b
+        if defocus:
+            _hfilter_row(src, tmp[y], taps, True)
+        else:
+            _sensor_row(src, out, y, bank, seed, inv_full_well, read_var, cur)
+    if defocus:
+        r = taps.shape[0] // 2
+        for y in range(H):
+            a[:] = 0.0
+            for j in range(-r, r + 1):
+                t = taps[j + r]
+                src = tmp[_edge(y + j, H, True)]
+                for i in range(W3):
+                    a[i] += t * src[i]
+            _sensor_row(a, out, y, bank, seed, inv_full_well, read_var, cur)
+    return out
