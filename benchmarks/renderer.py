@@ -69,7 +69,6 @@ def main() -> None:
     args = ap.parse_args()
     cv2.setNumThreads(1)
     old_light, old_renderer = load_old("real_light"), load_old("renderer")
-    from vdock.sim import raster
     from vdock.sim.real_light import SiteCamera
     from vdock.sim.renderer import Renderer
     cfg = Config()
@@ -85,7 +84,6 @@ def main() -> None:
             "ideal light, nuisances": lambda p, r=r: r.render(*p, 0.0, nz),
             "real light 1": lambda p, r=r, lt=site.light: r.render(*p, 0.0, light=lt, blur_px=3.0),
         }
-    raster.warm_up()
     for tag in impl:  # warm-up: compilation, the noise bank
         for fn in impl[tag].values():
             for p in ps[:3]:

@@ -51,7 +51,8 @@ def _raster(polys, colours, far=None, hull=None, h=12, w=12):
     starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
     far = np.zeros(len(polys), bool) if far is None else np.array(far)
     hull = np.zeros((0, 2)) if hull is None else np.asarray(hull, float)
-    return coverage(pts, starts, np.array(colours, float), far, hull, h, w)
+    acc = coverage(pts, starts, np.array(colours, float), far, hull, h, w)
+    return np.cumsum(acc.astype(np.float64), axis=1)[:, :w]  # the running sums: coverage, premultiplied colour
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -209,26 +209,34 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
     a = np.empty(W3, np.float32)
     b = np.empty(W3, np.float32)
     blur = box.shape[0] > 1
-    defocus = taps.shape[0] > 1
-    tmp = np.empty((H if defocus else 1, W3), np.float32)
-    for y in range(H):
-        _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
-        src = a
-        if blur:
-            _hfilter_row(a, b, box, False)
-            src = b
-        if defocus:
-            _hfilter_row(src, tmp[y], taps, True)
-        else:
-            _sensor_row(src, out, y, bank, seed, inv_full_well, read_var, cur)
-    if defocus:
-        r = taps.shape[0] // 2
+    if taps.shape[0] == 1:
         for y in range(H):
-            a[:] = 0.0
-            for j in range(-r, r + 1):
-                t = taps[j + r]
-                src = tmp[_edge(y + j, H, True)]
-                for i in range(W3):
-                    a[i] += t * src[i]
-            _sensor_row(a, out, y, bank, seed, inv_full_well, read_var, cur)
+            _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
+            if blur:
+                _hfilter_row(a, b, box, False)
+                _sensor_row(b, out, y, bank, seed, inv_full_well, read_var, cur)
+            else:
+                _sensor_row(a, out, y, bank, seed, inv_full_well, read_var, cur)
+        return out
+    # defocus: the last 2r+1 rows filtered horizontally, in a ring, for the vertical pass
+    r = taps.shape[0] // 2
+    k = 2 * r + 1
+    ring = np.empty((k, W3), np.float32)
+    done = 0  # rows in the ring so far
+    for y in range(H):
+        while done <= min(H - 1, y + r):
+            _linear_row(img, done, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
+            if blur:
+                _hfilter_row(a, b, box, False)
+                _hfilter_row(b, ring[done % k], taps, True)
+            else:
+                _hfilter_row(a, ring[done % k], taps, True)
+            done += 1
+        a[:] = 0.0
+        for j in range(-r, r + 1):
+            t = taps[j + r]
+            src = ring[_edge(y + j, H, True) % k]
+            for i in range(W3):
+                a[i] += t * src[i]
+        _sensor_row(a, out, y, bank, seed, inv_full_well, read_var, cur)
     return out

@@ -139,12 +139,13 @@ def _accumulate(acc, poly, W, w1, w2, w3):
 
 @njit(cache=True)
 def coverage(pts, starts, colours, far, hull, H, W):
-    """Coverage and premultiplied colour (H x W x 4: a, b, g, r) of polygons in box coordinates.
+    """The accumulation buffer (H x W+2 x 4: a, b, g, r) of polygons in box coordinates: its running
+    sum along a row is each pixel's coverage and premultiplied colour (:func:`composite`).
 
     ``pts`` (N x 2): the polygons' vertices one after another, polygon k at
     ``pts[starts[k]:starts[k + 1]]``, colour ``colours[k]`` (b, g, r); polygons with
     ``far[k]`` lie behind the convex polygon ``hull`` (M x 2, M = 0: none) and are cut by it."""
-    acc = np.zeros((H, W + 2, 4))
+    acc = np.zeros((H, W + 2, 4), np.float32)
     m = hull.shape[0]
     hull_area2 = _signed_area2(hull) if m >= 3 else 0.0
     for k in range(starts.shape[0] - 1):
@@ -168,7 +169,16 @@ def coverage(pts, starts, colours, far, hull, H, W):
                     break
         else:
             _accumulate(acc, poly, W, c[0], c[1], c[2])
-    out = np.empty((H, W, 4), np.float32)
+    return acc
+
+
+@njit(cache=True)
+def composite(img, acc, x0, y0):
+    """Paint the layer of :func:`coverage` over ``img`` at (x0, y0), in place: each row's running sums
+    of ``acc`` are the coverage a and premultiplied b, g, r, so a pixel is img * (1 - a) + (b, g, r).
+    Returns the coverage (H x W float32, the layer's box)."""
+    H, W = acc.shape[0], acc.shape[1] - 2
+    alpha = np.empty((H, W), np.float32)
     for y in range(H):
         s0 = s1 = s2 = s3 = 0.0
         for x in range(W):
@@ -176,33 +186,13 @@ def coverage(pts, starts, colours, far, hull, H, W):
             s1 += acc[y, x, 1]
             s2 += acc[y, x, 2]
             s3 += acc[y, x, 3]
-            out[y, x, 0] = s0
-            out[y, x, 1] = s1
-            out[y, x, 2] = s2
-            out[y, x, 3] = s3
-    return out
-
-
-@njit(cache=True)
-def composite(img, cov, x0, y0):
-    """Paint the premultiplied layer ``cov`` (coverage a, b, g, r) over ``img`` at (x0, y0), in place;
-    returns the coverage (H x W float32 of the layer's box)."""
-    H, W = cov.shape[0], cov.shape[1]
-    alpha = np.empty((H, W), np.float32)
-    for y in range(H):
-        for x in range(W):
-            a = min(max(cov[y, x, 0], 0.0), 1.0)
+            a = min(max(s0, 0.0), 1.0)
             alpha[y, x] = a
+            if a <= 0.0:
+                continue
             k = 1.0 - a
-            for c in range(3):
-                v = img[y0 + y, x0 + x, c] * k + cov[y, x, c + 1] + 0.5
-                img[y0 + y, x0 + x, c] = np.uint8(min(max(v, 0.0), 255.0))
+            px = img[y0 + y, x0 + x]
+            px[0] = np.uint8(min(max(px[0] * k + s1 + 0.5, 0.0), 255.0))
+            px[1] = np.uint8(min(max(px[1] * k + s2 + 0.5, 0.0), 255.0))
+            px[2] = np.uint8(min(max(px[2] * k + s3 + 0.5, 0.0), 255.0))
     return alpha
-
-
-def warm_up() -> None:
-    """Compile (or load from the disk cache) both kernels for the types the renderer passes."""
-    sq = np.array([[1.0, 1.0], [3.0, 1.0], [3.0, 3.0], [1.0, 3.0]])
-    cov = coverage(np.concatenate([sq, sq + 0.5]), np.array([0, 4, 8], np.int64), np.ones((2, 3)),
-                   np.array([False, True]), sq, 5, 5)
-    composite(np.zeros((5, 5, 3), np.uint8), cov, 0, 0)
