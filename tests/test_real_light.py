@@ -140,3 +140,32 @@ def test_jpeg_box_is_the_whole_frame_jpeg_there(cfg, quality):
         outside[y0:y1, x0:x1] = False
         assert np.array_equal(part[outside], img[outside])
         assert not np.array_equal(part[y0:y1, x0:x1], img[y0:y1, x0:x1])
+
+
+def test_jpeg_is_kept_to_the_print_blocks_or_the_whole_empty_frame(cfg):
+    """Same draws with and without JPEG: with the print in view the frames differ only in the
+    16 px blocks around it; without it, all over."""
+    cfg.sim.real_light = 1.0
+    site = SiteCamera.of(cfg, 4)
+    r = Renderer(site.cfg, seed=4, clutter=120)
+    pose = (25.0, -170.0, math.atan2(170, -25) + 0.05, 0.0)
+    img, alpha = r.render_layers(*pose)
+    ys, xs = np.nonzero(alpha > 0)
+    seen = {"print": 0, "empty": 0}
+    for k in range(12):
+        for kind, a in (("print", alpha), ("empty", None)):
+            la, lb = (SiteCamera.of(cfg, 4).light for _ in range(2))
+            la.rng, lb.rng = np.random.default_rng(k), np.random.default_rng(k)
+            with_jpeg, without = la.apply(img, a, 2.0), lb.apply(img, a, 2.0, jpeg=False)
+            diff = np.any(with_jpeg != without, axis=2)
+            if not diff.any():
+                continue  # no JPEG drawn this frame
+            seen[kind] += 1
+            dy, dx = np.nonzero(diff)
+            if kind == "print":
+                reach = 16 + 2 + 5 + 1  # a block, the blur, the defocus
+                assert dx.min() >= xs.min() - reach and dx.max() <= xs.max() + reach
+                assert dy.min() >= ys.min() - reach and dy.max() <= ys.max() + reach
+            else:
+                assert dx.min() < 16 and dx.max() >= 624 and dy.min() < 16 and dy.max() >= 464
+    assert seen["print"] >= 3 and seen["empty"] >= 3

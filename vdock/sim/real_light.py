@@ -13,7 +13,9 @@ in the order light goes through it:
 - per frame (:meth:`Light.apply`): a soft-edged shadow across part of the view in
   about a third of the frames, a specular highlight of the glossy print on the
   marker, horizontal motion blur (the caller passes the blur of the camera's turn
-  during the exposure), defocus, shot noise plus read noise, JPEG.
+  during the exposure), defocus, shot noise plus read noise, JPEG: one compiled
+  pass (:mod:`vdock.sim.light_kernels`) and, with the print in view, JPEG only in
+  the blocks around it (:func:`jpeg_box`, identical there to a whole-frame JPEG).
 
 Severity 0 is the ideal camera (the image is returned unchanged); severity 1 is at
 least as harsh as each effect's range above.  All randomness comes from the
@@ -188,13 +190,14 @@ class Light:
                      1.0 / self.shot_full_well, (self.read_sigma / 255.0) ** 2).reshape(h, w, 3)
         if jpeg and sensor and rng.random() < 0.7:
             quality = int(rng.uniform(60, 95))
-            if marker_alpha is not None:  # where the print's colours spread to, blurred
+            ys, xs = np.nonzero(marker_alpha > 0) if marker_alpha is not None else ((), ())
+            if len(xs):  # the blocks the print's colours reach, blurred
                 reach = len(box) // 2 + len(taps) // 2 + 1
-                ys, xs = np.nonzero(marker_alpha > 0)
-                if len(xs):
-                    x0, y0 = int(xs.min()) + alpha_at[0], int(ys.min()) + alpha_at[1]
-                    x1, y1 = int(xs.max()) + alpha_at[0] + 1, int(ys.max()) + alpha_at[1] + 1
-                    jpeg_box(out, quality, (x0 - reach, y0 - reach, x1 + reach, y1 + reach))
+                x0, y0 = int(xs.min()) + alpha_at[0] - reach, int(ys.min()) + alpha_at[1] - reach
+                x1, y1 = int(xs.max()) + alpha_at[0] + 1 + reach, int(ys.max()) + alpha_at[1] + 1 + reach
+                jpeg_box(out, quality, (x0, y0, x1, y1))
+            else:  # no print in view: the whole frame, as a false detection may come from anywhere
+                jpeg_box(out, quality, (0, 0, w, h))
         return out
 
 
@@ -207,8 +210,8 @@ def jpeg_box(img: np.ndarray, quality: int, box: tuple[int, int, int, int]) -> N
     Those pixels come out exactly as from a JPEG of the whole frame: the blocks are coded on
     their own, and the decoder's chroma upsampling, the one step that looks across a block
     edge, reads at most one chroma sample beyond it, so the image is coded with one more
-    macro block all round and only the inner blocks are kept.  The rest of the frame gets
-    no JPEG artefacts (a whole frame's JPEG of a noisy frame costs ~3 ms)."""
+    macro block all round and only the inner blocks are kept (a whole frame's JPEG of a noisy
+    frame costs ~3 ms)."""
     h, w = img.shape[:2]
     m = _MCU_PX
     x0, y0 = max(0, box[0] // m * m), max(0, box[1] // m * m)
