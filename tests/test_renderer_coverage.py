@@ -133,3 +133,19 @@ def test_marker_extent_lands_on_the_camera_model(cfg):
             mid = int(round((top + bottom) / 2))
             assert mid + 0.5 - float(alpha[:mid + 1, u].sum()) == pytest.approx(top, abs=0.05)
             assert mid + 0.5 + float(alpha[mid + 1:, u].sum()) == pytest.approx(bottom, abs=0.05)
+
+
+def test_no_background_at_the_spine_under_distortion(cfg):
+    """Both faces in view under strong distortion: neither panel hides the other, so the pixels
+    around B are fully covered (cutting the far panel by the near one's hull, which the curved
+    edges make larger than the panel, took a strip of up to 0.2 px out of it 10 px from B)."""
+    from vdock.sim.virtual_camera import VirtualCamera
+    cfg.camera.distortion = [-0.3, 0.1, 0.001, -0.001, 0.0]
+    x, y = 40, -120
+    h = math.atan2(-y, -x) + 0.35
+    _, alpha = Renderer(cfg, seed=7, clutter=0).render_layers(x, y, h, 0.0)
+    t = VirtualCamera(cfg).observe(x, y, h, 0.0)
+    v0, v1 = int(math.ceil(t.vertices["B"].v)) + 3, int(t.vertices["B"].v + t.dl) - 3
+    u = int(round(t.u_B))
+    assert v1 - v0 > 10
+    assert alpha[v0:v1, u - 15:u + 16].min() > 1.0 - 1e-3  # up to 1e-4: chords of a curve that differ

@@ -159,15 +159,19 @@ class Renderer:
         dx, dy = pts[:, 0] - pose.x_cm, pts[:, 1] - pose.y_cm
         return np.stack([dx * s - dy * c, pose.z_cm - pts[:, 2], dx * c + dy * s], axis=1)
 
-    def _polygons(self, pose: CameraPose) -> list[list[tuple[np.ndarray, tuple[float, float, float]]]]:
-        """Projected (distorted) polygons of the visible panel sides, one list per panel, far to near."""
+    def _polygons(self, pose: CameraPose) -> tuple[list[list[tuple[np.ndarray, tuple[float, float, float]]]], bool]:
+        """Projected (distorted) polygons of the visible panel sides, one list per panel, far to near;
+        and whether one can hide the other: only with a back in view (the camera in front of both
+        faces is inside the V's wedge, which is convex, so no line of sight crosses a panel)."""
         cam = self.cam
         panels = []
+        backs = False
         for p in (self.marker.left, self.marker.right):
             mid = p.point(p.length_cm / 2)
             dist = math.hypot(mid[0] - pose.x_cm, mid[1] - pose.y_cm)
-            side = self._front[p.name] if p.face_seen_from(pose.x_cm, pose.y_cm) else self._back[p.name]
-            panels.append((dist, side))
+            face = p.face_seen_from(pose.x_cm, pose.y_cm)
+            backs = backs or not face
+            panels.append((dist, self._front[p.name] if face else self._back[p.name]))
         panels.sort(key=lambda t: -t[0])
         out = []
         for _, side in panels:
@@ -185,7 +189,7 @@ class Renderer:
                                                             cam.distortion), q.bgr))
             if polys:
                 out.append(polys)
-        return out
+        return out, backs and len(out) > 1
 
     # ------------------------------------------------------------------ drawing
     def render_clean(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
@@ -209,7 +213,7 @@ class Renderer:
         cam = self.cam
         pose = CameraPose.of(x_cm, y_cm, heading_rad, servo_deg, cam.height_cm)
         img = self._background_view(pose.bearing_rad)
-        panels = self._polygons(pose) if marker else []
+        panels, hides = self._polygons(pose) if marker else ([], False)
         if not panels:
             return img, None, (0, 0)
         polys = [pc for panel in panels for pc in panel]
@@ -224,9 +228,9 @@ class Renderer:
         pts = allpts - np.array([x0 - 0.5, y0 - 0.5])
         starts = np.cumsum([0] + [len(p) for p, _ in polys]).astype(np.int64)
         colours = np.array([bgr for _, bgr in polys], np.float64)
-        far = np.array([len(panels) > 1 and k < len(panels[0]) for k in range(len(polys))])
+        far = np.array([hides and k < len(panels[0]) for k in range(len(polys))])
         hull = np.zeros((0, 2))
-        if len(panels) > 1:  # the near panel's outline, which hides the far one's polygons
+        if hides:  # the near panel's outline (its hull: exact without lens distortion) hides the far one
             near = pts[starts[len(panels[0])]:]
             hull = near[cv2.convexHull(near.astype(np.float32), returnPoints=False)[:, 0]]
         cov = coverage(pts, starts, colours, far, np.ascontiguousarray(hull), y1 - y0, x1 - x0)
