@@ -388,7 +388,7 @@ def test_sim_log_is_on_disk_while_it_runs(tmp_path):
     assert p.poll() is None and rows >= 30  # rows on disk long before the run ends
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
-    assert p.returncode == 130 and "Traceback" not in err and err.strip() == "vdock: interrupted"
+    assert p.returncode == 130 and "Traceback" not in err and err.strip() == "vdock: interrupted", (p.returncode, err)
     assert log.read_text().count("\n") >= rows
 
 
