@@ -1,8 +1,10 @@
 """``vdock eval --cluster`` and ``vdock sweep --cluster`` on a real Dask LocalCluster of 2 worker processes."""
 
+import contextlib
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -136,3 +138,118 @@ def test_without_dask_one_line():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": str(ROOT)})
     refused(r, NEEDS_DASK)
+
+
+@contextlib.contextmanager
+def dask_processes(workers: int = 1, scheduler_vdock: bool = True, worker_vdock: bool = True):
+    """A ``dask scheduler`` and ``dask worker`` processes (each with vdock importable or not); yields
+    (address, the scheduler's Popen); every process is killed at the end."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    bare = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+    def start(args, vdock):
+        return subprocess.Popen([sys.executable, "-m", *args], cwd="/", stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env={**bare, "PYTHONPATH": str(ROOT)} if vdock else bare)
+
+    procs = [start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
+                    "--no-dashboard"], scheduler_vdock)]
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the scheduler did not start"
+                time.sleep(0.2)
+        procs += [start(["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
+                         "--no-dashboard"], worker_vdock) for _ in range(workers)]
+        with distributed.Client(address, set_as_default=False) as c:
+            c.wait_for_workers(workers, timeout=30)
+        yield address, procs[0]
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+
+
+def _kill_when_running(address: str, scheduler: subprocess.Popen) -> None:
+    """SIGKILL the scheduler as soon as it has a task running on a worker."""
+    with distributed.Client(address, set_as_default=False) as c:
+        deadline = time.monotonic() + 60
+        while not any(c.processing().values()):
+            assert time.monotonic() < deadline, "no task started"
+            time.sleep(0.1)
+    scheduler.kill()
+
+
+def _lost(r: subprocess.CompletedProcess, address: str) -> None:
+    assert r.returncode == 3, (r.returncode, r.stdout[-500:], r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+    assert f"lost the cluster at {address}" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("command", ["eval", "sweep"])
+def test_scheduler_killed_midway_is_exit_3_and_nothing_stored(tmp_path, command):
+    """kill -9 of the scheduler during the runs: one line, exit 3, no report (eval) and no point
+    stored (sweep: a resume recomputes it), never runs counted as "cancelled"."""
+    args = ["--runs", "3", "--camera", "rendered", "--out", tmp_path / "o"]
+    if command == "sweep":
+        args += ["--set", "decision.pid_w.kp=0.004,0.006"]
+    with dask_processes() as (address, scheduler):
+        with subprocess.Popen([sys.executable, "-m", "vdock.cli", command, "--cluster", address, *map(str, args)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env={**os.environ, "PYTHONPATH": str(ROOT)}) as p:
+            _kill_when_running(address, scheduler)
+            out, err = p.communicate(timeout=120)
+    _lost(subprocess.CompletedProcess(p.args, p.returncode, out, err), address)
+    assert not (tmp_path / "o" / "report.json").exists()
+    assert not list((tmp_path / "o").rglob("*.csv")) and not list((tmp_path / "o").glob("points/*.json"))
+
+
+def test_scheduler_or_workers_without_vdock_refused_in_one_line(tmp_path):
+    for where, kw in (("the scheduler", {"scheduler_vdock": False}), ("worker", {"worker_vdock": False})):
+        with dask_processes(**kw) as (address, _):
+            t0 = time.monotonic()
+            r = cli("eval", "--runs", "4", "--cluster", address, "--out", tmp_path / "o")
+        assert r.returncode == 3 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        assert f"{where}" in r.stderr and "cannot import vdock (ModuleNotFoundError: No module named" in r.stderr
+        assert "install vdock (the same version) where" in r.stderr, r.stderr
+        assert not (tmp_path / "o").exists() and time.monotonic() - t0 < 20
+
+
+def test_unusable_addresses_refused_fast_and_without_a_client(tmp_path):
+    for addr, needle in (("ucx://127.0.0.1:1", "the scheme ucx:// is not one of"),
+                         ("tls://127.0.0.1:1", "the scheme tls:// is not one of"),
+                         ("inproc://x", "the scheme inproc:// is not one of"),
+                         ("tcp://127.0.0.1:1", "connection refused at 127.0.0.1:1"),
+                         ("127.0.0.1:1", "connection refused at 127.0.0.1:1"),
+                         ("tcp://no-such-host.invalid:8786", "cannot resolve host no-such-host.invalid")):
+        t0 = time.monotonic()
+        refused(cli("eval", "--runs", "2", "--cluster", addr, "--out", tmp_path / "o"), needle)
+        assert time.monotonic() - t0 < 10, addr
+    assert not (tmp_path / "o").exists()
+
+
+def test_no_workers_left_is_said_once():
+    """Every worker of a separate scheduler dies mid-run: said once on stderr, the runs wait."""
+    notes: list[str] = []
+    with dask_processes(workers=1) as (address, _):
+        with Cluster(address, notify=notes.append) as c:
+            pid = next(iter(c.client.run(os.getpid).values()))
+
+            def kill_worker(it):
+                for item in it:
+                    os.kill(pid, signal.SIGKILL)
+                    deadline = time.monotonic() + 20
+                    while not any("no workers left" in n for n in notes) and time.monotonic() < deadline:
+                        time.sleep(0.1)
+                    raise KeyboardInterrupt  # the remaining runs would wait for a worker forever
+                    yield item
+
+            with pytest.raises(KeyboardInterrupt):
+                c.run_many(Config(), EvalSettings(), 20, progress=kill_worker)
+    assert sum(f"no workers left at {address}: the runs wait for one" in n for n in notes) == 1, notes

@@ -104,9 +104,9 @@ def run_one(args: tuple[int, int, dict, dict]) -> RunResult:
 
 
 def error_reason(exc: BaseException) -> str:
-    """A run's failure reason for an exception: ``error: <type>: <first line>``."""
+    """A run's failure reason for an exception: ``error: <type>: <first line>`` (the whole line)."""
     text = str(exc).strip().splitlines()
-    return f"error: {type(exc).__name__}" + (f": {text[0][:200]}" if text else "")
+    return f"error: {type(exc).__name__}" + (f": {text[0]}" if text else "")
 
 
 def failed_run(i: int, seed: int, set_d: dict, reason: str) -> RunResult:
