@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 
 import pytest
 
@@ -23,7 +24,7 @@ def test_grid_ranked_plotted_and_resumed(tmp_path):
     out = tmp_path / "sw"
     r = cli("sweep", *GRID, "--jobs", "2", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "4 point(s) x 4 runs: 4 computed, 0 reused" in r.stdout
+    assert "4 points x 4 runs: 4 computed, 0 reused" in r.stdout
     rows = _rows(out / "results.csv")
     assert [int(x["rank"]) for x in rows] == [1, 2, 3, 4]
     assert {(x["decision.pid_w.kp"], x["failure.max_retries"]) for x in rows} == \
@@ -135,3 +136,56 @@ def test_ranking_order():
            {"id": "g", "report": _rep(0.0, 0.0, None, None, None)}]
     assert [p["id"] for p in ranked(pts)] == ["f", "e", "d", "c", "b", "a", "g"]
     assert [p["rank"] for p in ranked(pts)] == list(range(1, 8))
+
+
+def test_a_key_inside_another_refused():
+    for sets in (["decision.pid_w.kp=0.003", "decision.pid_w={kp: 0.005}"],
+                 ["decision.pid_w={kp: 0.005}", "decision.pid_w.kp=0.003"]):
+        with pytest.raises(VdockError, match="one is inside the other"):
+            build_points(Config(), sets)
+    build_points(Config(), ["decision.pid_w.kp=1", "decision.pid_w.kd=1"])  # siblings are fine
+
+
+def test_a_huge_grid_is_counted_first_and_refused_above_the_limit(tmp_path):
+    big = ["--set", "decision.pid_w.kp=" + ",".join(str(k) for k in range(1, 41)),
+           "--set", "decision.pid_w.kd=" + ",".join(str(k) for k in range(1, 41)),
+           "--set", "failure.max_retries=" + ",".join(str(k) for k in range(40))]
+    refused(cli("sweep", *big, "--out", tmp_path / "o"), "64000 points (40 x 40 x 40 values) is more than "
+                                                           "--max-points 10000")
+    said: list[int] = []
+    _, pts = build_points(Config(), ["decision.pid_w.kp=1,2", "failure.max_retries=0,1,2"], announce=said.append)
+    assert said == [6] and len(pts) == 6
+    with pytest.raises(VdockError, match="6 points"):
+        build_points(Config(), ["decision.pid_w.kp=1,2", "failure.max_retries=0,1,2"], max_points=5)
+    r = cli("sweep", "--set", "decision.pid_w.kp=0.004", "--runs", "2", "--out", tmp_path / "one")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "1 point x 2 runs: 1 computed" in r.stdout
+
+
+def test_a_users_file_named_like_a_sweep_output_is_never_overwritten(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "results.csv").write_text("my own results\n")
+    for extra in ([], ["--force"]):
+        refused(cli("sweep", "--set", "decision.pid_w.kp=0.004", "--runs", "2", "--out", out, *extra),
+                "results.csv in it is not from a sweep (no sweep.json)")
+    assert (out / "results.csv").read_text() == "my own results\n" and sorted(os.listdir(out)) == ["results.csv"]
+
+
+def test_a_point_missing_its_csv_is_recomputed(tmp_path):
+    out = tmp_path / "sw"
+    args = ["sweep", "--set", "decision.pid_w.kp=0.004,0.006", "--runs", "2", "--out", out]
+    assert cli(*args).returncode == 0
+    csv_file = sorted((out / "points").glob("*.csv"))[0]
+    before = csv_file.read_text()
+    csv_file.unlink()
+    r = cli(*args)
+    assert r.returncode == 0 and "1 computed, 1 reused" in r.stdout, (r.stdout, r.stderr[-2000:])
+    assert csv_file.read_text() == before
+
+
+def test_retries_without_cluster_refused(tmp_path):
+    for command in ("eval", "sweep"):
+        extra = ["--set", "decision.pid_w.kp=0.004"] if command == "sweep" else []
+        refused(cli(command, *extra, "--runs", "2", "--retries", "3", "--out", tmp_path / "o"),
+                "--retries needs --cluster")

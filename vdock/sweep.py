@@ -15,7 +15,7 @@ import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from vdock import __version__, yamlfile
 from vdock.calibration.config_edit import nested
@@ -89,11 +89,16 @@ def _apply(base: Config, overrides: dict[str, Any]) -> Config:
     return from_dict(nested(overrides), copy.deepcopy(base), "--set")
 
 
-def build_points(base: Config, sets: list[str], zip_lists: bool = False) -> tuple[list[str], list[Point]]:
+MAX_POINTS = 10_000  # above this a sweep needs --max-points (each point is a whole evaluation)
+
+
+def build_points(base: Config, sets: list[str], zip_lists: bool = False, max_points: int = MAX_POINTS,
+                 announce: Callable[[int], None] = lambda n: None) -> tuple[list[str], list[Point]]:
     """The keys and points of the sweep given by the ``--set`` texts: their grid (every
     combination), or with ``zip_lists`` the i-th value of every key together.  Everything is
-    checked before any work: syntax, keys given twice, a value the schema refuses, two points
-    with the same config."""
+    checked before any work: syntax, keys given twice or inside another key, a value the schema
+    refuses, more than ``max_points`` points, two points with the same config.  ``announce`` gets
+    the number of points before they are made (slow for a big grid)."""
     if not sets:
         raise InputError("--set: give at least one KEY=V1,V2,... to sweep over")
     parsed: dict[str, list] = {}
@@ -101,6 +106,10 @@ def build_points(base: Config, sets: list[str], zip_lists: bool = False) -> tupl
         key, values = parse_set(text)
         if key in parsed:
             raise InputError(f"--set {key}: given twice")
+        inside = next((k for k in parsed if key.startswith(k + ".") or k.startswith(key + ".")), None)
+        if inside is not None:
+            raise InputError(f"--set {key} and --set {inside}: one is inside the other (a point would lose "
+                             f"one of them); give the inner keys only")
         for v in values:  # each value alone first, so the error names this key and value
             _apply(base, {key: v})
         parsed[key] = values
@@ -110,9 +119,14 @@ def build_points(base: Config, sets: list[str], zip_lists: bool = False) -> tupl
         if len(lengths) > 1:
             raise InputError("--zip: the --set lists differ in length ("
                              + ", ".join(f"{k} {len(v)}" for k, v in parsed.items()) + ")")
-        combos = list(zip(*parsed.values()))
+        count = len(next(iter(parsed.values())))
     else:
-        combos = list(itertools.product(*parsed.values()))
+        count = math.prod(len(v) for v in parsed.values())
+    if count > max_points:
+        raise InputError(f"--set: {count} points (" + " x ".join(str(len(v)) for v in parsed.values())
+                         + f" values) is more than --max-points {max_points}; raise it to run them all")
+    announce(count)
+    combos = zip(*parsed.values()) if zip_lists else itertools.product(*parsed.values())
     points, seen = [], {}
     for combo in combos:
         cfg = _apply(base, dict(zip(keys, combo)))

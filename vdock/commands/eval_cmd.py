@@ -31,7 +31,7 @@ def add_eval_arguments(p, default_runs: int) -> None:
     p.add_argument("--jobs", type=integer(1, 256), default=None, help="worker processes (default 1)")
     p.add_argument("--cluster", metavar="ADDRESS",
                    help="run on the Dask scheduler at ADDRESS (tcp://host:8786) instead of local processes")
-    p.add_argument("--retries", type=integer(0, 100), default=2,
+    p.add_argument("--retries", type=integer(0, 100), default=None,
                    help="with --cluster: times a run that raises is tried again (default 2)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
     from vdock.cli import add_light
@@ -66,6 +66,8 @@ def eval_settings(args, cfg: config.Config):
         cfg.sim.real_light = args.light
     if args.cluster is not None and args.jobs is not None:
         raise InputError("--jobs and --cluster: give one (a cluster has its own workers)")
+    if args.cluster is None and args.retries is not None:
+        raise InputError("--retries needs --cluster (a local run that raises is not tried again)")
     s = EvalSettings(camera=args.camera)
     if args.camera == "rendered":
         # the rendered camera has its own noise and misses, and its own tracker: no feature-level extras
@@ -92,7 +94,7 @@ def open_runner(args, notify: Callable[[str], None]) -> Iterator[tuple[Runner, s
         return
     from vdock.sim.cluster import Cluster
 
-    with Cluster(args.cluster, retries=args.retries, notify=notify) as c:
+    with Cluster(args.cluster, retries=2 if args.retries is None else args.retries, notify=notify) as c:
         yield c.run_many, f"cluster {args.cluster} ({c.workers()} workers)"
 
 

@@ -22,8 +22,12 @@ from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_run
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_run_dir
 from vdock.runlog import write_json, write_rows
-from vdock.sweep import (POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file, load_point,
+from vdock.argtypes import integer
+from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file, load_point,
                          ranked, read_sweep, result_row)
+
+
+ANNOUNCE_POINTS = 1000  # from this many points, their count is said before they are checked
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -33,12 +37,14 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--zip", action="store_true",
                    help="a list instead of a grid: point i takes the i-th value of every --set")
     add_eval_arguments(p, default_runs=100)
+    p.add_argument("--max-points", type=integer(1, 10**9), default=MAX_POINTS, metavar="N",
+                   help=f"refuse a grid of more points than this (default {MAX_POINTS})")
     p.add_argument("--out", default="runs/sweep", metavar="DIR", help="sweep folder (default runs/sweep)")
     add_force(p)
     add_config(p)
 
 
-def _check_out(out: Path, sweep_id: str, args) -> dict | None:
+def _check_out(out: Path, sweep_id: str, args, plots: list[str]) -> dict | None:
     """Refuse or accept ``--out`` before any work; returns the earlier sweep found there, if any."""
     prev = read_sweep(out) if out.is_dir() else None
     same = prev is not None and prev["sweep"] == sweep_id
@@ -46,6 +52,11 @@ def _check_out(out: Path, sweep_id: str, args) -> dict | None:
         raise InputError(f"--out {out}: holds another sweep ({len(prev.get('points', []))} points over "
                          f"{', '.join(prev.get('keys', []))}); add --force to replace it (points the two share "
                          f"are kept), or choose another folder")
+    if prev is None and out.is_dir():  # not a sweep's folder: a file named like our outputs is the user's
+        theirs = [n for n in (*RESULT_FILES, *plots, POINTS_DIR) if (out / n).exists() or (out / n).is_symlink()]
+        if theirs:
+            raise InputError(f"--out {out}: {theirs[0]} in it is not from a sweep (no {SWEEP_FILE}) and would be "
+                             f"overwritten, even with --force; choose another folder")
     check_run_dir(out, "--out", args.force or same, (SWEEP_FILE, *RESULT_FILES), (args.config,))
     return prev
 
@@ -78,14 +89,20 @@ def run(args) -> int:
 
     base = config.load(args.config)
     s = eval_settings(args, base)
-    keys, points = build_points(base, args.sets, args.zip)
+    def announce(n: int) -> None:  # a big grid takes a while to check, point by point: say what comes
+        if n >= ANNOUNCE_POINTS:
+            say(f"sweep: {_count(n, 'point')} x {_count(args.runs, 'run')} = {_count(n * args.runs, 'run')}; "
+                f"checking every point's config")
+
+    keys, points = build_points(base, args.sets, args.zip, args.max_points, announce)
     sweep_id = assign_ids(points, s, args.runs, args.seed)
     out = Path(args.out)
-    prev = _check_out(out, sweep_id, args)
+    plot_names = [f"sweep_{k}.png" for k in keys]
+    prev = _check_out(out, sweep_id, args, plot_names)
     record = {"sweep": sweep_id, "keys": keys, "set": args.sets, "zip": args.zip, "runs": args.runs,
               "seed": args.seed, "settings": asdict(s), "config_file": args.config,
               "points": [{"id": p.id, "overrides": p.overrides} for p in points],
-              "plots": [f"sweep_{k}.png" for k in keys]}
+              "plots": plot_names}
     done, reused = [], 0
     t0 = time.perf_counter()
     with open_runner(args, say) as (run_many, where):
@@ -93,8 +110,8 @@ def run(args) -> int:
         bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
         for k, p in enumerate(points):
             stored = out / POINTS_DIR / f"{p.id}.json"
-            d = load_point(stored, p.id)
-            if d is None:
+            d = load_point(stored, p.id) if stored.with_suffix(".csv").is_file() else None
+            if d is None:  # not there, or half of it: computed (again)
                 t1 = time.perf_counter()
                 results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"))
                 report_errors(results)
@@ -123,7 +140,7 @@ def run(args) -> int:
 def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, where: str, out: Path,
                    plots: list[Path]) -> None:
     n = len(best)
-    print(f"{n} point(s) x {best[0]['report']['runs']} runs: {n - reused} computed, {reused} reused "
+    print(f"{_count(n, 'point')} x {_count(best[0]['report']['runs'], 'run')}: {n - reused} computed, {reused} reused "
           f"(already in {out}), {wall:.1f} s wall, {where}")
     for p in best:
         r = p["report"]
@@ -137,3 +154,8 @@ def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, 
               f"({100 * lo:.1f}-{100 * hi:.1f} %){extra}{fails}")
     print("wrote " + ", ".join(str(q) for q in [out / "results.csv", out / "results.json", *plots]))
 
+
+
+def _count(n: int, thing: str) -> str:
+    """``1 point``, ``2 points``."""
+    return f"{n} {thing}" + ("" if n == 1 else "s")

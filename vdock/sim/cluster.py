@@ -269,7 +269,8 @@ class Cluster:
                     self._check_alive()
                     raise self._lost(f"run {i} was {fut.status} by the scheduler")
                 fut.release()
-        except (CancelledError, OSError, distributed.comm.CommClosedError, distributed.client.ClosedClientError) as exc:
+        except (CancelledError, OSError, distributed.comm.CommClosedError,
+                distributed.client.ClosedClientError) as exc:
             raise self._lost(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__) from None
         except BaseException:
             try:
