@@ -7,7 +7,9 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import pytest
 
@@ -148,7 +150,12 @@ def dask_processes(workers: int = 1, scheduler_vdock: bool = True, worker_vdock:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     address = f"tcp://127.0.0.1:{port}"
-    bare = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    # without vdock: a vdock on the path that cannot be imported (what a machine without it sees,
+    # even where some vdock is in site-packages)
+    shim = Path(tempfile.mkdtemp()) / "vdock"
+    shim.mkdir()
+    (shim / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'vdock'\", name='vdock')\n")
+    bare = {**os.environ, "PYTHONPATH": str(shim.parent)}
 
     def start(args, vdock):
         return subprocess.Popen([sys.executable, "-m", *args], cwd="/", stdout=subprocess.DEVNULL,

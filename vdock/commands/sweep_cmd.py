@@ -17,14 +17,14 @@ from dataclasses import asdict
 from pathlib import Path
 
 from vdock import config
+from vdock.argtypes import integer
 from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
                                      say, write_runs)
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_run_dir
 from vdock.runlog import write_json, write_rows
-from vdock.argtypes import integer
-from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file, load_point,
-                         ranked, read_sweep, result_row)
+from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file,
+                         load_point, ranked, read_sweep, result_row)
 
 
 ANNOUNCE_POINTS = 1000  # from this many points, their count is said before they are checked
