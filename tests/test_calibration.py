@@ -199,10 +199,14 @@ def test_colour_class_fit():
         fit_classes(samples({"red": 4, "yellow": 10, "green": 60, "blue": 115}), margin=8)
 
 
-def test_colours_without_the_marker(tmp_path):
+@pytest.mark.parametrize("view", [np.full((480, 640, 3), 90, np.uint8),  # no marker in it
+                                  np.full((1, 1, 3), 9, np.uint8)],  # too small for one (the band finder's resize)
+                         ids=["grey view", "1x1 image"])
+def test_colours_without_the_marker(tmp_path, view):
+    """A folder of views without the marker: found in none, one line, no traceback."""
     d = tmp_path / "views"
     d.mkdir()
-    cv2.imwrite(str(d / "grey.png"), np.full((480, 640, 3), 90, np.uint8))
+    cv2.imwrite(str(d / "a.png"), view)
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "found in none" in r.stderr and r.stderr.count("\n") == 1, r.stderr
@@ -243,13 +247,3 @@ def test_colours_that_find_fewer_views_are_not_written(cfg, tmp_path, monkeypatc
     err = capsys.readouterr().err
     assert "not written" in err and "is unchanged" in err and err.count("\n") == 1, err
     assert conf.read_text() == "detector:\n  downsample: 2   # mine\n"
-
-
-def test_colours_on_images_too_small_for_the_marker(tmp_path):
-    """A folder of 1x1 images: found in none, one line, no traceback (the band finder's resize)."""
-    d = tmp_path / "views"
-    d.mkdir()
-    cv2.imwrite(str(d / "a.png"), np.full((1, 1, 3), 9, np.uint8))
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d)],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "found in none" in r.stderr and r.stderr.count("\n") == 1, r.stderr

@@ -203,7 +203,7 @@ class ColourAdapter:
         self.run = self.run + 1 if confident else 0
         if self.run < _MIN_RUN:
             return False
-        before = (self.lut().tobytes(), self.sat_min())
+        before = (self.ranges(), self.sat_min())
         for n, (h, s) in measure(img, det).items():
             if s <= 0 or not self._plausible(n, h):
                 continue
@@ -211,7 +211,7 @@ class ColourAdapter:
             self.hue[n] = h if ph is None else (ph + _EMA * _ang(ph, h)) % 360.0
             self.sat[n] = s if ps is None else ps + _EMA * (s - ps)
         self.updates += 1
-        return (self.lut().tobytes(), self.sat_min()) != before
+        return (self.ranges(), self.sat_min()) != before
 
     def _plausible(self, name: str, h: float) -> bool:
         """An observation within reach of its configured class (else it is not that colour)."""

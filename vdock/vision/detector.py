@@ -33,6 +33,7 @@ from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, Vertex
 from vdock.vision.kernels import banded_runs, classify_patch, column_band_class, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
+_SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
 
 
 @dataclass
@@ -101,7 +102,7 @@ class MarkerDetector:
         (online adaptation, vision/colour_adapt.py); None: the configured ones."""
         self._lut = _hue_lut(self.d) if lut is None else lut
         m = list(self._model)
-        m[5] = float(self.d.norm_sat_min if norm_sat_min is None else norm_sat_min)
+        m[_SAT_MIN] = float(self.d.norm_sat_min if norm_sat_min is None else norm_sat_min)
         self._model = tuple(m)
 
     # ------------------------------------------------------------------ public
@@ -253,7 +254,7 @@ class MarkerDetector:
             if refs is None:
                 return False
             patch = classify_patch(np.ascontiguousarray(patch), np.array(refs[0]), np.array(refs[1]), self._lut,
-                                   self._model[5])
+                                   self._model[_SAT_MIN])
         if not patch.size:
             return False
         hit = patch == cid
