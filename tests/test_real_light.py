@@ -53,10 +53,11 @@ def test_curves_follow_srgb():
     enc = np.array([encode(v, emid, einv, ec) for v in x])
     exact = np.floor(_srgb_encode(x.astype(np.float64)) + 0.5)
     assert np.abs(np.floor(enc) - exact).max() <= 1
-    assert np.mean(np.floor(enc) != exact) < 1e-3  # only where the curve is within 3e-4 of a half level
+    assert np.mean(np.floor(enc) != exact) < 3e-3  # only where the curve is within 0.011 of a half level
 
 
-@pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "defocus", "all"])
+@pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "blur15", "defocus", "defocus3",
+                                  "defocus9", "all"])
 def test_one_pass_matches_the_numpy_formulas(cfg, case):
     """Noise off: the compiled pass gives, to one level, what decode, vignette x shadow gain,
     channel gains, the highlight, cv2.filter2D's box, cv2.GaussianBlur and encode give."""
@@ -72,10 +73,15 @@ def test_one_pass_matches_the_numpy_formulas(cfg, case):
     if case in ("highlight", "all"):
         ys, xs = np.nonzero(alpha > 0.5)
         blob = np.array([0.4, float(xs[len(xs) // 2]), float(ys[len(xs) // 2]), 9.0])
+    # 7 taps or fewer are summed in registers, longer filters tap by tap: both are checked
     if case in ("blur", "all"):
         box = box_kernel(6.3)[0]
+    if case == "blur15":
+        box = box_kernel(15.0)[0]
     if case in ("defocus", "all"):
         taps = cv2.getGaussianKernel(7, 0.8, cv2.CV_32F)[:, 0]
+    if case in ("defocus3", "defocus9"):
+        taps = cv2.getGaussianKernel(int(case[-1]), 0.3 if case == "defocus3" else 1.1, cv2.CV_32F)[:, 0]
     got = expose(img.reshape(h, -1), curves(), cg, vig, shadow, blob, alpha, 0, 0, box, taps, noise_bank(), 1,
                  1e-12, 0.0).reshape(h, w, 3)
 

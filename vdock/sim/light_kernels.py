@@ -21,21 +21,30 @@ import numpy as np
 from numba import njit
 
 def _fit(f, lo: float, deg: int) -> tuple[float, float, np.ndarray]:
-    """A polynomial for ``f`` on [lo, 1] in z = (t - mid) / half: (mid, half, coefficients high first)."""
-    t = np.linspace(lo, 1.0, 20001)
+    """A polynomial for ``f`` on [lo, 1] in z = (t - mid) / half: (mid, half, coefficients high first),
+    interpolating at Chebyshev nodes (close to the least maximum error)."""
     mid, half = (1.0 + lo) / 2, (1.0 - lo) / 2
-    return mid, half, np.polyfit((t - mid) / half, f(t), deg).astype(np.float32)
+    z = np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+    return mid, half, np.polyfit(z, f(mid + half * z), deg).astype(np.float32)
 
 
-# decode: u = level / 255 above 0.04045 -> linear; encode: t = x ** 0.25 above 0.0031308 -> level 0..255
+# decode: u = level / 255 above 0.04045 -> linear; encode: t = sqrt(x) above 0.0031308 -> level 0..255
+# (in sqrt(x), one square root a value: 0.02 of a level at most; x ** 0.25 would be exact but two)
 _DEC = _fit(lambda u: ((u + 0.055) / 1.055) ** 2.4, 0.04045, 7)
-_ENC = _fit(lambda t: 255.0 * (1.055 * t ** (4 / 2.4) - 0.055), 0.0031308 ** 0.25, 7)
+_ENC = _fit(lambda t: 255.0 * (1.055 * t ** (2 / 2.4) - 0.055), 0.0031308 ** 0.5, 9)
 
 
 @njit(cache=True, fastmath=True, inline="always")
 def _horner(c, z):
     """Degree 7, unrolled (a loop here would keep the caller's loop from vectorising)."""
     return ((((((c[0] * z + c[1]) * z + c[2]) * z + c[3]) * z + c[4]) * z + c[5]) * z + c[6]) * z + c[7]
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _horner9(c, z):
+    """Degree 9, unrolled."""
+    return ((((((((c[0] * z + c[1]) * z + c[2]) * z + c[3]) * z + c[4]) * z + c[5]) * z + c[6]) * z
+             + c[7]) * z + c[8]) * z + c[9]
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -50,7 +59,7 @@ def decode(level, dmid, dinv, dc):
 def encode(x, emid, einv, ec):
     """Linear x -> sRGB level, rounded and clipped to 0..255 (as a float)."""
     x = min(max(x, np.float32(0.0)), np.float32(1.0))
-    curve = _horner(ec, (np.sqrt(np.sqrt(x)) - emid) * einv)
+    curve = _horner9(ec, (np.sqrt(x) - emid) * einv)
     v = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
     return min(max(v + np.float32(0.5), np.float32(0.0)), np.float32(255.0))
 
@@ -61,7 +70,8 @@ def curves() -> tuple:
             np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
 
 
-BANK_SIZE = 1 << 22  # standard normals (16 MB): a frame reads 921,600 of them
+BANK_SIZE = 1 << 18  # standard normals (1 MB, so it stays in the core's cache): a frame reads
+# 921,600 of them, a row's 1,920 from a random place (262,144 places, a row's worth apart ~136)
 _bank: np.ndarray | None = None
 
 
@@ -101,29 +111,31 @@ def add_noise(img, bank, seed, sigma):
 
 
 @njit(cache=True, fastmath=True)
-def _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, row):
-    """Row ``y`` of the scene in linear light times the gains, plus the highlight: into ``row`` (3W, BGR BGR ..)."""
+def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
+    """Row ``y`` of the scene in linear light times the gains, plus the highlight: into ``row`` (3W, BGR BGR ..).
+
+    ``lut``: the frame's per-column constants (:func:`_columns`), so that this is one flat,
+    vectorised loop over the row's 3W values."""
     H, W = img.shape[0], img.shape[1] // 3
     dmid, dinv, dc = cur[0], cur[1], cur[2]
-    cx, cy = np.float32(0.5 * (W - 1)), np.float32(0.5 * (H - 1))
-    k = np.float32(vig / (cx * cx + cy * cy))
-    dy2 = np.float32((y - cy) * (y - cy))
-    c0, c1, c2 = cg[0], cg[1], cg[2]
-    shade = shadow[0] < 1.0
-    fade = np.float32(1.0 - shadow[0])
-    ca = np.float32(shadow[1] / shadow[3])
-    t0 = np.float32(0.5 + ((0 - shadow[4]) * shadow[1] + (y - shadow[5]) * shadow[2]) / shadow[3])
-    one = np.float32(1.0)
+    cy = np.float32(0.5 * (H - 1))
+    k = lut[3, 0]
+    base = np.float32(1.0) - k * np.float32((y - cy) * (y - cy))
+    cg3, vx3, xs3 = lut[0], lut[1], lut[2]
     src = img[y]
-    for x in range(W):
-        dx = np.float32(x) - cx
-        g = one - k * (dx * dx + dy2)
-        if shade:
-            t = min(max(t0 + np.float32(x) * ca, np.float32(0.0)), one)
-            g *= one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t))
-        row[3 * x] = decode(src[3 * x], dmid, dinv, dc) * (g * c0)
-        row[3 * x + 1] = decode(src[3 * x + 1], dmid, dinv, dc) * (g * c1)
-        row[3 * x + 2] = decode(src[3 * x + 2], dmid, dinv, dc) * (g * c2)
+    n3 = src.shape[0]
+    one = np.float32(1.0)
+    if shadow[0] < 1.0:
+        fade = np.float32(1.0 - shadow[0])
+        ca = np.float32(shadow[1] / shadow[3])
+        t0 = np.float32(0.5 + ((0 - shadow[4]) * shadow[1] + (y - shadow[5]) * shadow[2]) / shadow[3])
+        for i in range(n3):
+            t = min(max(t0 + xs3[i] * ca, np.float32(0.0)), one)
+            g = (base * cg3[i] - vx3[i]) * (one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t)))
+            row[i] = decode(src[i], dmid, dinv, dc) * g
+    else:
+        for i in range(n3):
+            row[i] = decode(src[i], dmid, dinv, dc) * (base * cg3[i] - vx3[i])
     amp = blob[0]
     if amp > 0.0:  # a Gaussian highlight times the print's coverage, inside its +-3 sigma box
         bx, by, sig = blob[1], blob[2], blob[3]
@@ -156,22 +168,51 @@ def _edge(i, n, reflect):
 
 @njit(cache=True, fastmath=True)
 def _hfilter_row(src, dst, taps, reflect):
-    """A horizontal filter (correlation with ``taps``, odd length) of one BGR row (3W values)."""
+    """A horizontal filter (correlation with ``taps``, odd length) of one BGR row (3W values).
+
+    Up to 7 taps, each output is summed in registers (:func:`_pad7`); longer, tap by tap."""
     W = src.shape[0] // 3
     r = taps.shape[0] // 2
     lo, hi = min(r, W), max(W - r, min(r, W))
-    n = 3 * (hi - lo)
-    d = dst[3 * lo:3 * hi]
-    d[:] = 0.0
-    for j in range(taps.shape[0]):  # inside: no border; taps outermost, views so every index is >= 0
-        t = taps[j]
-        s = src[3 * (lo + j - r):3 * (lo + j - r) + n]
-        for i in range(n):
-            d[i] += t * s[i]
+    if taps.shape[0] <= 7:
+        t = _pad7(taps)
+        t0, t1, t2, t3, t4, t5, t6 = t[0], t[1], t[2], t[3], t[4], t[5], t[6]
+        lo, hi = min(3, W), max(W - 3, min(3, W))
+        n = 3 * (hi - lo)
+        d = dst[3 * lo:3 * hi]
+        s0, s1, s2, s3 = src[3 * lo - 9:], src[3 * lo - 6:], src[3 * lo - 3:], src[3 * lo:]
+        s4, s5, s6 = src[3 * lo + 3:], src[3 * lo + 6:], src[3 * lo + 9:]
+        for i in range(n):  # views, so that no index is negative (numba would wrap it)
+            d[i] = t0 * s0[i] + t1 * s1[i] + t2 * s2[i] + t3 * s3[i] + t4 * s4[i] + t5 * s5[i] + t6 * s6[i]
+    else:
+        n = 3 * (hi - lo)
+        d = dst[3 * lo:3 * hi]
+        d[:] = 0.0
+        for j in range(taps.shape[0]):  # taps outermost, views so every index is >= 0
+            tj = taps[j]
+            s = src[3 * (lo + j - r):3 * (lo + j - r) + n]
+            for i in range(n):
+                d[i] += tj * s[i]
     for x in range(lo):
         _hfilter_px(src, dst, taps, x, W, r, reflect)
     for x in range(hi, W):
         _hfilter_px(src, dst, taps, x, W, r, reflect)
+
+
+@njit(cache=True)
+def _ring(y, j, r, H, k):
+    """The ring slot of row ``y + j`` (reflected at the frame's edges); slot 0 when ``j`` is
+    beyond the kernel's radius ``r`` (its tap is then 0)."""
+    return 0 if abs(j) > r else _edge(y + j, H, True) % k
+
+
+@njit(cache=True)
+def _pad7(taps):
+    """``taps`` (odd length <= 7) centred in 7, zeros around."""
+    t = np.zeros(7, np.float32)
+    r = taps.shape[0] // 2
+    t[3 - r:4 + r] = taps
+    return t
 
 
 @njit(cache=True, fastmath=True)
@@ -185,16 +226,45 @@ def _hfilter_px(src, dst, taps, x, W, r, reflect):
 
 @njit(cache=True, fastmath=True)
 def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
-    """Clip, add shot + read noise (sd = sqrt(x / full well + read^2)), encode to sRGB uint8."""
+    """Clip, add shot + read noise (sd = sqrt(x / full well + read^2)), encode to sRGB uint8.
+
+    Written out (not through :func:`encode`) with the coefficients in locals, and the uint8
+    store in a loop of its own: in this form the compiler vectorises both loops (through the
+    call, or with the store in the same loop, it did not, and this was most of the frame's time)."""
     n3 = lin.shape[0]
     emid, einv, ec = cur[3], cur[4], cur[5]
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = ec[0], ec[1], ec[2], ec[3], ec[4], ec[5], ec[6], ec[7], ec[8], ec[9]
     noise = _bank_row(bank, seed, y, n3)
     o = out[y]
     ifw, rv = np.float32(inv_full_well), np.float32(read_var)
+    zero, one = np.float32(0.0), np.float32(1.0)
     for i in range(n3):
-        v = min(max(lin[i], np.float32(0.0)), np.float32(1.0))
+        v = min(max(lin[i], zero), one)
         v += noise[i] * np.sqrt(v * ifw + rv)
-        o[i] = np.uint8(encode(v, emid, einv, ec))
+        x = min(max(v, zero), one)
+        z = (np.sqrt(x) - emid) * einv
+        curve = ((((((((c0 * z + c1) * z + c2) * z + c3) * z + c4) * z + c5) * z + c6) * z + c7) * z + c8) * z + c9
+        w = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
+        lin[i] = min(max(w + np.float32(0.5), zero), np.float32(255.0))
+    for i in range(n3):
+        o[i] = np.uint8(np.int32(lin[i]))
+
+
+@njit(cache=True)
+def _columns(W, H, cg, vig):
+    """Per value of a row (3W, BGR BGR ..): the channel gain, the vignetting's column term
+    (gain x k x dx^2) and the column x; row 3 holds k (vignetting / corner radius^2)."""
+    cx, cy = 0.5 * (W - 1), 0.5 * (H - 1)
+    k = vig / (cx * cx + cy * cy)
+    lut = np.zeros((4, 3 * W), np.float32)
+    for x in range(W):
+        dx2 = (x - cx) * (x - cx)
+        for c in range(3):
+            lut[0, 3 * x + c] = cg[c]
+            lut[1, 3 * x + c] = cg[c] * k * dx2
+            lut[2, 3 * x + c] = x
+    lut[3, 0] = k
+    return lut
 
 
 @njit(cache=True)
@@ -209,9 +279,10 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
     a = np.empty(W3, np.float32)
     b = np.empty(W3, np.float32)
     blur = box.shape[0] > 1
+    lut = _columns(W3 // 3, H, cg, vig)
     if taps.shape[0] == 1:
         for y in range(H):
-            _linear_row(img, y, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
+            _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, a)
             if blur:
                 _hfilter_row(a, b, box, False)
                 _sensor_row(b, out, y, bank, seed, inv_full_well, read_var, cur)
@@ -222,21 +293,31 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
     r = taps.shape[0] // 2
     k = 2 * r + 1
     ring = np.empty((k, W3), np.float32)
+    tv = _pad7(taps) if k <= 7 else np.zeros(7, np.float32)
+    t0, t1, t2, t3, t4, t5, t6 = tv[0], tv[1], tv[2], tv[3], tv[4], tv[5], tv[6]
     done = 0  # rows in the ring so far
     for y in range(H):
         while done <= min(H - 1, y + r):
-            _linear_row(img, done, cur, cg, vig, shadow, blob, alpha, ax, ay, a)
+            _linear_row(img, done, cur, lut, shadow, blob, alpha, ax, ay, a)
             if blur:
                 _hfilter_row(a, b, box, False)
                 _hfilter_row(b, ring[done % k], taps, True)
             else:
                 _hfilter_row(a, ring[done % k], taps, True)
             done += 1
-        a[:] = 0.0
-        for j in range(-r, r + 1):
-            t = taps[j + r]
-            src = ring[_edge(y + j, H, True) % k]
+        if k <= 7:  # summed in registers
+            r0, r1, r2 = ring[_ring(y, -3, r, H, k)], ring[_ring(y, -2, r, H, k)], ring[_ring(y, -1, r, H, k)]
+            r3, r4, r5 = ring[_ring(y, 0, r, H, k)], ring[_ring(y, 1, r, H, k)], ring[_ring(y, 2, r, H, k)]
+            r6 = ring[_ring(y, 3, r, H, k)]
             for i in range(W3):
-                a[i] += t * src[i]
+                a[i] = (t0 * r0[i] + t1 * r1[i] + t2 * r2[i] + t3 * r3[i] + t4 * r4[i] + t5 * r5[i]
+                        + t6 * r6[i])
+        else:
+            a[:] = 0.0
+            for j in range(-r, r + 1):
+                t = taps[j + r]
+                src = ring[_edge(y + j, H, True) % k]
+                for i in range(W3):
+                    a[i] += t * src[i]
         _sensor_row(a, out, y, bank, seed, inv_full_well, read_var, cur)
     return out

@@ -181,8 +181,9 @@ class Light:
         taps = np.ones(1, np.float32)
         if sensor and rng.random() < 0.5:
             sigma = 0.2 + s * rng.uniform(0.0, 0.7)
-            # cv2.GaussianBlur's kernel for a float image
-            taps = cv2.getGaussianKernel(int(np.rint(sigma * 8 + 1)) | 1, sigma, cv2.CV_32F)[:, 0]
+            # OpenCV's Gaussian taps, cut at 3 sigma (OpenCV's own float kernel reaches 4 sigma:
+            # the taps beyond weigh 1e-4 at most, and 7 taps or fewer are summed in registers)
+            taps = cv2.getGaussianKernel(2 * math.ceil(3 * sigma) + 1, sigma, cv2.CV_32F)[:, 0]
         seed = int(rng.integers(1 << 31))
         alpha = _NO_ALPHA if marker_alpha is None else np.ascontiguousarray(marker_alpha, np.float32)
         out = expose(img.reshape(h, -1), curves(), self.channel_gains(), float(self.vignetting), shadow,
