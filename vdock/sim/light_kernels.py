@@ -8,9 +8,11 @@ running sum, BORDER_REPLICATE as ``cv2.filter2D`` had), the defocus (a separable
 Gaussian with OpenCV's taps and BORDER_REFLECT_101, as ``cv2.GaussianBlur``),
 shot plus read noise and sRGB encode.  The noise is read from a fixed bank of
 standard normals at a random place per row (:func:`noise_bank`), not drawn anew.
-The sRGB curves are polynomials (errors below 6e-6 decoding and 3e-4 of a level
+The sRGB curves are polynomials (errors below 3e-6 decoding, and 0.011 of a level
 encoding, against the exact curve), not lookup tables: the compiler vectorises
-arithmetic, not table look-ups, and that is most of the speed.
+arithmetic, not table look-ups, and that is most of the speed.  Each row's loops are
+written so that they vectorise (no calls or narrowing stores inside a long loop, no
+negative indices): check with ``inspect_asm`` for packed (ymm) instructions after a change.
 """
 
 from __future__ import annotations

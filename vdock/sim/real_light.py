@@ -169,12 +169,11 @@ class Light:
             shadow = self._shadow(h, w)
         blob = _NO_BLOB
         if marker_alpha is not None and self.gloss > 0 and rng.random() < 0.4:
-            ys, xs = np.nonzero(marker_alpha > 0.5)
-            if len(xs):
-                i = int(rng.integers(len(xs)))
+            at = _pixel_on_print(marker_alpha, rng)
+            if at is not None:
                 sig = rng.uniform(3.0, 25.0)
                 amp = self.gloss * rng.uniform(0.3, 1.0) * self.exposure
-                blob = np.array([amp, xs[i] + alpha_at[0], ys[i] + alpha_at[1], sig])
+                blob = np.array([amp, at[0] + alpha_at[0], at[1] + alpha_at[1], sig])
         if blur_px is None:
             blur_px = s * rng.uniform(0.0, 15.0) if sensor and rng.random() < 0.5 else 0.0
         box = box_kernel(blur_px)[0] if blur_px >= 0.5 else np.ones(1, np.float32)
@@ -191,15 +190,27 @@ class Light:
                      1.0 / self.shot_full_well, (self.read_sigma / 255.0) ** 2).reshape(h, w, 3)
         if jpeg and sensor and rng.random() < 0.7:
             quality = int(rng.uniform(60, 95))
-            ys, xs = np.nonzero(marker_alpha > 0) if marker_alpha is not None else ((), ())
-            if len(xs):  # the blocks the print's colours reach, blurred
+            cols = np.flatnonzero(marker_alpha.any(axis=0)) if marker_alpha is not None else ()
+            if len(cols):  # the blocks the print's colours reach, blurred
+                rows = np.flatnonzero(marker_alpha.any(axis=1))
                 reach = len(box) // 2 + len(taps) // 2 + 1
-                x0, y0 = int(xs.min()) + alpha_at[0] - reach, int(ys.min()) + alpha_at[1] - reach
-                x1, y1 = int(xs.max()) + alpha_at[0] + 1 + reach, int(ys.max()) + alpha_at[1] + 1 + reach
+                x0, y0 = int(cols[0]) + alpha_at[0] - reach, int(rows[0]) + alpha_at[1] - reach
+                x1, y1 = int(cols[-1]) + alpha_at[0] + 1 + reach, int(rows[-1]) + alpha_at[1] + 1 + reach
                 jpeg_box(out, quality, (x0, y0, x1, y1))
             else:  # no print in view: the whole frame, as a false detection may come from anywhere
                 jpeg_box(out, quality, (0, 0, w, h))
         return out
+
+
+def _pixel_on_print(alpha: np.ndarray, rng: np.random.Generator, tries: int = 64) -> Optional[tuple[int, int]]:
+    """A random pixel (x, y) of ``alpha`` that is mostly print (coverage > 0.5), None if none is
+    met in ``tries`` draws: rejection sampling, so a near marker's big box is not searched whole."""
+    h, w = alpha.shape
+    for _ in range(tries):
+        x, y = int(rng.integers(w)), int(rng.integers(h))
+        if alpha[y, x] > 0.5:
+            return x, y
+    return None
 
 
 _MCU_PX = 16  # a JPEG macro block with 4:2:0 chroma, OpenCV's default

@@ -25,6 +25,7 @@ import numpy as np
 from vdock.benchmark import Marker, Panel
 from vdock.config import Config
 from vdock.geometry import CameraPose
+from vdock.sim.alloc import keep_freed_memory
 from vdock.sim.lens import project_camera_points
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.raster import composite, coverage
@@ -131,6 +132,7 @@ class Renderer:
 
     def __init__(self, cfg: Config, seed: int = 0, background: Optional[np.ndarray] = None,
                  clutter: int = 60):
+        keep_freed_memory()  # a frame a call: no page faults for each new one
         self.cfg = cfg
         self.cam = cfg.camera
         self.marker = Marker.of(cfg.benchmark)
