@@ -56,8 +56,8 @@ def test_curves_follow_srgb():
     assert np.mean(np.floor(enc) != exact) < 3e-3  # only where the curve is within 0.011 of a half level
 
 
-@pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "blur15", "defocus", "defocus3",
-                                  "defocus9", "all"])
+@pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "blur3", "blur5", "blur15", "defocus",
+                                  "defocus3", "defocus5", "defocus9", "all"])
 def test_one_pass_matches_the_numpy_formulas(cfg, case):
     """Noise off: the compiled pass gives, to one level, what decode, vignette x shadow gain,
     channel gains, the highlight, cv2.filter2D's box, cv2.GaussianBlur and encode give."""
@@ -76,12 +76,14 @@ def test_one_pass_matches_the_numpy_formulas(cfg, case):
     # 7 taps or fewer are summed in registers, longer filters tap by tap: both are checked
     if case in ("blur", "all"):
         box = box_kernel(6.3)[0]
-    if case == "blur15":
-        box = box_kernel(15.0)[0]
+    if case in ("blur3", "blur5", "blur15"):
+        box = box_kernel({"blur3": 2.6, "blur5": 4.2, "blur15": 15.0}[case])[0]
+        assert len(box) == int(case[4:])
     if case in ("defocus", "all"):
         taps = cv2.getGaussianKernel(7, 0.8, cv2.CV_32F)[:, 0]
-    if case in ("defocus3", "defocus9"):
-        taps = cv2.getGaussianKernel(int(case[-1]), 0.3 if case == "defocus3" else 1.1, cv2.CV_32F)[:, 0]
+    if case in ("defocus3", "defocus5", "defocus9"):
+        n = int(case[-1])
+        taps = cv2.getGaussianKernel(n, {3: 0.3, 5: 0.6, 9: 1.1}[n], cv2.CV_32F)[:, 0]
     got = expose(img.reshape(h, -1), curves(), cg, vig, shadow, blob, alpha, 0, 0, box, taps, noise_bank(), 1,
                  1e-12, 0.0).reshape(h, w, 3)
 

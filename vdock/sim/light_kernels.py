@@ -172,20 +172,35 @@ def _edge(i, n, reflect):
 def _hfilter_row(src, dst, taps, reflect):
     """A horizontal filter (correlation with ``taps``, odd length) of one BGR row (3W values).
 
-    Up to 7 taps, each output is summed in registers (:func:`_pad7`); longer, tap by tap."""
+    Up to 7 taps, each output is summed in registers; longer, tap by tap."""
     W = src.shape[0] // 3
     r = taps.shape[0] // 2
     lo, hi = min(r, W), max(W - r, min(r, W))
+    if r == 0:
+        for i in range(src.shape[0]):
+            dst[i] = taps[0] * src[i]
+        return
     if taps.shape[0] <= 7:
-        t = _pad7(taps)
-        t0, t1, t2, t3, t4, t5, t6 = t[0], t[1], t[2], t[3], t[4], t[5], t[6]
-        lo, hi = min(3, W), max(W - 3, min(3, W))
+        t = taps
         n = 3 * (hi - lo)
         d = dst[3 * lo:3 * hi]
-        s0, s1, s2, s3 = src[3 * lo - 9:], src[3 * lo - 6:], src[3 * lo - 3:], src[3 * lo:]
-        s4, s5, s6 = src[3 * lo + 3:], src[3 * lo + 6:], src[3 * lo + 9:]
-        for i in range(n):  # views, so that no index is negative (numba would wrap it)
-            d[i] = t0 * s0[i] + t1 * s1[i] + t2 * s2[i] + t3 * s3[i] + t4 * s4[i] + t5 * s5[i] + t6 * s6[i]
+        b = 3 * lo
+        if r == 1:
+            t0, t1, t2 = t[0], t[1], t[2]
+            s0, s1, s2 = src[b - 3:], src[b:], src[b + 3:]
+            for i in range(n):  # views, so that no index is negative (numba would wrap it)
+                d[i] = t0 * s0[i] + t1 * s1[i] + t2 * s2[i]
+        elif r == 2:
+            t0, t1, t2, t3, t4 = t[0], t[1], t[2], t[3], t[4]
+            s0, s1, s2, s3, s4 = src[b - 6:], src[b - 3:], src[b:], src[b + 3:], src[b + 6:]
+            for i in range(n):
+                d[i] = t0 * s0[i] + t1 * s1[i] + t2 * s2[i] + t3 * s3[i] + t4 * s4[i]
+        else:
+            t0, t1, t2, t3, t4, t5, t6 = t[0], t[1], t[2], t[3], t[4], t[5], t[6]
+            s0, s1, s2, s3 = src[b - 9:], src[b - 6:], src[b - 3:], src[b:]
+            s4, s5, s6 = src[b + 3:], src[b + 6:], src[b + 9:]
+            for i in range(n):
+                d[i] = t0 * s0[i] + t1 * s1[i] + t2 * s2[i] + t3 * s3[i] + t4 * s4[i] + t5 * s5[i] + t6 * s6[i]
     else:
         n = 3 * (hi - lo)
         d = dst[3 * lo:3 * hi]
@@ -201,20 +216,30 @@ def _hfilter_row(src, dst, taps, reflect):
         _hfilter_px(src, dst, taps, x, W, r, reflect)
 
 
-@njit(cache=True)
-def _ring(y, j, r, H, k):
-    """The ring slot of row ``y + j`` (reflected at the frame's edges); slot 0 when ``j`` is
-    beyond the kernel's radius ``r`` (its tap is then 0)."""
-    return 0 if abs(j) > r else _edge(y + j, H, True) % k
-
-
-@njit(cache=True)
-def _pad7(taps):
-    """``taps`` (odd length <= 7) centred in 7, zeros around."""
-    t = np.zeros(7, np.float32)
-    r = taps.shape[0] // 2
-    t[3 - r:4 + r] = taps
-    return t
+@njit(cache=True, fastmath=True)
+def _vfilter_row(ring, y, taps, H, out):
+    """Row ``y`` of the vertical filter (``taps``, odd length <= 7, BORDER_REFLECT_101) of the
+    horizontally filtered rows y - r .. y + r, held in ``ring`` (row i in slot i % len(ring))."""
+    r, k = taps.shape[0] // 2, ring.shape[0]
+    n = out.shape[0]
+    if r == 1:
+        t0, t1, t2 = taps[0], taps[1], taps[2]
+        r0, r1, r2 = ring[_edge(y - 1, H, True) % k], ring[y % k], ring[_edge(y + 1, H, True) % k]
+        for i in range(n):
+            out[i] = t0 * r0[i] + t1 * r1[i] + t2 * r2[i]
+    elif r == 2:
+        t0, t1, t2, t3, t4 = taps[0], taps[1], taps[2], taps[3], taps[4]
+        r0, r1 = ring[_edge(y - 2, H, True) % k], ring[_edge(y - 1, H, True) % k]
+        r2, r3, r4 = ring[y % k], ring[_edge(y + 1, H, True) % k], ring[_edge(y + 2, H, True) % k]
+        for i in range(n):
+            out[i] = t0 * r0[i] + t1 * r1[i] + t2 * r2[i] + t3 * r3[i] + t4 * r4[i]
+    else:
+        t0, t1, t2, t3, t4, t5, t6 = taps[0], taps[1], taps[2], taps[3], taps[4], taps[5], taps[6]
+        r0, r1, r2 = ring[_edge(y - 3, H, True) % k], ring[_edge(y - 2, H, True) % k], ring[_edge(y - 1, H, True) % k]
+        r3, r4, r5 = ring[y % k], ring[_edge(y + 1, H, True) % k], ring[_edge(y + 2, H, True) % k]
+        r6 = ring[_edge(y + 3, H, True) % k]
+        for i in range(n):
+            out[i] = t0 * r0[i] + t1 * r1[i] + t2 * r2[i] + t3 * r3[i] + t4 * r4[i] + t5 * r5[i] + t6 * r6[i]
 
 
 @njit(cache=True, fastmath=True)
@@ -295,8 +320,6 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
     r = taps.shape[0] // 2
     k = 2 * r + 1
     ring = np.empty((k, W3), np.float32)
-    tv = _pad7(taps) if k <= 7 else np.zeros(7, np.float32)
-    t0, t1, t2, t3, t4, t5, t6 = tv[0], tv[1], tv[2], tv[3], tv[4], tv[5], tv[6]
     done = 0  # rows in the ring so far
     for y in range(H):
         while done <= min(H - 1, y + r):
@@ -308,12 +331,7 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
                 _hfilter_row(a, ring[done % k], taps, True)
             done += 1
         if k <= 7:  # summed in registers
-            r0, r1, r2 = ring[_ring(y, -3, r, H, k)], ring[_ring(y, -2, r, H, k)], ring[_ring(y, -1, r, H, k)]
-            r3, r4, r5 = ring[_ring(y, 0, r, H, k)], ring[_ring(y, 1, r, H, k)], ring[_ring(y, 2, r, H, k)]
-            r6 = ring[_ring(y, 3, r, H, k)]
-            for i in range(W3):
-                a[i] = (t0 * r0[i] + t1 * r1[i] + t2 * r2[i] + t3 * r3[i] + t4 * r4[i] + t5 * r5[i]
-                        + t6 * r6[i])
+            _vfilter_row(ring, y, taps, H, a)
         else:
             a[:] = 0.0
             for j in range(-r, r + 1):
