@@ -50,7 +50,7 @@ def test_a_class_never_grows_into_another_class():
 
 
 def test_the_saturation_floor_only_lowers_and_not_below_its_floor():
-    a = _adapter(adapt_sat_floor=0.2)
+    a = _adapter(adapt_sat_floor=0.2, norm_sat_min=0.3)
     assert a.sat_min() == pytest.approx(0.3)
     a.sat["yellow"] = 0.9
     assert a.sat_min() == pytest.approx(0.3)

@@ -228,11 +228,11 @@ class DetectorConfig:
     chroma_min: float = _f(8.0, lo=0, hi=255)  # a pixel with max - min channel below this is grey (noise floor)
     run_jump: float = _f(1.35, gt=1, hi=4)  # a vertical run splits where a channel extreme changes by this factor
     black_ratio: float = _f(0.9, gt=0, hi=1)  # black band: brightest channel below this times the colour's...
-    black_white_ratio: float = _f(0.55, gt=0, hi=1)  # ...and its sum below this times the white band's
+    black_white_ratio: float = _f(0.65, gt=0, hi=1)  # ...and its sum below this times the white band's
     white_ratio: float = _f(0.92, gt=0, hi=2)  # white band: every channel at least this times the colour's...
     white_sat_max: float = _f(0.25, lo=0, hi=1)  # ...grey (saturation 0..1 up to this)...
     white_cast_sat_max: float = _f(0.5, lo=0, hi=1)  # ...or up to this when tinted warm like a lamp
-    norm_sat_min: float = _f(0.3, gt=0, hi=1)  # saturation of the colour normalised to the black and white bands
+    norm_sat_min: float = _f(0.25, gt=0, hi=1)  # saturation of the colour normalised to the black and white bands
     min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
     min_dl_px: float = _f(7.0, gt=0)  # shortest border line accepted (B at 4 m: 8.7 px)
     edge_halfwidth_px: int = _f(5, lo=2, hi=20)  # subpixel edge windows, full-res pixels
