@@ -202,6 +202,17 @@ def test_a_far_silhouettes_green_may_lie_five_columns_out(cfg):
     assert f.u_B == pytest.approx(276.86, abs=0.5)
 
 
+def test_a_silhouettes_green_sliver_beside_the_far_panels_back_needs_no_banding(cfg):
+    """Rendered real-light view (seed 0, view 52 of the accuracy set: S2 from behind the right
+    panel, dl 25.9 px; crop put back): the right panel's grey back hides all but three coarse
+    columns of the left panel's green, and cuts its black band as short, so the green has no
+    banding of its own.  A sliver of up to three columns is accepted as the panel's green: B is
+    found at its truth (261.03 px).  Before, only two columns were, and B was missed."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("s2_green_sliver_beside_the_far_panels_back.png",
+                                                  (200, 162))).features
+    assert f.u_B == pytest.approx(261.03, abs=0.5)
+
+
 def test_an_edge_on_panel_under_sensor_noise_keeps_its_band_heights(cfg):
     """Rendered real-light view (seed 0, view 67: an S2 panel seen edge-on at dl 63 px, read
     noise of ~10 levels in its black band; crop put back): the band heights are measured with

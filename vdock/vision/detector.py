@@ -305,7 +305,7 @@ class MarkerDetector:
         """B of one candidate and, with their neighbour colours in place, L and R, in one batch.
 
         A silhouette's other colour must have the banding too (``lab``) unless it is a sliver
-        (not in the third coarse column out): the black and white bands run over both segments
+        (not in the fourth coarse column out): the black and white bands run over both segments
         of a panel, so a wide yellow (green) box beside a blue (red) one, without them, is
         clutter."""
         want_l = r is not None and self._neighbour(cls, r, "left", 3, origin)
@@ -313,10 +313,14 @@ class MarkerDetector:
         if kind != "pair":
             seg, side, cid = (r, "left", 3) if kind == "S2" else (b, "right", 2)
             # (near the dock the black band leaves the top of the frame: no banding to judge)
-            other = (want_l if kind == "S2" else want_r) and (
-                seg.y <= 2 * self.d.downsample or self._neighbour(lab, seg, side, cid, origin)
-                or not self._neighbour(cls, seg, side, cid, origin, columns=slice(2, 3)))
-            if not self._silhouette_plausible(img, kind, seg, other):
+            want = want_l if kind == "S2" else want_r
+            banded = want and (seg.y <= 2 * self.d.downsample or self._neighbour(lab, seg, side, cid, origin))
+            # is the other colour in the 3rd (4th) coarse column out, wider than a 2 (3) column sliver?
+            in3, in4 = (self._neighbour(cls, seg, side, cid, origin, columns=slice(n, n + 1)) for n in (2, 3))
+            other = banded or (want and not in3)
+            # a sliver of up to 3 columns needs no banding either: seen from behind the far panel,
+            # that panel's back hides the rest of the other colour, and cuts its bands as short
+            if not self._silhouette_plausible(img, kind, seg, other or (want and not in4)):
                 self._reject(kind, r, b, "silhouette without its panel's other colour ("
                              + ("green" if kind == "S2" else "yellow") + ") beside it")
                 return None
