@@ -13,7 +13,7 @@ _FRAMES = textwrap.dedent("""
     import resource, sys
     import numpy as np
     if sys.argv[1] == "keep":
-        from vdock.sim.alloc import keep_freed_memory
+        from vdock.alloc import keep_freed_memory
         assert keep_freed_memory() and keep_freed_memory()  # once, then a no-op
     def frame():
         bufs = [np.empty(921_600, np.uint8) for _ in range(3)]

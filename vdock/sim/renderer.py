@@ -25,7 +25,7 @@ import numpy as np
 from vdock.benchmark import Marker, Panel
 from vdock.config import Config
 from vdock.geometry import CameraPose
-from vdock.sim.alloc import keep_freed_memory
+from vdock.alloc import keep_freed_memory
 from vdock.sim.lens import project_camera_points
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.raster import composite, coverage

@@ -25,6 +25,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from vdock.alloc import keep_freed_memory
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
@@ -84,6 +85,7 @@ class MarkerDetector:
         self._dist = np.array(cfg.camera.distortion, np.float64)
         self._undistort = cfg.camera.has_distortion()
         warm_up()  # load the compiled kernels now, not in the first frame
+        keep_freed_memory()  # a frame's few 230 KB arrays: no page faults for each new frame
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
                                         vertical_slope=self._vertical_slope if self._undistort else None)
 

@@ -1,10 +1,12 @@
 """Keep freed frame-sized memory in the process (glibc malloc), so a new frame costs no page faults.
 
-A 640x480 frame (921,600 bytes) is above glibc's threshold for memory mapped blocks, and a
-freed block at the heap's top beyond the trim threshold goes back to the kernel: each new
-frame then page-faults on every page it touches (0.5 ms a rendered frame here, measured with
-``benchmarks/renderer.py``).  Fixed thresholds keep such blocks on the heap for reuse; the
-process's memory then stays at its peak instead of shrinking, which a sim or eval run can afford.
+A 640x480 frame (921,600 bytes), and the detector's 230 KB coarse images, are above glibc's
+threshold for memory mapped blocks, and a freed block at the heap's top beyond the trim
+threshold goes back to the kernel: each new frame then page-faults on every page it touches
+(0.5 ms a rendered frame here, measured with ``benchmarks/renderer.py``).  The renderer and
+the detector set this when they are made.  Fixed thresholds keep such blocks on the heap for
+reuse; the process's memory then stays at its peak instead of shrinking, which a robot's or a
+sim's one long loop can afford.
 """
 
 from __future__ import annotations
