@@ -213,6 +213,17 @@ def test_a_silhouettes_green_sliver_beside_the_far_panels_back_needs_no_banding(
     assert f.u_B == pytest.approx(261.03, abs=0.5)
 
 
+def test_a_green_sliver_without_the_far_panels_back_beyond_it_makes_no_silhouette(cfg):
+    """Rendered real-light view (seed 5, view 90: S1 at 170 cm, a glossy print's glare on the
+    black band; crop put back): the glare over the blue makes a "red" strip in the black band,
+    with a sliver of "green" left of it and the green-grey wall beyond.  Without the far panel's
+    grey back beyond the sliver it is no panel's hidden green: no S2 with B at the true R
+    (221.8 px, 30 px from the true B, with a swapped L).  The sliver rule without that check
+    reported it."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_sliver_rule_needs_the_far_panels_back.png", (131, 170)))
+    assert not (d.features.B_f and abs(d.features.u_B - 191.63) > 3.0)
+
+
 def test_an_edge_on_panel_under_sensor_noise_keeps_its_band_heights(cfg):
     """Rendered real-light view (seed 0, view 67: an S2 panel seen edge-on at dl 63 px, read
     noise of ~10 levels in its black band; crop put back): the band heights are measured with

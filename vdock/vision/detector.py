@@ -320,9 +320,11 @@ class MarkerDetector:
             # is the other colour in the 3rd (4th) coarse column out, wider than a 2 (3) column sliver?
             in3, in4 = (self._neighbour(cls, seg, side, cid, origin, columns=slice(n, n + 1)) for n in (2, 3))
             other = banded or (want and not in3)
-            # a sliver of up to 3 columns needs no banding either: seen from behind the far panel,
-            # that panel's back hides the rest of the other colour, and cuts its bands as short
-            if not self._silhouette_plausible(img, kind, seg, other or (want and not in4)):
+            # a sliver of up to 3 columns needs no banding either when the far panel's grey back
+            # lies beyond it: seen from behind that panel, its back hides the rest of the other
+            # colour and cuts its bands as short
+            hidden = want and not in4 and self._back_beyond(cls, seg, side, origin)
+            if not self._silhouette_plausible(img, kind, seg, other or hidden):
                 self._reject(kind, r, b, "silhouette without its panel's other colour ("
                              + ("green" if kind == "S2" else "yellow") + ") beside it")
                 return None
@@ -385,6 +387,30 @@ class MarkerDetector:
             return None
         det.tracked = True
         return det
+
+    def _back_beyond(self, small: np.ndarray, seg: Segment, side: str, origin: tuple[int, int],
+                     spread_max: float = 1.2) -> bool:
+        """Is the coarse image, 4 to 7 columns out from ``seg`` at mid-band, a grey under the
+        segment's own light (the panels' grey back): its channels in the same proportions as the
+        segment's white reference, within ``spread_max``?  True when that is out of the frame."""
+        refs = self._refs(seg)
+        if refs is None:
+            return False
+        ds = self.d.downsample
+        ox, oy = origin
+        x0, x1 = int((seg.x - ox) // ds), int((seg.x + seg.w - ox) // ds)
+        t = int((min(seg.top_l, seg.top_r) - oy) // ds)
+        b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
+        yt, yb = max(0, t + (b - t) // 4), max(0, b - (b - t) // 4 + 1)
+        xs = slice(max(0, x0 - 7), max(0, x0 - 3)) if side == "left" else slice(x1 + 3, x1 + 7)
+        patch = small[yt:yb, xs].reshape(-1, 3)
+        if not len(patch):
+            return True
+        px = np.median(patch, axis=0)
+        if px.max() < 20.0 or px.sum() > 1.1 * sum(refs[1]):
+            return False
+        ratio = px / np.maximum(np.array(refs[1], float), 1.0)
+        return bool(ratio.max() <= spread_max * ratio.min())
 
     def _silhouette_plausible(self, img: np.ndarray, kind: str, seg: Segment, other_colour: bool) -> bool:
         """A silhouette's panel shows its other colour beside it (yellow right of an S1 blue,
