@@ -80,6 +80,25 @@ def test_transitions_through_algorithm_1(cfg):
     assert dm.state == State.PARKING and c.w_rad_s == 0 and c.v_cm_s == cfg.decision.v_set_cm_s
 
 
+def test_parking_goes_blind_once_b_nears_the_frames_top(cfg):
+    """A B within decision.parking_blind_v_px of the top is about to leave the view (its black band
+    cut by the frame): Parking stops steering then, and does not steer again when a "B" is seen
+    lower down afterwards (near the dock that is a segment's end, not B)."""
+    from vdock.features import Vertex
+
+    def at(u, v):
+        f = _f(u_B=u, dl=150.0)
+        f.vertices = {"B": Vertex(u, v)}
+        return f
+
+    dm = DecisionMaker(cfg)
+    dm.restart(State.PARKING)
+    assert dm.step(at(360.0, 60.0), 0, 0.1).w_rad_s != 0  # B well in view: steered
+    assert dm.step(at(360.0, cfg.decision.parking_blind_v_px - 1), 0, 0.1).w_rad_s == 0
+    c = dm.step(at(400.0, 60.0), 0, 0.1)
+    assert dm.state == State.PARKING and c.w_rad_s == 0 and c.v_cm_s == cfg.decision.v_set_cm_s
+
+
 def test_around_ends_when_side_metric_crosses_zero(cfg):
     dm = DecisionMaker(cfg)
     dm.state, dm.v_side = State.AROUND, 1

@@ -176,6 +176,9 @@ class DecisionConfig:
     servo_hold_px: float = _f(40.0, gt=0)  # S_AJ: hold the servo while |u_B - u0| exceeds this
     servo_limit_deg: float = _f(95.0, gt=0, hi=180)
     reset_pid_on_state_change: bool = _f(True)
+    # Parking drives blind once B is this near the frame's top: about to leave the view, its
+    # black band cut by the frame, what is found there can be a segment's end, not B
+    parking_blind_v_px: float = _f(20.0, lo=0, hi=10000)
 
 
 @dataclass

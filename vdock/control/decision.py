@@ -179,8 +179,10 @@ class DecisionMaker:
                            -90.0 * self.v_side)
         if s == State.PARKING:
             # the last ~20 cm are blind (B is above the view); once lost, B does not come back,
-            # and anything 'seen' after that is not B: drive on straight
-            if not f.B_f:
+            # and anything 'seen' after that is not B: drive on straight.  B within
+            # parking_blind_v_px of the frame's top is as good as lost (its black band is cut)
+            vb = f.vertices.get("B") if f.B_f else None
+            if not f.B_f or (vb is not None and vb.v < d.parking_blind_v_px):
                 self._parking_blind = True
             return Command(d.v_set_cm_s, 0.0 if self._parking_blind else self._w_pid(f, dt), 0.0)
         return Command.stop(self.eps_ls)  # DOCKED
