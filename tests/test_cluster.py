@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from clitools import ROOT, cli, refused
+from clitools import ROOT, cli, refused, snapshot
 from vdock.config import Config
 from vdock.sim.evaluation import EvalSettings, run_many
 
@@ -201,11 +201,17 @@ def _lost(r: subprocess.CompletedProcess, address: str) -> None:
 
 @pytest.mark.parametrize("command", ["eval", "sweep"])
 def test_scheduler_killed_midway_is_exit_3_and_nothing_stored(tmp_path, command):
-    """kill -9 of the scheduler during the runs: one line, exit 3, no report (eval) and no point
-    stored (sweep: a resume recomputes it), never runs counted as "cancelled"."""
+    """kill -9 of the scheduler during the runs: one line, exit 3, no report (eval: the earlier run
+    in --out stays whole) and no point stored (sweep: a resume recomputes it), never runs counted
+    as "cancelled"."""
     args = ["--runs", "3", "--camera", "rendered", "--out", tmp_path / "o"]
+    earlier = {}
     if command == "sweep":
         args += ["--set", "decision.pid_w.kp=0.004,0.006"]
+    else:
+        assert cli("eval", "--runs", "2", "--out", tmp_path / "o").returncode == 0
+        earlier = snapshot(tmp_path / "o")
+        args.append("--force")
     with dask_processes() as (address, scheduler):
         with subprocess.Popen([sys.executable, "-m", "vdock.cli", command, "--cluster", address, *map(str, args)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -213,8 +219,11 @@ def test_scheduler_killed_midway_is_exit_3_and_nothing_stored(tmp_path, command)
             _kill_when_running(address, scheduler)
             out, err = p.communicate(timeout=120)
     _lost(subprocess.CompletedProcess(p.args, p.returncode, out, err), address)
-    assert not (tmp_path / "o" / "report.json").exists()
-    assert not list((tmp_path / "o").rglob("*.csv")) and not list((tmp_path / "o").glob("points/*.json"))
+    left = {k: v for k, v in snapshot(tmp_path / "o").items() if not k.endswith(".partial")}
+    if command == "eval":
+        assert left == earlier
+    else:
+        assert not list((tmp_path / "o").rglob("*.csv")) and not list((tmp_path / "o").glob("points/*.json"))
 
 
 def test_scheduler_or_workers_without_vdock_refused_in_one_line(tmp_path):

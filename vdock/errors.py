@@ -6,6 +6,9 @@ missing device, ...) and is reported without a traceback.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
 
 class VdockError(Exception):
     """A user-facing error: printed as one line, exit code ``exit_code``."""
@@ -35,3 +38,22 @@ class HardwareError(VdockError):
     """A device failed (lost camera, serial timeout, CAN silence...)."""
 
     exit_code = 3
+
+
+class Interrupted(VdockError):
+    """Ctrl-C (SIGINT) during work whose partial results are kept: the message says where."""
+
+    exit_code = 130
+
+
+@contextmanager
+def noted(note: Callable[[], str]) -> Iterator[None]:
+    """A vdock error or Ctrl-C raised inside says ``note()`` too, in its one line (where the work
+    done so far is kept); Ctrl-C becomes :class:`Interrupted`."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted; {note()}") from None
+    except VdockError as exc:
+        exc.args = (f"{exc}; {note()}",)
+        raise

@@ -7,14 +7,17 @@ never an output, and a place that cannot be written (a missing or read-only
 folder, a path under a file) is refused in one line.  Files are then written
 atomically (:func:`atomic_write_bytes`, :func:`atomic_path`): into a temporary
 file beside the target, then ``os.replace``, through a symlink to its target and
-keeping the target's mode, so a failure leaves the old file whole.
+keeping the target's mode, so a failure leaves the old file whole.  A run's folder
+(:class:`RunFolder`) keeps the earlier run until the new one is done.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import secrets
+import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -155,7 +158,8 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
                   inputs: Iterable[PathLike] = ()) -> Path:
     """Refuse ``path`` as a run's output folder when it is a file, cannot be written, or already
     holds files (an earlier run) and ``force`` is not given; with ``force``, when one of the files
-    it would clear (``own_files``, vdock's own) is an input.  Nothing is changed here."""
+    it would replace (``own_files``, vdock's own, or their ``.partial`` files) is an input.
+    Nothing is changed here (see :class:`RunFolder`)."""
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{flag} {p}: exists and is not a folder")
@@ -166,23 +170,85 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
             shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
             raise InputError(f"{flag} {p}: holds an earlier run or other files ({shown}); "
                              f"add --force to replace vdock's files in it, or choose another folder")
-        for name in own_files:
+        for name in (n for own in own_files for n in (own, partial_name(own))):
             for i in inputs:
                 if i is not None and (p / name).exists() and same_file(p / name, i):
                     raise InputError(f"{flag} {p}: {name} in it is an input of this command; write elsewhere")
     return p
 
 
-def prepare_run_dir(path: PathLike, flag: str, own_files: Iterable[str]) -> Path:
-    """Create the folder checked by :func:`check_run_dir` and remove vdock's own files of an
-    earlier run from it (so two runs never mix); other files are left alone."""
-    p = Path(path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        for name in own_files:
-            q = p / name
-            if q.is_file() or q.is_symlink():
-                q.unlink()
-    except OSError as exc:
-        raise InputError(f"{flag} {p}: {exc.strerror}") from None
-    return p
+PARTIAL = ".partial"  # a file streamed while a run goes on: <name>.partial until the run is done
+
+
+def partial_name(name: str) -> str:
+    """The name a streamed output has until its run is done (``log.csv`` -> ``log.csv.partial``)."""
+    return name + PARTIAL
+
+
+class RunFolder:
+    """A run's output folder (checked first by :func:`check_run_dir`) in which an earlier run stays
+    whole until this one is done.
+
+    Nothing of the earlier run is removed when the run starts.  A file streamed while the run goes
+    on (a log, the finished runs of an evaluation) is written to ``<name>.partial``
+    (:meth:`partial`): a run that is interrupted or dies keeps everything it logged there, beside
+    the earlier run's files as they were.  At the end each output replaces the earlier one
+    atomically (:meth:`commit` for a streamed file, the atomic writers for the others), and
+    :meth:`finish` removes vdock's own files of the earlier run that this one did not write, so
+    two runs never mix.  Other files in the folder are never touched."""
+
+    def __init__(self, path: PathLike, flag: str, own_files: Iterable[str]):
+        self.path, self.flag, self.own = Path(path), flag, tuple(own_files)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{flag} {self.path}: {exc.strerror}") from None
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+    def partial(self, name: str) -> Path:
+        """The file to stream ``name`` into while the run goes on (one left by an earlier,
+        interrupted run is replaced; a symlink there is removed, never written through)."""
+        p = self.path / partial_name(name)
+        try:
+            if p.is_symlink() or p.exists():
+                p.unlink()
+        except OSError as exc:
+            raise InputError(f"{self.flag} {self.path}: cannot remove {p.name} ({exc.strerror})") from None
+        return p
+
+    def commit(self, name: str) -> Path:
+        """Replace ``name`` by its finished ``.partial`` file, atomically (through a symlink,
+        keeping the mode, as :func:`atomic_path`); returns the path."""
+        partial, target = self.path / partial_name(name), self.path / name
+        with atomic_path(target, self.flag) as tmp:
+            try:
+                os.replace(partial, tmp)
+            except OSError as exc:
+                if exc.errno != errno.EXDEV:  # a symlink to another file system: copied there
+                    raise InputError(f"{self.flag} {target}: cannot replace it ({exc.strerror}); "
+                                     f"the new one is in {partial}") from None
+                shutil.copyfile(partial, tmp)
+        partial.unlink(missing_ok=True)
+        return target
+
+    def finish(self, written: Iterable[PathLike]) -> None:
+        """Remove vdock's own files (and their ``.partial`` files) that this run did not write."""
+        kept = {Path(w).name for w in written}
+        for name in self.own:
+            for q in (self.path / name, self.path / partial_name(name)):
+                if q.name in kept:
+                    continue
+                try:
+                    if q.is_file() or q.is_symlink():
+                        q.unlink()
+                except OSError as exc:
+                    raise InputError(f"{self.flag} {self.path}: cannot remove the earlier run's {q.name} "
+                                     f"({exc.strerror})") from None

@@ -22,6 +22,15 @@ STATE_COLOURS = {"Blind": "#7f7f7f", "Aiming": "#1f77b4", "Adistance": "#2ca02c"
 STATE_ORDER = ["Blind", "Aiming", "Adistance", "Atangent", "Around", "Parking"]
 
 
+def save(fig, path: str | Path, flag: str = "output") -> None:
+    """Write ``fig`` as ``path`` atomically (an earlier plot stays whole until it is replaced), then close it."""
+    try:
+        with atomic_path(path, flag) as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
+
+
 def _col(rows: Sequence[dict], key: str) -> list:
     return [r.get(key) for r in rows]
 
@@ -103,8 +112,7 @@ def trajectory_plot(rows: Sequence[dict], cfg: Config, path: str | Path, title: 
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def states_plot(rows: Sequence[dict], path: str | Path, title: str = "") -> None:
@@ -119,8 +127,7 @@ def states_plot(rows: Sequence[dict], path: str | Path, title: str = "") -> None
     ax.set_title(title or "State over time")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def features_plot(rows: Sequence[dict], path: str | Path, u0: float, l_set: float, title: str = "") -> None:
@@ -140,8 +147,7 @@ def features_plot(rows: Sequence[dict], path: str | Path, u0: float, l_set: floa
         a.grid(alpha=0.3)
     a1.set_title(title or "Image features")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def run_plots(rows: Sequence[dict], cfg: Config, out: Path, name: str) -> list[Path]:
@@ -181,8 +187,7 @@ def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(p1, dpi=110)
-    plt.close(fig)
+    save(fig, p1)
     fig, axs = plt.subplots(1, 3, figsize=(11, 3.2))
     data = [(np.abs([r.x_cm for r in ok]), "|lateral offset| (cm)"),
             (np.abs([r.heading_err_deg for r in ok]), "|heading error| (deg)"),
@@ -196,8 +201,7 @@ def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
         a.grid(alpha=0.3)
     axs[0].set_ylabel("runs")
     fig.tight_layout()
-    fig.savefig(p2, dpi=110)
-    plt.close(fig)
+    save(fig, p2)
     return [p1, p2]
 
 
@@ -235,9 +239,7 @@ def sweep_plots(points: Sequence[dict], keys: Sequence[str], out: Path) -> list[
             ax.legend(fontsize=8)
         fig.tight_layout()
         path = out / f"sweep_{key}.png"
-        with atomic_path(path, "--out") as tmp:
-            fig.savefig(tmp, dpi=110)
-        plt.close(fig)
+        save(fig, path, "--out")
         paths.append(path)
     return paths
 

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
-from vdock.fileio import atomic_write_text
+from vdock.fileio import atomic_path, atomic_write_text
 
 # the files each kind of run writes in its --out folder (cleared by --force, see vdock.fileio)
 RUN_PLOTS = ("trajectory.png", "states.png", "features.png")
@@ -58,7 +58,8 @@ def _fmt(v: object, digits: int = 6) -> object:
 
 
 def write_rows(path: str | Path, rows: Iterable[dict], fields: Sequence[str]) -> None:
-    with CsvLog(path, fields) as log:
+    """A whole CSV file at once, atomically (see :func:`vdock.fileio.atomic_path`)."""
+    with atomic_path(path) as tmp, CsvLog(tmp, fields) as log:
         for r in rows:
             log.write(r)
 

@@ -159,9 +159,11 @@ def _shown(overrides: dict) -> str:
 
 
 def is_point_file(path: Path) -> bool:
-    """Whether ``path`` is named like a point's stored results (``points/<16 hex>.json|.csv``)."""
-    stem, suffix = path.stem, path.suffix
-    return suffix in (".json", ".csv") and len(stem) == _ID_LEN and all(c in "0123456789abcdef" for c in stem)
+    """Whether ``path`` is named like a point's stored results (``points/<16 hex>.json|.csv``, or the
+    ``.csv.partial`` of an interrupted point)."""
+    stem, _, suffix = path.name.partition(".")
+    return suffix in ("json", "csv", "csv.partial") and len(stem) == _ID_LEN and all(c in "0123456789abcdef"
+                                                                                       for c in stem)
 
 
 def load_point(path: Path, pid: str) -> Optional[dict]:

@@ -6,13 +6,14 @@ import sys
 import time
 from contextlib import contextmanager
 from dataclasses import asdict
+from pathlib import Path
 from typing import Callable, Iterator
 
 from vdock import config
 from vdock.argtypes import integer, number
-from vdock.errors import InputError
-from vdock.fileio import add_force, check_run_dir, prepare_run_dir
-from vdock.runlog import EVAL_FILES, json_text, write_json, write_rows
+from vdock.errors import InputError, noted
+from vdock.fileio import RunFolder, add_force, check_run_dir
+from vdock.runlog import EVAL_FILES, CsvLog, json_text, write_json, write_rows
 
 
 def add_parser(sub, add_config, triple) -> None:
@@ -79,7 +80,7 @@ def eval_settings(args, cfg: config.Config):
     return s
 
 
-Runner = Callable[..., list]  # (cfg, settings, runs, seed, progress) -> results in index order
+Runner = Callable[..., list]  # (cfg, settings, runs, seed, progress, on_run) -> results in index order
 
 
 @contextmanager
@@ -90,7 +91,8 @@ def open_runner(args, notify: Callable[[str], None]) -> Iterator[tuple[Runner, s
 
     if args.cluster is None:
         jobs = args.jobs or 1
-        yield (lambda cfg, s, runs, seed, progress: run_many(cfg, s, runs, seed, jobs, progress)), f"{jobs} job(s)"
+        yield (lambda cfg, s, runs, seed, progress, on_run: run_many(cfg, s, runs, seed, jobs, progress, on_run),
+               f"{jobs} job(s)")
         return
     from vdock.sim.cluster import Cluster
 
@@ -122,12 +124,56 @@ def report_errors(results: list) -> None:
             + "; ".join(f"run {r.index}: {r.reason}" for r in bad[:5]) + ("; ..." if len(bad) > 5 else ""))
 
 
+RUN_FIELDS = ("index", "x0_cm", "y0_cm", "heading0_deg", "docked", "reason", "t_s", "x_cm", "heading_err_deg",
+              "retries")
+
+
+def run_row(r) -> dict:
+    """One run (start, outcome, final errors) as a CSV row."""
+    return dict(zip(RUN_FIELDS, (r.index, r.start[0], r.start[1], r.start[2], int(r.docked), r.reason or "", r.t_s,
+                                 r.x_cm, r.heading_err_deg, r.retries)))
+
+
 def write_runs(path, results: list) -> None:
-    """The runs, one row each (start, outcome, final errors), as CSV."""
-    rows = [{"index": r.index, "x0_cm": r.start[0], "y0_cm": r.start[1], "heading0_deg": r.start[2],
-             "docked": int(r.docked), "reason": r.reason or "", "t_s": r.t_s, "x_cm": r.x_cm,
-             "heading_err_deg": r.heading_err_deg, "retries": r.retries} for r in results]
-    write_rows(path, rows, list(rows[0]))
+    """The runs, one row each in index order, as CSV (atomically)."""
+    write_rows(path, [run_row(r) for r in sorted(results, key=lambda r: r.index)], RUN_FIELDS)
+
+
+def _count(n: int, thing: str) -> str:
+    """``1 run``, ``2 runs``."""
+    return f"{n} {thing}" + ("" if n == 1 else "s")
+
+
+@contextmanager
+def streamed_runs(partial: Path, flag: str = "--out") -> Iterator[Callable]:
+    """A writer that appends each finished run to ``partial`` (flushed per run), so an evaluation
+    that ends early keeps them: Ctrl-C, a lost cluster or another vdock error then says in its one
+    line how many runs are kept there.  The caller writes the whole result set when it is done;
+    a ``partial`` with no run in it is removed."""
+    try:
+        log = CsvLog(partial, RUN_FIELDS)
+    except OSError as exc:
+        raise InputError(f"{flag} {partial}: cannot write ({exc.strerror})") from None
+    count = 0
+
+    def keep(r) -> None:
+        nonlocal count
+        try:
+            log.write(run_row(r))
+        except OSError as exc:  # not the cluster's fault: said as what it is
+            raise InputError(f"{flag} {partial}: cannot write ({exc.strerror})") from None
+        count += 1
+
+    def kept() -> str:
+        return f"{_count(count, 'finished run')} kept in {partial}" if count else "no run had finished"
+
+    try:
+        with noted(kept):
+            yield keep
+    finally:
+        log.close()
+        if not count:
+            partial.unlink(missing_ok=True)
 
 
 def run(args) -> int:
@@ -137,18 +183,21 @@ def run(args) -> int:
     s = eval_settings(args, cfg)
     check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
     with open_runner(args, say) as (run_many, where):
-        out = prepare_run_dir(args.out, "--out", EVAL_FILES)
+        out = RunFolder(args.out, "--out", EVAL_FILES)  # the earlier run stays until this one is done
         t0 = time.perf_counter()
-        results = run_many(cfg, s, args.runs, args.seed, progress_bar(args.runs, "dockings"))
+        with streamed_runs(out.partial("runs.csv")) as keep:
+            results = run_many(cfg, s, args.runs, args.seed, progress_bar(args.runs, "dockings"), keep)
         wall = time.perf_counter() - t0
     report_errors(results)
     rep = report(results)
-    write_json(out / "report.json", {**rep, "seed": args.seed, "settings": asdict(s), "wall_s": round(wall, 2),
-                                     "executor": where})
-    write_runs(out / "runs.csv", results)
     from vdock.plots import eval_plots
 
-    plots = eval_plots(results, cfg, out)
+    plots = eval_plots(results, cfg, out.path)
+    write_runs(out / "runs.csv", results)
+    write_json(out / "report.json", {**rep, "seed": args.seed, "settings": asdict(s), "wall_s": round(wall, 2),
+                                     "executor": where})  # last: an evaluation is done when its report is there
+    written = [out / "report.json", out / "runs.csv", *plots]
+    out.finish(written)
     if args.json:
         print(json_text(rep))
     else:
@@ -160,5 +209,5 @@ def run(args) -> int:
             print(f"  {k:12s} " + "  ".join(f"{n} {x:.3f} {unit}" for n, x in v.items() if x is not None))
         if rep["failures"]:
             print("  failures: " + ", ".join(f"{k} {v}" for k, v in sorted(rep["failures"].items())))
-        print("wrote " + ", ".join(str(p) for p in [out / "report.json", out / "runs.csv", *plots]))
+        print("wrote " + ", ".join(map(str, written)))
     return 0

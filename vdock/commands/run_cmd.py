@@ -9,7 +9,7 @@ from vdock import config
 from vdock.argtypes import number
 from vdock.drivers.interfaces import DeviceError
 from vdock.errors import HardwareError
-from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.fileio import RunFolder, add_force, check_run_dir
 from vdock.runlog import RUN_FILES, write_json
 
 
@@ -137,7 +137,7 @@ def run(args) -> int:
     if args.record:
         from vdock.telemetry.mcap_file import recording_path
         recording_path(args.record, args.force, inputs)  # before any device is opened
-    out = prepare_run_dir(args.out, "--out", RUN_FILES)
+    out = RunFolder(args.out, "--out", RUN_FILES)  # the earlier run stays until this one is done
     world, emulators, (camera, servo, base) = open_backend(cfg, args.backend, args.scenario)
     try:
         wait_ready(cfg, camera, base)
@@ -158,7 +158,7 @@ def run(args) -> int:
         raise
     if sink is not None and world is not None:
         sink = WithTruePose(sink, lambda: (world.robot.x_cm, world.robot.y_cm, world.robot.heading_rad))
-    loop = RuntimeLoop(cfg, camera, servo, base, clock, out / "log.csv", world.advance if world else None,
+    loop = RuntimeLoop(cfg, camera, servo, base, clock, out.partial("log.csv"), world.advance if world else None,
                        odometry_contact=odo, sink=sink)
     loop.install_signal_handlers()
     print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
@@ -175,7 +175,9 @@ def run(args) -> int:
             "latency_ms": {"p50": round(statistics.median(lat), 3) if lat else None,
                            "p99": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))], 3) if lat else None},
             "states": [{"state": s, "t_start_s": t} for s, t in rep.states], "interrupted": rep.interrupted}
+    out.commit("log.csv")
     write_json(out / "summary.json", summ)
+    out.finish(RUN_FILES)
     for t, c in rep.faults:
         print(f"fault at {t:.2f} s: {c}", file=sys.stderr)
     for t, w in rep.warnings:

@@ -7,7 +7,8 @@ from contextlib import ExitStack
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.fileio import atomic_path, check_output, check_run_dir, prepare_run_dir
+from vdock.errors import noted
+from vdock.fileio import RunFolder, atomic_path, check_output, check_run_dir
 from vdock.runlog import SIM_FILES, CsvLog, write_json
 from vdock.sim import scenario as scen
 from vdock.sim.runner import LOG_FIELDS, SimResult, simulate
@@ -63,16 +64,19 @@ def run(args) -> int:
     with ExitStack() as stack:
         if sink is not None:
             stack.callback(sink.close)
-        out = prepare_run_dir(args.out, "--out", SIM_FILES)
+        out = RunFolder(args.out, "--out", SIM_FILES)  # the earlier run stays until this one is done
         if camera == "rendered":
             from vdock.sim.rendered_source import RenderedSource
 
             video = stack.enter_context(atomic_path(args.video, "--video")) if args.video else None
             source = RenderedSource(cfg, video_path=video)
             stack.callback(source.close)
-        log = CsvLog(out / "log.csv", LOG_FIELDS)  # flushed per cycle: a run that dies keeps its log
+        partial = out.partial("log.csv")
+        log = CsvLog(partial, LOG_FIELDS)  # flushed per cycle: a run that dies keeps its log there
         stack.callback(log.close)
-        res = simulate(cfg, sc, source, camera, on_cycle=lambda row, _f: log.write(row), sink=sink)
+        with noted(lambda: f"the log so far is in {partial}"):
+            res = simulate(cfg, sc, source, camera, on_cycle=lambda row, _f: log.write(row), sink=sink)
+    written = [out.commit("log.csv"), out / "summary.json"]
     summary = res.summary()
     if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
         p = source.pipeline
@@ -86,6 +90,8 @@ def run(args) -> int:
     if not args.no_plots:
         from vdock.plots import run_plots
 
-        paths = run_plots(res.rows, cfg, out, sc.name)
-        print("wrote " + ", ".join(str(p) for p in [out / "log.csv", out / "summary.json", *paths]))
+        paths = run_plots(res.rows, cfg, out.path, sc.name)
+        written += paths
+        print("wrote " + ", ".join(str(p) for p in written))
+    out.finish(written)
     return res.exit_code

@@ -19,9 +19,9 @@ from pathlib import Path
 from vdock import config
 from vdock.argtypes import integer
 from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
-                                     say, write_runs)
+                                     say, streamed_runs, write_runs)
 from vdock.errors import InputError
-from vdock.fileio import add_force, atomic_path, check_run_dir
+from vdock.fileio import add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
 from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file,
                          load_point, ranked, read_sweep, result_row)
@@ -72,7 +72,7 @@ def _prepare(out: Path, prev: dict | None, record: dict) -> None:
             old = [out / n for n in RESULT_FILES]
             old += [out / n for n in prev.get("plots", []) if isinstance(n, str) and n.startswith("sweep_")
                     and n.endswith(".png") and "/" not in n]
-            old += [q for q in points.iterdir() if is_point_file(q) and q.stem not in keep]
+            old += [q for q in points.iterdir() if is_point_file(q) and q.name.partition(".")[0] not in keep]
             for q in old:
                 if q.is_file() or q.is_symlink():
                     q.unlink()
@@ -113,13 +113,16 @@ def run(args) -> int:
             d = load_point(stored, p.id) if stored.with_suffix(".csv").is_file() else None
             if d is None:  # not there, or half of it: computed (again)
                 t1 = time.perf_counter()
-                results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"))
+                partial = out / POINTS_DIR / partial_name(f"{p.id}.csv")
+                with streamed_runs(partial) as keep:  # an interrupted point keeps its finished runs there
+                    results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"),
+                                       keep)
                 report_errors(results)
                 d = {"id": p.id, "overrides": p.overrides, "runs": args.runs, "seed": args.seed,
                      "report": report(results), "wall_s": round(time.perf_counter() - t1, 2), "executor": where}
-                with atomic_path(stored.with_suffix(".csv"), "--out") as tmp:
-                    write_runs(tmp, results)
+                write_runs(stored.with_suffix(".csv"), results)
                 write_json(stored, d)  # last: a point is done when its JSON is there
+                partial.unlink(missing_ok=True)
             else:
                 reused += 1
             done.append({"id": p.id, "overrides": p.overrides, "report": d["report"], "wall_s": d.get("wall_s")})
@@ -130,8 +133,7 @@ def run(args) -> int:
     write_json(out / "results.json", {"sweep": sweep_id, "keys": keys, "runs": args.runs, "seed": args.seed,
                                       "settings": asdict(s), "points": best})
     rows = [result_row(p, keys) for p in best]
-    with atomic_path(out / "results.csv", "--out") as tmp:
-        write_rows(tmp, rows, list(rows[0]))
+    write_rows(out / "results.csv", rows, list(rows[0]))
     plots = sweep_plots(best, keys, out)
     _print_summary(best, keys, reused, wall, where, out, plots)
     return 0

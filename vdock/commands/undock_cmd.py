@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from vdock import config
 from vdock.errors import InputError
-from vdock.fileio import add_force, check_run_dir, prepare_run_dir
+from vdock.fileio import RunFolder, add_force, check_run_dir
 from vdock.runlog import RUN_FILES, write_json, write_rows
 from vdock.sim.runner import LOG_FIELDS, is_docked_pose, simulate
 from vdock.sim.scenario import Scenario
@@ -28,7 +28,7 @@ def run(args) -> int:
         raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y from {s.park_line_y_cm:g} to "
                          f"{s.park_line_y_cm + s.dock_depth_cm:g} cm and |x| <= {s.entrance_half_width_cm:g} cm)")
     check_run_dir(args.out, "--out", args.force, RUN_FILES, (args.config,))
-    out = prepare_run_dir(args.out, "--out", RUN_FILES)
+    out = RunFolder(args.out, "--out", RUN_FILES)  # the earlier run stays until this one is done
     source = None
     if args.camera == "rendered":
         from vdock.sim.rendered_source import RenderedSource
@@ -36,6 +36,7 @@ def run(args) -> int:
     res = simulate(cfg, Scenario("undock", (x, y, h)), source, args.camera, undock=True)
     write_rows(out / "log.csv", res.rows, LOG_FIELDS)
     write_json(out / "summary.json", res.summary())
+    out.finish(RUN_FILES)
     from vdock.commands.sim_cmd import print_timeline
     print_timeline(res)
     return res.exit_code

@@ -233,9 +233,11 @@ class Cluster:
             self.notify(f"no workers left at {self.address}: the runs wait for one")
 
     def run_many(self, cfg: Config, settings: EvalSettings, runs: int, seed: int = 0,
-                 progress: Optional[Callable[[Iterable], Iterable]] = None) -> list[RunResult]:
-        """Runs 0..runs-1 on the cluster, yielded to ``progress`` as they finish; in index order.
-        A run that raised on every attempt is a failed run; a lost scheduler raises :class:`LostCluster`."""
+                 progress: Optional[Callable[[Iterable], Iterable]] = None,
+                 on_run: Callable[[RunResult], None] = lambda r: None) -> list[RunResult]:
+        """Runs 0..runs-1 on the cluster, yielded to ``progress`` and given to ``on_run`` as they
+        finish; in index order.  A run that raised on every attempt is a failed run; a lost
+        scheduler raises :class:`LostCluster`."""
         from concurrent.futures import CancelledError
 
         distributed = _distributed()
@@ -269,6 +271,7 @@ class Cluster:
                     self._check_alive()
                     raise self._lost(f"run {i} was {fut.status} by the scheduler")
                 fut.release()
+                on_run(out[i])
         except (CancelledError, OSError, distributed.comm.CommClosedError,
                 distributed.client.ClosedClientError) as exc:
             raise self._lost(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__) from None

@@ -128,21 +128,38 @@ def run_one_recorded(args: tuple[int, int, dict, dict]) -> RunResult:
         return failed_run(i, seed, set_d, error_reason(exc))
 
 
+def _ignore_sigint() -> None:
+    """In a worker process: Ctrl-C (SIGINT to the whole process group) is the parent's to handle."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
-             progress: Optional[Callable[[Iterable], Iterable]] = None) -> list[RunResult]:
+             progress: Optional[Callable[[Iterable], Iterable]] = None,
+             on_run: Callable[[RunResult], None] = lambda r: None) -> list[RunResult]:
     """Runs 0..runs-1 in ``jobs`` forked processes, in index order; a run that raises is a failed
-    run with an ``error: ...`` reason (see :func:`errors_of`)."""
+    run with an ``error: ...`` reason (see :func:`errors_of`).  ``on_run`` gets each run as it
+    finishes (to keep it on disk before the others are done)."""
     cfg_d, set_d = to_dict(cfg), asdict(settings)
     work = [(i, seed, cfg_d, set_d) for i in range(runs)]
     wrap = progress or (lambda it: it)
     jobs = min(jobs, runs)  # no idle workers
     if jobs <= 1:
-        return [r for r in wrap(map(run_one_recorded, work))]
+        return _collect(wrap(map(run_one_recorded, work)), on_run)
     import multiprocessing as mp
 
     ctx = mp.get_context("fork") if hasattr(mp, "get_context") else mp
-    with ctx.Pool(jobs) as pool:
-        out = list(wrap(pool.imap(run_one_recorded, work, chunksize=max(1, min(16, runs // (8 * jobs) or 1)))))
+    with ctx.Pool(jobs, initializer=_ignore_sigint) as pool:
+        chunk = max(1, min(16, runs // (8 * jobs) or 1))
+        return _collect(wrap(pool.imap(run_one_recorded, work, chunksize=chunk)), on_run)
+
+
+def _collect(results: Iterable[RunResult], on_run: Callable[[RunResult], None]) -> list[RunResult]:
+    out = []
+    for r in results:
+        on_run(r)
+        out.append(r)
     return out
 
 

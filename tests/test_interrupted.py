@@ -1,0 +1,130 @@
+"""An interrupted command loses nothing: the earlier run in its --out folder stays whole until
+the new run's files replace it, and what the new run had finished is kept in ``<name>.partial``."""
+
+import csv
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+
+import pytest
+from clitools import ROOT, cli, snapshot
+
+from vdock.errors import InputError
+from vdock.fileio import RunFolder
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _start(*args) -> subprocess.Popen:
+    """The vdock command in its own process group (as a shell runs a foreground job)."""
+    return subprocess.Popen([sys.executable, "-m", "vdock.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            start_new_session=True)
+
+
+def _wait_for_rows(path, n: int, p: subprocess.Popen, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (path.is_file() and len(path.read_text().splitlines()) > n):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, f"{path} never had {n} rows"
+        time.sleep(0.05)
+
+
+def _ctrl_c(p: subprocess.Popen, group: bool) -> tuple[str, str]:
+    """SIGINT to the process (``kill -INT``) or to its whole group (Ctrl-C in a terminal)."""
+    if group:
+        os.killpg(p.pid, signal.SIGINT)
+    else:
+        p.send_signal(signal.SIGINT)
+    return p.communicate(timeout=60)
+
+
+def _one_line(p: subprocess.Popen, err: str, code: int, needle: str) -> None:
+    assert p.returncode == code, (p.returncode, err[-2000:])
+    assert "Traceback" not in err and err.count("\n") == 1 and needle in err, err
+
+
+@pytest.mark.parametrize("jobs, group", [(1, False), (2, True)])
+def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group):
+    out = tmp_path / "o"
+    first = cli("eval", "--runs", "3", "--seed", "1", "--out", out)
+    assert first.returncode == 0, first.stderr
+    (out / "notes.txt").write_text("mine\n")
+    before = snapshot(out)
+    p = _start("eval", "--runs", "400", "--jobs", jobs, "--out", out, "--force")
+    partial = out / "runs.csv.partial"
+    _wait_for_rows(partial, 3, p)
+    _, err = _ctrl_c(p, group)
+    _one_line(p, err, 130, f"vdock eval: interrupted; ")
+    kept = _rows(partial)
+    assert f"{len(kept)} finished runs kept in {partial}" in err, err
+    assert 3 <= len(kept) < 400 and all(r["docked"] in ("0", "1") and r["t_s"] for r in kept)
+    assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before  # the earlier run, whole
+    # the next run (with --force) replaces both: the earlier run's files and the partial one
+    again = cli("eval", "--runs", "2", "--out", out, "--force")
+    assert again.returncode == 0, again.stderr
+    assert sorted(q.name for q in out.iterdir()) == ["eval_errors.png", "eval_map.png", "notes.txt", "report.json",
+                                                     "runs.csv"]
+    assert len(_rows(out / "runs.csv")) == 2
+
+
+def test_sim_force_interrupted_keeps_the_earlier_run_and_the_log_so_far(tmp_path):
+    out = tmp_path / "o"
+    assert cli("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out).returncode == 0
+    before = snapshot(out)
+    p = _start("sim", "--camera", "rendered", "--start=10,-300,95", "--out", out, "--force")
+    partial = out / "log.csv.partial"
+    _wait_for_rows(partial, 3, p)
+    _, err = _ctrl_c(p, group=True)
+    _one_line(p, err, 130, f"vdock sim: interrupted; the log so far is in {partial}")
+    assert len(_rows(partial)) >= 3
+    assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before
+
+
+def test_sweep_interrupted_mid_point_then_resumed(tmp_path):
+    out = tmp_path / "sw"
+    grid = ["--set", "failure.max_retries=1,2", "--runs", "60", "--seed", "4", "--out", out]
+    p = _start("sweep", *grid)
+    deadline = time.monotonic() + 120
+    while not list((out / "points").glob("*.json")) or not list((out / "points").glob("*.csv.partial")):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.05)
+    partial = next((out / "points").glob("*.csv.partial"))
+    _wait_for_rows(partial, 2, p)
+    _, err = _ctrl_c(p, group=True)
+    _one_line(p, err, 130, "vdock sweep: interrupted; ")
+    assert "finished run" in err and str(partial) in err, err
+    resumed = cli("sweep", *grid)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "1 computed, 1 reused" in resumed.stdout, resumed.stdout
+    assert not list((out / "points").glob("*.partial"))
+    assert len(list((out / "points").glob("*.csv"))) == 2
+
+
+def test_run_folder_commit_keeps_symlink_and_mode_and_finish_leaves_other_files(tmp_path):
+    real = tmp_path / "elsewhere" / "log.csv"
+    real.parent.mkdir()
+    real.write_text("old\n")
+    real.chmod(0o640)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "log.csv").symlink_to(real)
+    (out / "summary.json").write_text("{}")
+    (out / "theirs.txt").write_text("x")
+    folder = RunFolder(out, "--out", ("log.csv", "summary.json"))
+    folder.partial("log.csv").write_text("new\n")
+    assert real.read_text() == "old\n" and (out / "summary.json").exists()  # nothing replaced yet
+    folder.commit("log.csv")
+    assert (out / "log.csv").is_symlink() and real.read_text() == "new\n"
+    assert stat.S_IMODE(real.stat().st_mode) == 0o640
+    folder.finish([out / "log.csv"])
+    assert sorted(q.name for q in out.iterdir()) == ["log.csv", "theirs.txt"]
+    with pytest.raises(InputError, match="log.csv"):
+        folder.commit("log.csv")  # no partial any more: said, nothing changed
+    assert real.read_text() == "new\n"
