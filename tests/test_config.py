@@ -71,3 +71,65 @@ def test_cli_bad_config_is_one_line_exit_2(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "decision.c4_px" in r.stderr and "Traceback" not in r.stderr
+
+
+def _numeric_fields(cls=config.Config, prefix=""):
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = config._is_optional(hints[f.name])[1]
+        if dataclasses.is_dataclass(tp):
+            yield from _numeric_fields(tp, f"{prefix}{f.name}.")
+        elif tp in (int, float, list):
+            yield f"{prefix}{f.name}", f.metadata
+
+
+IN_VALIDATE = {"camera.u0_px", "camera.v0_px", "servo.direction"}  # bounded by their class's validate()
+
+
+def test_every_number_has_an_upper_bound():
+    """A count, duration, gain or distance beyond its bound is surely a mistake: none is unbounded."""
+    unbounded = [k for k, m in _numeric_fields() if m.get("hi") is None and not m.get("choices")
+                 and k not in IN_VALIDATE]
+    assert unbounded == []
+
+
+@pytest.mark.parametrize("text,key,needle", [
+    ("failure: {max_retries: 1000000000000}\n", "failure.max_retries", "must be <= 100, got 1000000000000"),
+    ("failure: {total_timeout_s: 1e300}\n", "failure.total_timeout_s", "must be <= 86400.0"),
+    ("failure: {gate_dwell_cycles: 100000000}\n", "failure.gate_dwell_cycles", "must be <= 1000"),
+    ("decision: {pid_w: {kp: 1e200}}\n", "decision.pid_w.kp", "must be <= 10000.0"),
+    ("tracker: {max_missed: 10000000000}\n", "tracker.max_missed", "must be <= 1000"),
+    ("camera: {distortion: [0, 0, 0, 0, 1e9]}\n", "camera.distortion[4]", "must be <= 1000.0"),
+    ("sim: {park_line_y_cm: -1e9}\n", "sim.park_line_y_cm", "must be >= -1000.0"),
+    ("decision: {w_self_rad_s: .inf}\n", "decision.w_self_rad_s", "must be finite, got inf"),
+    ("camera: {gain: .nan}\n", "camera.gain", "must be finite, got nan"),
+    ("serve: {deadman_s: -.inf}\n", "serve.deadman_s", "must be finite, got -inf"),
+])
+def test_absurd_values_refused_naming_the_key(tmp_path, text, key, needle):
+    p = tmp_path / "absurd.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as ei:
+        config.load(p)
+    assert ei.value.key == key and needle in str(ei.value), str(ei.value)
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "\n\n"])
+def test_an_empty_config_is_the_defaults(tmp_path, text):
+    p = tmp_path / "empty.yaml"
+    p.write_text(text)
+    assert config.load(p) == config.Config()
+
+
+@pytest.mark.parametrize("text,got", [("[1, 2]\n", "list"), ("5\n", "int"), ("just words\n", "str"),
+                                       ("- a\n- b\n", "list")])
+def test_a_config_that_is_not_a_mapping_is_one_line_naming_the_file(tmp_path, text, got):
+    p = tmp_path / "notamap.yaml"
+    p.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "1", "--config", str(p),
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert str(p) in r.stderr and f"expected a mapping, got {got}" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()

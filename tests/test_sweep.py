@@ -93,6 +93,13 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     (["decision.pid_w.kp=1,1.0"], "give the same config"),
     (["a..b=1"], "not a dotted config key"),
     (["failure.max_retries=-1"], "failure.max_retries: must be >= 0"),
+    (["failure.max_retries=1,1000000000000"], "failure.max_retries: must be <= 100, got 1000000000000"),
+    (["failure.max_retries=1e12"], "failure.max_retries: expected an integer"),
+    (["failure.total_timeout_s=60,1e300"], "failure.total_timeout_s: must be <= 86400.0"),
+    (["decision.pid_w.kp=.nan"], "decision.pid_w.kp: must be finite, got nan"),
+    (["decision.pid_w.kp=0.005,.inf"], "decision.pid_w.kp: must be finite, got inf"),
+    (["decision.pid_w.kp=1e200"], "decision.pid_w.kp: must be <= 10000.0"),
+    (["tracker.max_missed=10000000000"], "tracker.max_missed: must be <= 1000"),
     (["decision.pid_w.kp=[1,2"], "is not a YAML value"),
     ([], "give at least one"),
 ])

@@ -36,9 +36,25 @@ def _f(default: Any, **meta: Any) -> Any:
     return field(default=default, metadata=_rng(**meta))
 
 
-# --------------------------------------------------------------------------- camera
+# --------------------------------------------------------------------------- limits
+# Upper bounds beyond which a value is surely a mistake (a typo, a unit slip): refused naming
+# the key, like a value below its lower bound.  Generous: each is far beyond any robot's need.
 MIN_SIZE_PX = (64, 48)  # smaller frames cannot hold the marker's bands
 MAX_SIZE_PX = (4096, 4096)  # larger frames exhaust memory in the renderer and detector
+MAX_PX = float(max(MAX_SIZE_PX))  # an image distance or threshold beyond the largest frame
+COORD_LIMIT_CM = 1000.0  # lengths in the ground frame: 10 m at most
+MAX_DURATION_S = 86400.0  # a timeout or duration of more than a day
+MAX_CYCLES = 1000  # counts of loop cycles or frames
+MAX_RETRIES = 100  # docking attempts (as `vdock eval --retries`)
+MAX_GAIN = 1e4  # PID gains and output limits
+MAX_SPEED_CM_S = 1000.0  # 10 m/s
+MAX_RATE_RAD_S = 20.0  # about 3 turns a second
+MAX_RATE_DEG_S = 10000.0
+MAX_DISTORTION = 1000.0  # |coefficient| of OpenCV's plumb-bob model
+MAX_BACKEND_UNITS = 1e6  # exposure and gain in the capture backend's own units
+
+
+# --------------------------------------------------------------------------- camera
 
 
 @dataclass
@@ -52,20 +68,20 @@ class CameraConfig:
     v0_px: float = _f(240.0)
     kx_px: float = _f(692.8, gt=0, hi=1e5)
     ky_px: float = _f(692.8, gt=0, hi=1e5)
-    height_cm: float = _f(8.0, lo=0)  # h_c: camera above the robot origin
+    height_cm: float = _f(8.0, lo=0, hi=COORD_LIMIT_CM)  # h_c: camera above the robot origin
     # OpenCV order k1, k2, p1, p2, k3 (plumb-bob); zeros = pinhole.
-    distortion: list = _f([0.0, 0.0, 0.0, 0.0, 0.0], length=5)
+    distortion: list = _f([0.0, 0.0, 0.0, 0.0, 0.0], length=5, lo=-MAX_DISTORTION, hi=MAX_DISTORTION)
     # ROS camera_info YAML; when set, it overrides the intrinsics above.
     calibration_file: Optional[str] = _f(None)
     # Hardware capture: device index ("0"), video file, or GStreamer pipeline.
     source: str = _f("0")
-    fps: float = _f(30.0, gt=0)
+    fps: float = _f(30.0, gt=0, hi=1000)
     # Stable colours (drivers/camera): null leaves the camera's automatic control alone.  Values are
     # the capture backend's units (V4L2: exposure_time_absolute in 100 us, gain and white balance
     # temperature in K as the driver gives them); `vdock hw check` says which were accepted.
-    exposure: Optional[float] = _f(None)  # manual exposure (auto exposure off)
-    gain: Optional[float] = _f(None)
-    white_balance_k: Optional[float] = _f(None, gt=0)  # manual white balance (auto white balance off)
+    exposure: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)  # manual exposure (auto exposure off)
+    gain: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)
+    white_balance_k: Optional[float] = _f(None, gt=0, hi=20000)  # manual white balance (auto white balance off)
     lock_auto: bool = _f(False)  # auto exposure and white balance off, keeping the values they settled on
 
     def matrix(self):
@@ -110,7 +126,6 @@ class ColoursConfig:
 
 
 MIN_ARM_CM = 0.5  # L and R this far from B at least: the panels have a direction
-COORD_LIMIT_CM = 1000.0  # marker geometry: |coordinate| at most 10 m
 
 
 @dataclass
@@ -149,31 +164,31 @@ class BenchmarkConfig:
 # --------------------------------------------------------------------------- decision
 @dataclass
 class PidConfig:
-    kp: float = _f(0.0, lo=0)
-    ki: float = _f(0.0, lo=0)
-    kd: float = _f(0.0, lo=0)
+    kp: float = _f(0.0, lo=0, hi=MAX_GAIN)
+    ki: float = _f(0.0, lo=0, hi=MAX_GAIN)
+    kd: float = _f(0.0, lo=0, hi=MAX_GAIN)
     # |output| limit; null = unlimited.  The integrator is clamped (anti-windup).
-    limit: Optional[float] = _f(None, gt=0)
+    limit: Optional[float] = _f(None, gt=0, hi=MAX_GAIN)
 
 
 @dataclass
 class DecisionConfig:
     """Table 2 plus the tolerances of C1-C5 and the servo adjustment S_AJ."""
 
-    w_self_rad_s: float = _f(1.0)
-    r_g_cm: float = _f(40.0, gt=0)
-    l_set_px: float = _f(86.0, gt=0)
-    v_set_cm_s: float = _f(5.0, gt=0)
+    w_self_rad_s: float = _f(1.0, lo=-MAX_RATE_RAD_S, hi=MAX_RATE_RAD_S)
+    r_g_cm: float = _f(40.0, gt=0, hi=COORD_LIMIT_CM)
+    l_set_px: float = _f(86.0, gt=0, hi=MAX_PX)
+    v_set_cm_s: float = _f(5.0, gt=0, hi=MAX_SPEED_CM_S)
     pid_w: PidConfig = field(default_factory=lambda: PidConfig(0.005, 0.01, 0.0001, 1.5))
     # The paper gives f_PID^v no limit; its first command would exceed 150 cm/s.
     pid_v: PidConfig = field(default_factory=lambda: PidConfig(2.0, 0.1, 0.05, 30.0))
-    c1_px: float = _f(4.0, gt=0)  # C1: |u0 - u_B| below this
-    c2_deg: float = _f(1.0, gt=0)  # C2: |eps_s| below this
-    c3_px: float = _f(3.0, gt=0)  # C3: |u_L + u_R - 2 u_B| below this (eq. 1 dead band)
-    c4_px: float = _f(1.0, gt=0)  # C4: |dl - l_set| below this
-    c5_deg: float = _f(1.0, gt=0)  # C5: |eps_s + 90 V_side| below this
-    servo_step_deg: float = _f(3.0, gt=0)  # S_AJ: largest servo move per cycle
-    servo_hold_px: float = _f(40.0, gt=0)  # S_AJ: hold the servo while |u_B - u0| exceeds this
+    c1_px: float = _f(4.0, gt=0, hi=MAX_PX)  # C1: |u0 - u_B| below this
+    c2_deg: float = _f(1.0, gt=0, hi=180)  # C2: |eps_s| below this
+    c3_px: float = _f(3.0, gt=0, hi=MAX_PX)  # C3: |u_L + u_R - 2 u_B| below this (eq. 1 dead band)
+    c4_px: float = _f(1.0, gt=0, hi=MAX_PX)  # C4: |dl - l_set| below this
+    c5_deg: float = _f(1.0, gt=0, hi=180)  # C5: |eps_s + 90 V_side| below this
+    servo_step_deg: float = _f(3.0, gt=0, hi=180)  # S_AJ: largest servo move per cycle
+    servo_hold_px: float = _f(40.0, gt=0, hi=MAX_PX)  # S_AJ: hold the servo while |u_B - u0| exceeds this
     servo_limit_deg: float = _f(95.0, gt=0, hi=180)
     reset_pid_on_state_change: bool = _f(True)
 
@@ -183,24 +198,24 @@ class FailureConfig:
     """Failure handling around Algorithm 1 (control/supervisor.py); the paper has none."""
 
     enabled: bool = _f(True)
-    total_timeout_s: float = _f(240.0, gt=0)
-    blind_timeout_s: float = _f(40.0, gt=0)  # searching before B was ever seen: dock not found
-    lost_timeout_s: float = _f(40.0, gt=0)  # searching after B was seen: lost during approach
-    aiming_timeout_s: float = _f(20.0, gt=0)
-    adistance_timeout_s: float = _f(60.0, gt=0)
-    atangent_timeout_s: float = _f(20.0, gt=0)
-    around_timeout_s: float = _f(60.0, gt=0)
-    parking_timeout_s: float = _f(20.0, gt=0)  # no contact within this: no contact
-    max_retries: int = _f(2, lo=0)
+    total_timeout_s: float = _f(240.0, gt=0, hi=MAX_DURATION_S)
+    blind_timeout_s: float = _f(40.0, gt=0, hi=MAX_DURATION_S)  # searching before B was ever seen: dock not found
+    lost_timeout_s: float = _f(40.0, gt=0, hi=MAX_DURATION_S)  # searching after B was seen: lost during approach
+    aiming_timeout_s: float = _f(20.0, gt=0, hi=MAX_DURATION_S)
+    adistance_timeout_s: float = _f(60.0, gt=0, hi=MAX_DURATION_S)
+    atangent_timeout_s: float = _f(20.0, gt=0, hi=MAX_DURATION_S)
+    around_timeout_s: float = _f(60.0, gt=0, hi=MAX_DURATION_S)
+    parking_timeout_s: float = _f(20.0, gt=0, hi=MAX_DURATION_S)  # no contact within this: no contact
+    max_retries: int = _f(2, lo=0, hi=MAX_RETRIES)
     gate_enabled: bool = _f(True)
-    gate_lateral_cm: float = _f(2.5, gt=0)  # near-dock gate (Fetch uses 2.5 cm and 5 deg)
-    gate_heading_deg: float = _f(5.0, gt=0)
-    gate_dwell_cycles: int = _f(5, lo=1)  # features averaged, standing still, before the gate decides
-    backout_speed_cm_s: float = _f(8.0, gt=0)
-    backout_max_cm: float = _f(80.0, gt=0)  # give up backing out (blind) after this far
-    reposition_cm: float = _f(40.0, lo=0)  # after a fruitless search turn, back off this far (0: never)
+    gate_lateral_cm: float = _f(2.5, gt=0, hi=COORD_LIMIT_CM)  # near-dock gate (Fetch uses 2.5 cm and 5 deg)
+    gate_heading_deg: float = _f(5.0, gt=0, hi=180)
+    gate_dwell_cycles: int = _f(5, lo=1, hi=MAX_CYCLES)  # features averaged, standing still, before the gate decides
+    backout_speed_cm_s: float = _f(8.0, gt=0, hi=MAX_SPEED_CM_S)
+    backout_max_cm: float = _f(80.0, gt=0, hi=COORD_LIMIT_CM)  # give up backing out (blind) after this far
+    reposition_cm: float = _f(40.0, lo=0, hi=COORD_LIMIT_CM)  # after a fruitless search turn, back off this far (0: never)
     search_sweep: bool = _f(False)  # Blind: sweep the pan servo before turning the body
-    sweep_rate_deg_s: float = _f(60.0, gt=0)
+    sweep_rate_deg_s: float = _f(60.0, gt=0, hi=MAX_RATE_DEG_S)
 
 
 # --------------------------------------------------------------------------- vision
@@ -233,18 +248,18 @@ class DetectorConfig:
     white_sat_max: float = _f(0.25, lo=0, hi=1)  # ...grey (saturation 0..1 up to this)...
     white_cast_sat_max: float = _f(0.5, lo=0, hi=1)  # ...or up to this when tinted warm like a lamp
     norm_sat_min: float = _f(0.3, gt=0, hi=1)  # saturation of the colour normalised to the black and white bands
-    min_area_px: int = _f(5, lo=1)  # smallest colour segment, in coarse pixels
-    min_dl_px: float = _f(7.0, gt=0)  # shortest border line accepted (B at 4 m: 8.7 px)
+    min_area_px: int = _f(5, lo=1, hi=MAX_SIZE_PX[0] * MAX_SIZE_PX[1])  # smallest colour segment, in coarse pixels
+    min_dl_px: float = _f(7.0, gt=0, hi=MAX_PX)  # shortest border line accepted (B at 4 m: 8.7 px)
     edge_halfwidth_px: int = _f(5, lo=2, hi=20)  # subpixel edge windows, full-res pixels
     # prior sd of the image slope du/dv of the marker's vertical borders (the camera model's
     # axis is level, so they are vertical; with lens distortion the prior follows the lens):
     # keeps a few noisy rows or a clutter edge touching the border from tilting it; widen it
     # for a camera mounted with roll
-    border_slope_sd: float = _f(0.01, gt=0)
-    track_margin_px: float = _f(40.0, lo=0)  # search window padding around the last detection
+    border_slope_sd: float = _f(0.01, gt=0, hi=10)
+    track_margin_px: float = _f(40.0, lo=0, hi=MAX_PX)  # search window padding around the last detection
     # frames refined straight from the previous frame's segments (no coarse search) before a
     # search in the window looks again (and finds a vertex that came into view); 0: always search
-    track_frames: int = _f(5, lo=0)
+    track_frames: int = _f(5, lo=0, hi=MAX_CYCLES)
     # online adaptation (vision/colour_adapt.py): confident tracked detections widen each colour
     # class towards the marker's colours under the current light, by at most adapt_max_shift_deg
     # of hue and never into another class; the saturation floor lowers to adapt_sat_floor at
@@ -252,7 +267,7 @@ class DetectorConfig:
     adapt: bool = _f(False)
     adapt_max_shift_deg: float = _f(10.0, lo=0, hi=30)
     adapt_sat_floor: float = _f(0.2, gt=0, hi=1)
-    adapt_reset_s: float = _f(2.0, gt=0)
+    adapt_reset_s: float = _f(2.0, gt=0, hi=MAX_DURATION_S)
 
 
 @dataclass
@@ -260,12 +275,12 @@ class TrackerConfig:
     """Kalman filter over the features (vision/tracker.py)."""
 
     enabled: bool = _f(True)
-    max_missed: int = _f(3, lo=0)  # frames predicted through before B is declared lost
-    max_missed_far: int = _f(10, lo=0)  # the same while B is far (dl below far_dl_px): detections flicker there
-    far_dl_px: float = _f(12.0, gt=0)
-    gate_sigma: float = _f(4.0, gt=0)  # Mahalanobis gate, in standard deviations
-    meas_sigma_px: float = _f(0.4, gt=0)  # measurement noise of u and dl
-    accel_sigma_px_s2: float = _f(150.0, gt=0)  # process noise: image acceleration
+    max_missed: int = _f(3, lo=0, hi=MAX_CYCLES)  # frames predicted through before B is declared lost
+    max_missed_far: int = _f(10, lo=0, hi=MAX_CYCLES)  # the same while B is far (dl below far_dl_px): detections flicker there
+    far_dl_px: float = _f(12.0, gt=0, hi=MAX_PX)
+    gate_sigma: float = _f(4.0, gt=0, hi=100)  # Mahalanobis gate, in standard deviations
+    meas_sigma_px: float = _f(0.4, gt=0, hi=MAX_PX)  # measurement noise of u and dl
+    accel_sigma_px_s2: float = _f(150.0, gt=0, hi=1e7)  # process noise: image acceleration
     use_commanded_rate: bool = _f(True)  # predict the image shift of a body/servo turn
 
 
@@ -276,20 +291,20 @@ class ServoConfig:
 
     protocol: str = _f("sim", choices=("sim", "dynamixel2", "maestro"))
     port: str = _f("/dev/ttyUSB0")
-    baudrate: int = _f(57600, gt=0)
+    baudrate: int = _f(57600, gt=0, hi=100_000_000)
     id: int = _f(1, lo=0, hi=252)  # Dynamixel ID, or Maestro channel
     zero_offset_deg: float = _f(180.0, lo=-360, hi=360)  # device angle at eps_s = 0 (Dynamixel 2048 = 180)
     direction: int = _f(1, choices=None)  # +1: the device's positive turn is eps_s > 0 (left)
     min_deg: float = _f(-95.0, lo=-180, hi=180)  # limits in eps_s
     max_deg: float = _f(95.0, lo=-180, hi=180)
-    speed_deg_s: float = _f(180.0, gt=0)
-    timeout_s: float = _f(0.03, gt=0)  # per attempt; a dead servo is known after (retries + 1) x this
+    speed_deg_s: float = _f(180.0, gt=0, hi=MAX_RATE_DEG_S)
+    timeout_s: float = _f(0.03, gt=0, hi=60)  # per attempt; a dead servo is known after (retries + 1) x this
     retries: int = _f(2, lo=0, hi=10)
     # Dynamixel: a servo in alarm (hardware error, torque cleared) is rebooted (0x08) at start and in
     # `vdock hw check`; false: it is reported and must be power-cycled
     reboot_on_error: bool = _f(False)
-    maestro_center_us: float = _f(1500.0, gt=0)  # pulse at eps_s = 0
-    maestro_us_per_deg: float = _f(10.0, gt=0)
+    maestro_center_us: float = _f(1500.0, gt=0, hi=10000)  # pulse at eps_s = 0
+    maestro_us_per_deg: float = _f(10.0, gt=0, hi=1000)
 
     def validate(self, prefix: str, src) -> None:
         if self.direction not in (-1, 1):
@@ -305,12 +320,12 @@ class BaseConfig:
     protocol: str = _f("sim", choices=("sim", "agilex", "dbc"))
     interface: str = _f("socketcan")  # python-can interface name ("virtual" in tests)
     channel: str = _f("can0")
-    bitrate: int = _f(500000, gt=0)
-    command_period_s: float = _f(0.02, gt=0)  # AgileX expects 0x111 at 50 Hz
+    bitrate: int = _f(500000, gt=0, hi=20_000_000)
+    command_period_s: float = _f(0.02, gt=0, hi=1)  # AgileX expects 0x111 at 50 Hz
     # the periodic command goes to zero when send() has been quiet this long (a stalled loop), and
     # stops after zero_hold_s of zeros; well under the AgileX base's own 500 ms timeout
     send_deadline_s: float = _f(0.2, gt=0, hi=0.45)
-    zero_hold_s: float = _f(0.5, lo=0)
+    zero_hold_s: float = _f(0.5, lo=0, hi=3600)
     # AgileX: which fault/warning map reads 0x211's error bytes (agilex_errors.py)
     model: str = _f("scout", choices=("scout", "tracer", "bunker", "hunter"))
     # AgileX: clear latched faults with 0x441 (the model's "clear all" code) when the base reports one
@@ -323,8 +338,8 @@ class BaseConfig:
     fb_w_signal: str = _f("")
     estop_signal: str = _f("")
     contact_signal: str = _f("")  # docking contact / charging ("none": the base has none)
-    v_scale_cm_s: float = _f(100.0, gt=0)  # signal value (physical, after the DBC's scaling) -> cm/s
-    w_scale_rad_s: float = _f(1.0, gt=0)
+    v_scale_cm_s: float = _f(100.0, gt=0, hi=1e6)  # signal value (physical, after the DBC's scaling) -> cm/s
+    w_scale_rad_s: float = _f(1.0, gt=0, hi=1e6)
 
 
 @dataclass
@@ -332,11 +347,11 @@ class RuntimeConfig:
     """The real-time loop (vdock run) and its watchdogs."""
 
     rate_hz: float = _f(10.0, gt=0, hi=200)  # the paper's dT = 0.1 s
-    frame_timeout_s: float = _f(0.12, gt=0)  # no fresh frame for this long: stop
-    feedback_timeout_s: float = _f(0.12, gt=0)  # base feedback silent this long: stop
+    frame_timeout_s: float = _f(0.12, gt=0, hi=3600)  # no fresh frame for this long: stop
+    feedback_timeout_s: float = _f(0.12, gt=0, hi=3600)  # base feedback silent this long: stop
     on_fault: str = _f("wait", choices=("wait", "exit"))  # resume when healthy, or exit
-    resume_after_s: float = _f(0.5, gt=0)  # healthy this long before resuming
-    fault_exit_s: float = _f(10.0, gt=0)  # with on_fault wait: give up after this long unhealthy
+    resume_after_s: float = _f(0.5, gt=0, hi=MAX_DURATION_S)  # healthy this long before resuming
+    fault_exit_s: float = _f(10.0, gt=0, hi=MAX_DURATION_S)  # with on_fault wait: give up after this long unhealthy
 
 
 @dataclass
@@ -345,8 +360,8 @@ class ServeConfig:
 
     bind: str = _f("127.0.0.1:8080")  # HOST:PORT; a non-loopback HOST needs a token
     token: Optional[str] = _f(None)  # or the environment's VDOCK_SERVE_TOKEN; at least 16 characters
-    deadman_s: Optional[float] = _f(None, gt=0)  # a docking stops when no client has polled for this long
-    motion_rate_per_s: float = _f(2.0, gt=0)  # dock, undock and cancel requests (stop is never limited)
+    deadman_s: Optional[float] = _f(None, gt=0, hi=MAX_DURATION_S)  # a docking stops when no client has polled for this long
+    motion_rate_per_s: float = _f(2.0, gt=0, hi=1000)  # dock, undock and cancel requests (stop is never limited)
     motion_burst: int = _f(5, lo=1, hi=1000)
     max_stream_clients: int = _f(32, lo=1, hi=1000)  # status and camera streams at once
 
@@ -361,19 +376,19 @@ class SimConfig:
     """Pose refresher (eq. 8-10) and the simulated world."""
 
     dt_s: float = _f(0.1, lo=0.005, hi=1.0)  # the paper's Delta T
-    t_v_s: float = _f(0.1, gt=0)  # T_v
-    t_w_s: float = _f(0.1, gt=0)  # T_w
+    t_v_s: float = _f(0.1, gt=0, hi=100)  # T_v
+    t_w_s: float = _f(0.1, gt=0, hi=100)  # T_w
     substeps: int = _f(20, lo=1, hi=10000)  # quadrature points per cycle for eq. (9)
-    t_max_s: float = _f(300.0, gt=0)
+    t_max_s: float = _f(300.0, gt=0, hi=MAX_DURATION_S)
     # the rendered camera's real light (sim/real_light.py): a printed marker under room light seen
     # by a real camera, 0 (ideal colours, the simple nuisances) to 1 (at least as harsh as a
     # faded print, a 2700 K lamp balanced only partly, half exposure, shade, glare, blur, noise, JPEG)
     real_light: float = _f(0.0, lo=0, hi=1)
-    park_line_y_cm: float = _f(0.0)  # contact (docked) when the robot origin reaches this y_g
-    entrance_half_width_cm: float = _f(15.0, gt=0)  # outside it, y_g = park line is the mother's hull
-    contact_lateral_cm: float = _f(3.0, gt=0)  # the charging contact closes only this well aligned
-    contact_heading_deg: float = _f(10.0, gt=0)
-    dock_depth_cm: float = _f(5.0, gt=0)  # past the park line, deeper than this: inside the mother robot
+    park_line_y_cm: float = _f(0.0, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)  # contact (docked) when the robot origin reaches this y_g
+    entrance_half_width_cm: float = _f(15.0, gt=0, hi=COORD_LIMIT_CM)  # outside it, y_g = park line is the mother's hull
+    contact_lateral_cm: float = _f(3.0, gt=0, hi=COORD_LIMIT_CM)  # the charging contact closes only this well aligned
+    contact_heading_deg: float = _f(10.0, gt=0, hi=180)
+    dock_depth_cm: float = _f(5.0, gt=0, hi=COORD_LIMIT_CM)  # past the park line, deeper than this: inside the mother robot
 
     def validate(self, prefix: str, src) -> None:
         if self.t_max_s / self.dt_s > MAX_SIM_CYCLES:
