@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+from vdock.config import Config
 from vdock.sim.evaluation import EvalSettings, errors_of, plan_run, report, run_many, wilson
 
 
@@ -65,3 +66,25 @@ def test_cli_json_report_and_plots(tmp_path):
         assert (tmp_path / p).exists()
     bad = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "0"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_the_outcome_map_shows_the_runs_that_raised(cfg, tmp_path):
+    """Runs that raised (a worker's error, a plan that failed: no start) are a group of their own on the
+    map, counted in the legend; every run is in one group."""
+    from vdock.plots import eval_plots, outcome_groups
+    from vdock.sim.evaluation import failed_run
+
+    ok = run_many(cfg, EvalSettings(), 3, seed=1)
+    bad = Config()
+    bad.sim.dt_s = -1.0  # refused by the worker's schema check: each run raises
+    raised = run_many(bad, EvalSettings(), 2, seed=1)
+    unplanned = failed_run(5, 1, {"no_such_setting": 1}, "error: TypeError: unexpected")
+    results = ok + raised + [unplanned]
+    groups = outcome_groups(results)
+    assert sum(len(runs) for _, _, runs in groups) == len(results)
+    labels = [label for label, _, _ in groups]
+    assert labels[0] == f"docked ({sum(r.docked for r in ok)})" and labels[-1] == "error (3, 1 with no start)", labels
+    paths = eval_plots(results, cfg, tmp_path)
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+    other = outcome_groups([failed_run(0, 1, {}, "some_new_reason")])
+    assert [label for label, _, _ in other] == ["other (1)"]

@@ -160,34 +160,55 @@ def run_plots(rows: Sequence[dict], cfg: Config, out: Path, name: str) -> list[P
 
 _FAIL_COLOURS = {"dock_not_found": "#7f7f7f", "lost_during_approach": "#ff7f0e", "timeout": "#d62728",
                  "gate_failed": "#9467bd", "no_contact": "#8c564b", "driver_fault": "#e377c2"}
+_ERROR_COLOUR, _OTHER_COLOUR = "black", "#17becf"
+
+
+def outcome_groups(results) -> list[tuple[str, str, list]]:
+    """The runs by outcome for the map, every run in one group: (legend label with the count,
+    colour, runs).  Docked, each failure reason, then the runs that raised an error (``error: ...``,
+    on a worker or the cluster) and any other reason; a group's label says how many of its runs
+    have no start to show (a run whose plan itself failed)."""
+    def label(name: str, runs: list) -> str:
+        hidden = sum(1 for r in runs if not all(math.isfinite(c) for c in r.start[:2]))
+        return f"{name} ({len(runs)}" + (f", {hidden} with no start" if hidden else "") + ")"
+
+    failed = [r for r in results if not r.docked]
+    errors = [r for r in failed if (r.reason or "").startswith("error:")]
+    other = [r for r in failed if r.reason not in _FAIL_COLOURS and not (r.reason or "").startswith("error:")]
+    groups = [("docked", "tab:green", [r for r in results if r.docked])]
+    groups += [(reason, col, [r for r in failed if r.reason == reason]) for reason, col in _FAIL_COLOURS.items()]
+    groups += [("error", _ERROR_COLOUR, errors), ("other", _OTHER_COLOUR, other)]
+    return [(label(name, runs), col, runs) for name, col, runs in groups if runs]
 
 
 def eval_plots(results, cfg: Config, out: Path) -> list[Path]:
-    """A map of the start positions coloured by outcome, and the error distributions."""
+    """A map of the start positions coloured by outcome (every run, those that raised included),
+    and the error distributions."""
     import numpy as np
 
     p1, p2 = (out / name for name in EVAL_PLOTS)
     fig, ax = plt.subplots(figsize=(7, 6))
-    ext = max(100.0, max(max(abs(r.start[0]), abs(r.start[1])) for r in results) * 1.05)
+    shown = [abs(c) for r in results for c in r.start[:2] if math.isfinite(c)]
+    ext = max(100.0, max(shown, default=0.0) * 1.05)
     draw_areas(ax, ext)
     draw_marker(ax, cfg)
-    ok = [r for r in results if r.docked]
-    ax.scatter([r.start[0] for r in ok], [r.start[1] for r in ok], s=6, c="tab:green", label=f"docked ({len(ok)})")
-    for reason, col in _FAIL_COLOURS.items():
-        bad = [r for r in results if not r.docked and r.reason == reason]
-        if bad:
-            ax.scatter([r.start[0] for r in bad], [r.start[1] for r in bad], s=28, c=col, marker="x",
-                       label=f"{reason} ({len(bad)})")
+    for label, col, runs in outcome_groups(results):
+        docked = runs[0].docked
+        ax.scatter([r.start[0] for r in runs], [r.start[1] for r in runs], s=6 if docked else 28, c=col,
+                   marker="o" if docked else "x", label=label)
     ax.set_xlim(-ext, ext)
     ax.set_ylim(-ext, 0.2 * ext)
     ax.set_aspect("equal")
     ax.set_xlabel("x_g (cm)")
     ax.set_ylabel("y_g (cm)")
-    ax.set_title(f"Start positions by outcome ({len(results)} runs)")
+    raised = sum(1 for r in results if (r.reason or "").startswith("error:"))
+    ax.set_title(f"Start positions by outcome ({len(results)} runs" + (f", {raised} raised an error" if raised else "")
+                 + ")")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save(fig, p1)
+    ok = [r for r in results if r.docked]
     fig, axs = plt.subplots(1, 3, figsize=(11, 3.2))
     data = [(np.abs([r.x_cm for r in ok]), "|lateral offset| (cm)"),
             (np.abs([r.heading_err_deg for r in ok]), "|heading error| (deg)"),
