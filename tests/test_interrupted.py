@@ -107,7 +107,7 @@ def test_sweep_interrupted_mid_point_then_resumed(tmp_path):
     assert len(list((out / "points").glob("*.csv"))) == 2
 
 
-def test_run_folder_commit_keeps_symlink_and_mode_and_finish_leaves_other_files(tmp_path):
+def test_run_folder_commit_keeps_symlink_and_mode_and_leaves_other_files(tmp_path):
     real = tmp_path / "elsewhere" / "log.csv"
     real.parent.mkdir()
     real.write_text("old\n")
@@ -116,15 +116,35 @@ def test_run_folder_commit_keeps_symlink_and_mode_and_finish_leaves_other_files(
     out.mkdir()
     (out / "log.csv").symlink_to(real)
     (out / "summary.json").write_text("{}")
+    (out / "plot.png").write_text("old plot")
     (out / "theirs.txt").write_text("x")
-    folder = RunFolder(out, "--out", ("log.csv", "summary.json"))
-    folder.partial("log.csv").write_text("new\n")
-    assert real.read_text() == "old\n" and (out / "summary.json").exists()  # nothing replaced yet
-    folder.commit("log.csv")
-    assert (out / "log.csv").is_symlink() and real.read_text() == "new\n"
-    assert stat.S_IMODE(real.stat().st_mode) == 0o640
-    folder.finish([out / "log.csv"])
-    assert sorted(q.name for q in out.iterdir()) == ["log.csv", "theirs.txt"]
-    with pytest.raises(InputError, match="log.csv"):
-        folder.commit("log.csv")  # no partial any more: said, nothing changed
+    with RunFolder(out, "--out", ("log.csv", "summary.json", "plot.png")) as folder:
+        folder.partial("log.csv").write_text("new\n")
+        (folder.new / "summary.json").write_text('{"new": 1}')
+        assert real.read_text() == "old\n" and (out / "summary.json").read_text() == "{}"  # nothing replaced yet
+        assert folder.commit(["log.csv", "summary.json"]) == [out / "log.csv", out / "summary.json"]
+        assert (out / "log.csv").is_symlink() and real.read_text() == "new\n"
+        assert stat.S_IMODE(real.stat().st_mode) == 0o640
+        assert (out / "summary.json").read_text() == '{"new": 1}'
+    assert sorted(q.name for q in out.iterdir()) == ["log.csv", "summary.json", "theirs.txt"]  # no staging left
+    with RunFolder(out, "--out", ("log.csv",)) as folder, pytest.raises(InputError, match="log.csv"):
+        folder.commit(["log.csv"])  # nothing written: said, nothing changed
     assert real.read_text() == "new\n"
+
+
+def test_eval_force_with_an_output_that_cannot_be_replaced(tmp_path):
+    """An earlier report that cannot be replaced (immutable): one line, and the earlier run whole."""
+    out = tmp_path / "o"
+    assert cli("eval", "--runs", "2", "--out", out).returncode == 0
+    before = snapshot(out)
+    report = out / "report.json"
+    if subprocess.run(["chattr", "+i", str(report)], capture_output=True).returncode != 0:
+        pytest.skip("cannot make a file immutable here")
+    try:
+        r = cli("eval", "--runs", "3", "--out", out, "--force")
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        assert f"{report}: cannot replace it" in r.stderr, r.stderr
+        assert {k: v for k, v in snapshot(out).items() if not k.endswith(".partial")} == before
+        assert not list(out.glob(".vdock-new-*"))
+    finally:
+        subprocess.run(["chattr", "-i", str(report)], capture_output=True)

@@ -273,7 +273,7 @@ def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "hil", "--config",
                           str(_hil_yaml(tmp_path)), "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    log = tmp_path / "o" / "log.csv"
+    log = tmp_path / "o" / "log.csv.partial"  # the log while the run goes on; log.csv when it is done
     t_end = time.monotonic() + 120  # start-up (imports, devices) is slow on a loaded machine
     while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") >= 12):
         time.sleep(0.1)  # the loop runs (a fixed sleep raced the start-up on a loaded machine)
@@ -283,7 +283,7 @@ def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["interrupted"] is True and not s["docked"]
     rows = read_rows(tmp_path / "o" / "log.csv")
-    assert len(rows) >= 10 and "Traceback" not in err
+    assert len(rows) >= 10 and "Traceback" not in err and not log.exists()
 
 
 def test_hardware_backend_with_missing_devices_is_one_line(tmp_path):

@@ -185,24 +185,39 @@ def partial_name(name: str) -> str:
     return name + PARTIAL
 
 
+STAGING_PREFIX = ".vdock-new-"  # the folder, inside a run's --out, holding its outputs until they are done
+
+
 class RunFolder:
     """A run's output folder (checked first by :func:`check_run_dir`) in which an earlier run stays
-    whole until this one is done.
+    whole until this one is done (``with RunFolder(...) as out:``).
 
-    Nothing of the earlier run is removed when the run starts.  A file streamed while the run goes
-    on (a log, the finished runs of an evaluation) is written to ``<name>.partial``
-    (:meth:`partial`): a run that is interrupted or dies keeps everything it logged there, beside
-    the earlier run's files as they were.  At the end each output replaces the earlier one
-    atomically (:meth:`commit` for a streamed file, the atomic writers for the others), and
-    :meth:`finish` removes vdock's own files of the earlier run that this one did not write, so
-    two runs never mix.  Other files in the folder are never touched."""
+    Nothing of the earlier run is touched while the run goes on.  A file streamed meanwhile (a
+    log, the finished runs of an evaluation) is written to ``<name>.partial`` (:meth:`partial`):
+    a run that is interrupted or dies keeps everything it logged there, beside the earlier run's
+    files.  The other outputs are written into a staging folder inside (:attr:`new`, removed when
+    the ``with`` ends).  :meth:`commit` then moves each into place, replacing the earlier file
+    atomically (through a symlink, keeping its mode, as :func:`atomic_path`), and removes vdock's
+    own files of the earlier run that this one did not write, so two runs never mix.  All the
+    writing is done before the first file is replaced.  Other files in the folder are never touched."""
 
     def __init__(self, path: PathLike, flag: str, own_files: Iterable[str]):
         self.path, self.flag, self.own = Path(path), flag, tuple(own_files)
+        self._new: Optional[Path] = None
         try:
             self.path.mkdir(parents=True, exist_ok=True)
+            for old in self.path.glob(STAGING_PREFIX + "*"):  # left by a run that was killed
+                shutil.rmtree(old, ignore_errors=True)
         except OSError as exc:
             raise InputError(f"{flag} {self.path}: {exc.strerror}") from None
+
+    def __enter__(self) -> "RunFolder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._new is not None:
+            shutil.rmtree(self._new, ignore_errors=True)
+            self._new = None
 
     def __truediv__(self, name: str) -> Path:
         return self.path / name
@@ -212,6 +227,16 @@ class RunFolder:
 
     def __str__(self) -> str:
         return str(self.path)
+
+    @property
+    def new(self) -> Path:
+        """The staging folder: write the run's outputs (other than streamed ones) here."""
+        if self._new is None:
+            try:
+                self._new = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.path))
+            except OSError as exc:
+                raise InputError(f"{self.flag} {self.path}: cannot write in it ({exc.strerror})") from None
+        return self._new
 
     def partial(self, name: str) -> Path:
         """The file to stream ``name`` into while the run goes on (one left by an earlier,
@@ -224,27 +249,17 @@ class RunFolder:
             raise InputError(f"{self.flag} {self.path}: cannot remove {p.name} ({exc.strerror})") from None
         return p
 
-    def commit(self, name: str) -> Path:
-        """Replace ``name`` by its finished ``.partial`` file, atomically (through a symlink,
-        keeping the mode, as :func:`atomic_path`); returns the path."""
-        partial, target = self.path / partial_name(name), self.path / name
-        with atomic_path(target, self.flag) as tmp:
-            try:
-                os.replace(partial, tmp)
-            except OSError as exc:
-                if exc.errno != errno.EXDEV:  # a symlink to another file system: copied there
-                    raise InputError(f"{self.flag} {target}: cannot replace it ({exc.strerror}); "
-                                     f"the new one is in {partial}") from None
-                shutil.copyfile(partial, tmp)
-        partial.unlink(missing_ok=True)
-        return target
-
-    def finish(self, written: Iterable[PathLike]) -> None:
-        """Remove vdock's own files (and their ``.partial`` files) that this run did not write."""
-        kept = {Path(w).name for w in written}
+    def commit(self, names: Iterable[str]) -> list[Path]:
+        """Move the run's outputs ``names`` (each from the staging folder, or else its ``.partial``
+        file) into place, in that order, then remove vdock's own files (and ``.partial`` files) of
+        the earlier run that are not among them.  Returns the outputs' paths."""
+        names = list(names)
+        for name in names:
+            staged = self.new / name
+            self._move(staged if staged.exists() else self.path / partial_name(name), self.path / name)
         for name in self.own:
             for q in (self.path / name, self.path / partial_name(name)):
-                if q.name in kept:
+                if q.name in names:
                     continue
                 try:
                     if q.is_file() or q.is_symlink():
@@ -252,3 +267,15 @@ class RunFolder:
                 except OSError as exc:
                     raise InputError(f"{self.flag} {self.path}: cannot remove the earlier run's {q.name} "
                                      f"({exc.strerror})") from None
+        return [self.path / name for name in names]
+
+    def _move(self, src: Path, target: Path) -> None:
+        with atomic_path(target, self.flag) as tmp:
+            try:
+                os.replace(src, tmp)
+            except OSError as exc:
+                if exc.errno != errno.EXDEV:
+                    raise InputError(f"{self.flag} {target}: cannot write its new version "
+                                     f"({exc.strerror or exc})") from None
+                shutil.copyfile(src, tmp)  # a symlink to another file system: copied there
+        src.unlink(missing_ok=True)

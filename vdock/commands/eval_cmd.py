@@ -12,7 +12,7 @@ from typing import Callable, Iterator
 from vdock import config
 from vdock.argtypes import integer, number
 from vdock.errors import InputError, noted
-from vdock.fileio import RunFolder, add_force, check_run_dir
+from vdock.fileio import RunFolder, add_force, check_run_dir, partial_name
 from vdock.runlog import EVAL_FILES, CsvLog, json_text, write_json, write_rows
 
 
@@ -182,22 +182,24 @@ def run(args) -> int:
     cfg = config.load(args.config)
     s = eval_settings(args, cfg)
     check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
-    with open_runner(args, say) as (run_many, where):
-        out = RunFolder(args.out, "--out", EVAL_FILES)  # the earlier run stays until this one is done
+    with open_runner(args, say) as (run_many, where), RunFolder(args.out, "--out", EVAL_FILES) as out:
+        # the earlier run in --out stays until this one is done
         t0 = time.perf_counter()
         with streamed_runs(out.partial("runs.csv")) as keep:
             results = run_many(cfg, s, args.runs, args.seed, progress_bar(args.runs, "dockings"), keep)
         wall = time.perf_counter() - t0
-    report_errors(results)
-    rep = report(results)
-    from vdock.plots import eval_plots
+        report_errors(results)
+        rep = report(results)
+        from vdock.plots import eval_plots
 
-    plots = eval_plots(results, cfg, out.path)
-    write_runs(out / "runs.csv", results)
-    write_json(out / "report.json", {**rep, "seed": args.seed, "settings": asdict(s), "wall_s": round(wall, 2),
-                                     "executor": where})  # last: an evaluation is done when its report is there
-    written = [out / "report.json", out / "runs.csv", *plots]
-    out.finish(written)
+        kept = f"the finished runs are in {out / partial_name('runs.csv')}"
+        with noted(lambda: f"the earlier run in {out} is unchanged; {kept}"):
+            plots = eval_plots(results, cfg, out.new)
+            write_runs(out.new / "runs.csv", results)
+            write_json(out.new / "report.json", {**rep, "seed": args.seed, "settings": asdict(s),
+                                                 "wall_s": round(wall, 2), "executor": where})
+        with noted(lambda: kept):  # the report and the runs first: one that cannot be replaced stops the rest
+            written = out.commit(["report.json", "runs.csv", *(p.name for p in plots)])
     if args.json:
         print(json_text(rep))
     else:

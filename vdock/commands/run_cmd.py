@@ -137,7 +137,7 @@ def run(args) -> int:
     if args.record:
         from vdock.telemetry.mcap_file import recording_path
         recording_path(args.record, args.force, inputs)  # before any device is opened
-    out = RunFolder(args.out, "--out", RUN_FILES)  # the earlier run stays until this one is done
+    out = RunFolder(args.out, "--out", RUN_FILES)  # the earlier run stays until this one is done (commit)
     world, emulators, (camera, servo, base) = open_backend(cfg, args.backend, args.scenario)
     try:
         wait_ready(cfg, camera, base)
@@ -175,9 +175,9 @@ def run(args) -> int:
             "latency_ms": {"p50": round(statistics.median(lat), 3) if lat else None,
                            "p99": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))], 3) if lat else None},
             "states": [{"state": s, "t_start_s": t} for s, t in rep.states], "interrupted": rep.interrupted}
-    out.commit("log.csv")
-    write_json(out / "summary.json", summ)
-    out.finish(RUN_FILES)
+    with out:
+        write_json(out.new / "summary.json", summ)
+        out.commit(RUN_FILES)
     for t, c in rep.faults:
         print(f"fault at {t:.2f} s: {c}", file=sys.stderr)
     for t, w in rep.warnings:

@@ -64,7 +64,8 @@ def run(args) -> int:
     with ExitStack() as stack:
         if sink is not None:
             stack.callback(sink.close)
-        out = RunFolder(args.out, "--out", SIM_FILES)  # the earlier run stays until this one is done
+        # the earlier run in --out stays until this one is done
+        out = stack.enter_context(RunFolder(args.out, "--out", SIM_FILES))
         if camera == "rendered":
             from vdock.sim.rendered_source import RenderedSource
 
@@ -72,26 +73,26 @@ def run(args) -> int:
             source = RenderedSource(cfg, video_path=video)
             stack.callback(source.close)
         partial = out.partial("log.csv")
-        log = CsvLog(partial, LOG_FIELDS)  # flushed per cycle: a run that dies keeps its log there
-        stack.callback(log.close)
+        log = stack.enter_context(CsvLog(partial, LOG_FIELDS))  # flushed per cycle: a run that dies keeps it
         with noted(lambda: f"the log so far is in {partial}"):
             res = simulate(cfg, sc, source, camera, on_cycle=lambda row, _f: log.write(row), sink=sink)
-    written = [out.commit("log.csv"), out / "summary.json"]
-    summary = res.summary()
-    if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
-        p = source.pipeline
-        summary["vision"] = {"tracked": p.tracked, "window": p.windowed, "full_frame": p.full}
-    write_json(out / "summary.json", summary)
+        log.close()
+        summary = res.summary()
+        if source is not None:  # how the rendered frames were read: tracking, window searches, full frames
+            p = source.pipeline
+            summary["vision"] = {"tracked": p.tracked, "window": p.windowed, "full_frame": p.full}
+        write_json(out.new / "summary.json", summary)
+        plots = []
+        if not args.no_plots:
+            from vdock.plots import run_plots
+
+            plots = run_plots(res.rows, cfg, out.new, sc.name)
+        written = out.commit(["log.csv", "summary.json", *(p.name for p in plots)])
     print_timeline(res)
     if source is not None:
         v = summary["vision"]
         print(f"vision: {v['tracked']} frames tracked from the last, {v['window']} window searches, "
               f"{v['full_frame']} full-frame searches")
     if not args.no_plots:
-        from vdock.plots import run_plots
-
-        paths = run_plots(res.rows, cfg, out.path, sc.name)
-        written += paths
         print("wrote " + ", ".join(str(p) for p in written))
-    out.finish(written)
     return res.exit_code

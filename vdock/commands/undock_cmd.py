@@ -28,15 +28,15 @@ def run(args) -> int:
         raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y from {s.park_line_y_cm:g} to "
                          f"{s.park_line_y_cm + s.dock_depth_cm:g} cm and |x| <= {s.entrance_half_width_cm:g} cm)")
     check_run_dir(args.out, "--out", args.force, RUN_FILES, (args.config,))
-    out = RunFolder(args.out, "--out", RUN_FILES)  # the earlier run stays until this one is done
     source = None
     if args.camera == "rendered":
         from vdock.sim.rendered_source import RenderedSource
         source = RenderedSource(cfg)
     res = simulate(cfg, Scenario("undock", (x, y, h)), source, args.camera, undock=True)
-    write_rows(out / "log.csv", res.rows, LOG_FIELDS)
-    write_json(out / "summary.json", res.summary())
-    out.finish(RUN_FILES)
+    with RunFolder(args.out, "--out", RUN_FILES) as out:  # the earlier run stays until this one is done
+        write_rows(out.new / "log.csv", res.rows, LOG_FIELDS)
+        write_json(out.new / "summary.json", res.summary())
+        out.commit(RUN_FILES)
     from vdock.commands.sim_cmd import print_timeline
     print_timeline(res)
     return res.exit_code
