@@ -2,6 +2,7 @@
 the new run's files replace it, and what the new run had finished is kept in ``<name>.partial``."""
 
 import csv
+import json
 import os
 import signal
 import stat
@@ -148,3 +149,29 @@ def test_eval_force_with_an_output_that_cannot_be_replaced(tmp_path):
         assert not list(out.glob(".vdock-new-*"))
     finally:
         subprocess.run(["chattr", "-i", str(report)], capture_output=True)
+
+
+def test_sweep_force_interrupted_keeps_the_earlier_sweep_until_the_new_one_is_done(tmp_path):
+    out = tmp_path / "sw"
+    first = ["--set", "decision.pid_w.kp=0.003,0.008", "--runs", "40", "--out", out]
+    assert cli("sweep", *first).returncode == 0
+    before = snapshot(out)
+    second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--out", out, "--force"]
+    p = _start("sweep", *second)
+    deadline = time.monotonic() + 120
+    while not list((out / "points").glob("*.csv.partial")):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.05)
+    _wait_for_rows(next((out / "points").glob("*.csv.partial")), 2, p)
+    _, err = _ctrl_c(p, group=True)
+    _one_line(p, err, 130, "vdock sweep: interrupted; ")
+    now = snapshot(out)
+    assert {k: v for k, v in now.items() if k in before and k != "sweep.json"} == \
+        {k: v for k, v in before.items() if k != "sweep.json"}  # the earlier results, plot and points
+    resumed = cli("sweep", *second[:-1])  # the new sweep is now the folder's: no --force needed
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    names = sorted(q.name for q in out.iterdir())
+    assert names == ["points", "results.csv", "results.json", "sweep.json", "sweep_failure.max_retries.png"]
+    ids = {q["id"] for q in json.loads((out / "sweep.json").read_text())["points"]}
+    assert {q.name.partition(".")[0] for q in (out / "points").iterdir()} == ids
+    assert "replaces" not in json.loads((out / "sweep.json").read_text())

@@ -6,7 +6,8 @@ The sweep folder (``--out``) holds ``sweep.json`` (what the sweep is), ``points/
 resumes: points already there are reused.  A folder holding anything else (another sweep, other
 files) is refused unless ``--force``, which replaces vdock's sweep files but keeps the points the
 new sweep shares (a point's name is a hash of its config, settings, runs and seed) and never
-touches other files.
+touches other files; the earlier sweep's files are removed only when the new sweep is done, so
+an interrupted one loses nothing.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from vdock.argtypes import integer
 from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
                                      say, streamed_runs, write_runs)
 from vdock.errors import InputError
-from vdock.fileio import add_force, check_run_dir, partial_name
+from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
 from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file,
                          load_point, ranked, read_sweep, result_row)
@@ -61,24 +62,43 @@ def _check_out(out: Path, sweep_id: str, args, plots: list[str]) -> dict | None:
     return prev
 
 
+def _is_plot_name(name: object) -> bool:
+    return isinstance(name, str) and name.startswith("sweep_") and name.endswith(".png") and "/" not in name
+
+
 def _prepare(out: Path, prev: dict | None, record: dict) -> None:
-    """Create the folder, clear the earlier sweep's own files that this one does not share, and
-    write ``sweep.json`` first (an interrupted sweep is then resumed as the same sweep)."""
-    points = out / POINTS_DIR
+    """Create the folder and write ``sweep.json`` first (an interrupted sweep is then resumed as
+    the same sweep).  Nothing of an earlier sweep is removed here: its plots that this sweep does
+    not make are listed in ``record["replaces"]`` and removed, with its points this one does not
+    share, only when this sweep is done (:func:`_clear_replaced`)."""
+    replaces = list(prev.get("replaces", [])) if prev is not None else []
+    if prev is not None and prev["sweep"] != record["sweep"]:
+        replaces += prev.get("plots", [])
+    replaced = sorted({n for n in replaces if _is_plot_name(n)} - set(record["plots"]))
+    if replaced:
+        record["replaces"] = replaced
     try:
-        points.mkdir(parents=True, exist_ok=True)
-        if prev is not None and prev["sweep"] != record["sweep"]:
-            keep = {p["id"] for p in record["points"]}
-            old = [out / n for n in RESULT_FILES]
-            old += [out / n for n in prev.get("plots", []) if isinstance(n, str) and n.startswith("sweep_")
-                    and n.endswith(".png") and "/" not in n]
-            old += [q for q in points.iterdir() if is_point_file(q) and q.name.partition(".")[0] not in keep]
-            for q in old:
-                if q.is_file() or q.is_symlink():
-                    q.unlink()
+        (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out}: {exc.strerror}") from None
     write_json(out / SWEEP_FILE, record)
+
+
+def _clear_replaced(out: Path, record: dict) -> None:
+    """When the sweep is done: remove an earlier sweep's plots that this one replaced and the
+    points (and interrupted points' ``.partial`` runs) that are not this sweep's."""
+    keep = {p["id"] for p in record["points"]}
+    old = [out / n for n in record.get("replaces", [])]
+    old += [q for q in (out / POINTS_DIR).iterdir() if is_point_file(q)
+            and (q.name.partition(".")[0] not in keep or q.name.endswith(PARTIAL))]
+    try:
+        for q in old:
+            if q.is_file() or q.is_symlink():
+                q.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot remove the earlier sweep's {q.name} ({exc.strerror})") from None
+    if record.get("replaces"):
+        write_json(out / SWEEP_FILE, {k: v for k, v in record.items() if k != "replaces"})
 
 
 def run(args) -> int:
@@ -135,6 +155,7 @@ def run(args) -> int:
     rows = [result_row(p, keys) for p in best]
     write_rows(out / "results.csv", rows, list(rows[0]))
     plots = sweep_plots(best, keys, out)
+    _clear_replaced(out, record)
     _print_summary(best, keys, reused, wall, where, out, plots)
     return 0
 
