@@ -133,3 +133,19 @@ def test_a_config_that_is_not_a_mapping_is_one_line_naming_the_file(tmp_path, te
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert str(p) in r.stderr and f"expected a mapping, got {got}" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def _limited_memory():
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))  # a runaway read fails here, not the machine
+
+
+@pytest.mark.parametrize("argv", [["config", "show", "--config", "/dev/zero"],
+                                  ["sim", "--camera", "analytic", "--scenario", "/dev/zero"]])
+def test_a_config_or_scenario_that_never_ends_is_refused(tmp_path, argv):
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", *argv, *(["--out", str(tmp_path / "o")] if argv[0] == "sim"
+                                                                      else [])],
+                       capture_output=True, text=True, preexec_fn=_limited_memory, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert "/dev/zero: " in r.stderr and "longer than 1 MB" in r.stderr, r.stderr

@@ -539,11 +539,13 @@ def load(path: str | Path | None = None) -> Config:
         return cfg
     p = Path(path)
     try:
-        text = p.read_text()
+        text = yamlfile.read_text(p)
     except FileNotFoundError:
         raise ConfigError("(file)", "no such file", str(p)) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError("(file)", f"cannot read: {exc.__class__.__name__}", str(p)) from None
+    except yamlfile.YamlProblem as exc:
+        raise ConfigError("(file)", str(exc), str(p)) from None
     try:
         data = yamlfile.parse(text)
     except yamlfile.YamlProblem as exc:

@@ -7,11 +7,25 @@ an error everywhere, with the line of both.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 
 class YamlProblem(ValueError):
     """Why a text is not acceptable YAML, as a short phrase naming the line (and key)."""
+
+
+MAX_BYTES = 1 << 20  # a config, scenario or camera_info file is a few kB: a bigger "file" is not one (/dev/zero)
+
+
+def read_text(path: str | Path) -> str:
+    """The text of a YAML file (UTF-8), read up to :data:`MAX_BYTES`: a longer one (a device that
+    never ends) is a :class:`YamlProblem`; ``OSError`` and ``UnicodeDecodeError`` as ``open`` gives them."""
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise YamlProblem(f"longer than {MAX_BYTES >> 20} MB: not a YAML file of vdock's")
+    return data.decode("utf-8")
 
 
 def _line(mark: Any) -> str:

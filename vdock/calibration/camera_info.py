@@ -47,7 +47,7 @@ def read_camera_info(path: str | Path) -> CameraInfo:
     p = Path(path)
     key = "camera.calibration_file"
     try:
-        d = yamlfile.parse(p.read_text())
+        d = yamlfile.parse(yamlfile.read_text(p))
     except FileNotFoundError:
         raise ConfigError(key, f"{p}: no such file") from None
     except yamlfile.YamlProblem as exc:

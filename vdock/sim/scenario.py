@@ -125,7 +125,7 @@ def load(name_or_path: str) -> Scenario:
     if not p.exists():
         raise InputError(f"scenario {name_or_path!r}: not a built-in (sim1, sim2) and no such file")
     try:
-        data = yamlfile.parse(p.read_text())
+        data = yamlfile.parse(yamlfile.read_text(p))
     except yamlfile.YamlProblem as exc:
         raise InputError(f"scenario {p}: {exc}") from None
     except (UnicodeDecodeError, OSError) as exc:
