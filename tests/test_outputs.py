@@ -84,6 +84,8 @@ def test_run_folders_in_unwritable_places(tmp_path, read_only):
     afile.write_text("x")
     refused(cli("sim", "--camera", "analytic", "--out", read_only / "o"), "cannot write")
     refused(cli("sim", "--camera", "analytic", "--out", afile / "o"), "is a file, not a folder")
+    (tmp_path / "dangling").symlink_to(tmp_path / "gone")
+    refused(cli("eval", "--runs", "1", "--out", tmp_path / "dangling"), f"is a symlink to {tmp_path / 'gone'}, which")
     refused(cli("sim", "--out", tmp_path / "o", "--record", read_only / "rec"), "--record")
     refused(cli("sim", "--out", tmp_path / "o2", "--record", afile), "--record")
     refused(cli("run", "--backend", "sim", "--fast", "--out", tmp_path / "o3", "--record", read_only / "rec"),

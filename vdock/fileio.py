@@ -163,6 +163,8 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{flag} {p}: exists and is not a folder")
+    if p.is_symlink() and not p.exists():
+        raise InputError(f"{flag} {p}: is a symlink to {os.readlink(p)}, which does not exist")
     check_writable_dir(p, flag, p)
     if p.is_dir():
         held = sorted(q.name for q in p.iterdir())
