@@ -37,12 +37,12 @@ def _wait_for_rows(path, n: int, p: subprocess.Popen, timeout_s: float = 120) ->
         time.sleep(0.05)
 
 
-def _ctrl_c(p: subprocess.Popen, group: bool) -> tuple[str, str]:
+def _ctrl_c(p: subprocess.Popen, group: bool, sig: int = signal.SIGINT) -> tuple[str, str]:
     """SIGINT to the process (``kill -INT``) or to its whole group (Ctrl-C in a terminal)."""
     if group:
-        os.killpg(p.pid, signal.SIGINT)
+        os.killpg(p.pid, sig)
     else:
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
     return p.communicate(timeout=60)
 
 
@@ -51,8 +51,9 @@ def _one_line(p: subprocess.Popen, err: str, code: int, needle: str) -> None:
     assert "Traceback" not in err and err.count("\n") == 1 and needle in err, err
 
 
-@pytest.mark.parametrize("jobs, group", [(1, False), (2, True)])
-def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group):
+@pytest.mark.parametrize("jobs, group, sig", [(1, False, signal.SIGINT), (2, True, signal.SIGINT),
+                                              (2, False, signal.SIGTERM)], ids=["kill -INT", "Ctrl-C", "kill"])
+def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group, sig):
     out = tmp_path / "o"
     first = cli("eval", "--runs", "3", "--seed", "1", "--out", out)
     assert first.returncode == 0, first.stderr
@@ -61,8 +62,8 @@ def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_
     p = _start("eval", "--runs", "400", "--jobs", jobs, "--out", out, "--force")
     partial = out / "runs.csv.partial"
     _wait_for_rows(partial, 3, p)
-    _, err = _ctrl_c(p, group)
-    _one_line(p, err, 130, f"vdock eval: interrupted; ")
+    _, err = _ctrl_c(p, group, sig)
+    _one_line(p, err, 130, "vdock eval: interrupted; ")
     kept = _rows(partial)
     assert f"{len(kept)} finished runs kept in {partial}" in err, err
     assert 3 <= len(kept) < 400 and all(r["docked"] in ("0", "1") and r["t_s"] for r in kept)

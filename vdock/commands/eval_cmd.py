@@ -145,6 +145,21 @@ def _count(n: int, thing: str) -> str:
 
 
 @contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (``kill``) ends the work like Ctrl-C: workers stopped, finished runs kept and said."""
+    import signal
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+@contextmanager
 def streamed_runs(partial: Path, flag: str = "--out") -> Iterator[Callable]:
     """A writer that appends each finished run to ``partial`` (flushed per run), so an evaluation
     that ends early keeps them: Ctrl-C, a lost cluster or another vdock error then says in its one
@@ -182,7 +197,8 @@ def run(args) -> int:
     cfg = config.load(args.config)
     s = eval_settings(args, cfg)
     check_run_dir(args.out, "--out", args.force, EVAL_FILES, (args.config,))
-    with open_runner(args, say) as (run_many, where), RunFolder(args.out, "--out", EVAL_FILES) as out:
+    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where), \
+            RunFolder(args.out, "--out", EVAL_FILES) as out:
         # the earlier run in --out stays until this one is done
         t0 = time.perf_counter()
         with streamed_runs(out.partial("runs.csv")) as keep:

@@ -20,7 +20,7 @@ from pathlib import Path
 from vdock import config
 from vdock.argtypes import integer
 from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
-                                     say, streamed_runs, write_runs)
+                                     say, streamed_runs, terminate_as_interrupt, write_runs)
 from vdock.errors import InputError
 from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
@@ -125,7 +125,7 @@ def run(args) -> int:
               "plots": plot_names}
     done, reused = [], 0
     t0 = time.perf_counter()
-    with open_runner(args, say) as (run_many, where):
+    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where):
         _prepare(out, prev, record)
         bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
         for k, p in enumerate(points):

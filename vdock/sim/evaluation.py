@@ -128,11 +128,13 @@ def run_one_recorded(args: tuple[int, int, dict, dict]) -> RunResult:
         return failed_run(i, seed, set_d, error_reason(exc))
 
 
-def _ignore_sigint() -> None:
-    """In a worker process: Ctrl-C (SIGINT to the whole process group) is the parent's to handle."""
+def _worker_signals() -> None:
+    """In a worker process: Ctrl-C (SIGINT to the whole process group) is the parent's to handle,
+    and SIGTERM (the pool's own way to stop it) ends it quietly, whatever the parent's handler."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
@@ -150,7 +152,7 @@ def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs
     import multiprocessing as mp
 
     ctx = mp.get_context("fork") if hasattr(mp, "get_context") else mp
-    with ctx.Pool(jobs, initializer=_ignore_sigint) as pool:
+    with ctx.Pool(jobs, initializer=_worker_signals) as pool:
         chunk = max(1, min(16, runs // (8 * jobs) or 1))
         return _collect(wrap(pool.imap(run_one_recorded, work, chunksize=chunk)), on_run)
 
