@@ -196,3 +196,12 @@ def test_retries_without_cluster_refused(tmp_path):
         extra = ["--set", "decision.pid_w.kp=0.004"] if command == "sweep" else []
         refused(cli(command, *extra, "--runs", "2", "--retries", "3", "--out", tmp_path / "o"),
                 "--retries needs --cluster")
+
+
+@pytest.mark.parametrize("key", ["detector.min_area_px=5,50", "sim.real_light=0,0.5",
+                                 "benchmark.colours.red=[220,30,30],[200,30,30]"])
+def test_a_key_only_images_read_needs_the_rendered_camera(tmp_path, key):
+    """With the analytic camera every point would be the same evaluation: refused before any work."""
+    refused(cli("sweep", "--set", key, "--runs", "2", "--out", tmp_path / "o"),
+            f"--set {key.split('=')[0]}: has no effect with the analytic camera")
+    assert not (tmp_path / "o").exists()

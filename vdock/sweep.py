@@ -140,6 +140,20 @@ def build_points(base: Config, sets: list[str], zip_lists: bool = False, max_poi
     return keys, points
 
 
+IMAGE_ONLY_KEYS = ("detector", "benchmark.colours", "sim.real_light")  # read only from rendered images
+
+
+def check_keys_matter(keys: list[str], camera: str) -> None:
+    """Refuse sweeping a key that only the rendered camera's images depend on with the analytic
+    camera: every point would be the same evaluation."""
+    if camera == "rendered":
+        return
+    for key in keys:
+        if any(key == k or key.startswith(k + ".") for k in IMAGE_ONLY_KEYS):
+            raise InputError(f"--set {key}: has no effect with the analytic camera (it reads no image); "
+                             f"add --camera rendered")
+
+
 def point_id(cfg: Config, settings: Any, runs: int, seed: int) -> str:
     """The identity of a point's results: a hash of the full config, the settings, runs, seed, version."""
     text = json.dumps({"vdock": __version__, "config": to_dict(cfg), "settings": asdict(settings), "runs": runs,

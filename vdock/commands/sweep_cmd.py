@@ -24,8 +24,8 @@ from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_run
 from vdock.errors import InputError
 from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
-from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file,
-                         load_point, ranked, read_sweep, result_row)
+from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points,
+                         check_keys_matter, is_point_file, load_point, ranked, read_sweep, result_row)
 
 
 ANNOUNCE_POINTS = 1000  # from this many points, their count is said before they are checked
@@ -115,6 +115,7 @@ def run(args) -> int:
                 f"checking every point's config")
 
     keys, points = build_points(base, args.sets, args.zip, args.max_points, announce)
+    check_keys_matter(keys, s.camera)
     sweep_id = assign_ids(points, s, args.runs, args.seed)
     out = Path(args.out)
     plot_names = [f"sweep_{k}.png" for k in keys]
