@@ -79,7 +79,8 @@ class CameraConfig:
     # Stable colours (drivers/camera): null leaves the camera's automatic control alone.  Values are
     # the capture backend's units (V4L2: exposure_time_absolute in 100 us, gain and white balance
     # temperature in K as the driver gives them); `vdock hw check` says which were accepted.
-    exposure: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)  # manual exposure (auto exposure off)
+    # manual exposure (auto exposure off)
+    exposure: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)
     gain: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)
     white_balance_k: Optional[float] = _f(None, gt=0, hi=20000)  # manual white balance (auto white balance off)
     lock_auto: bool = _f(False)  # auto exposure and white balance off, keeping the values they settled on
@@ -213,7 +214,8 @@ class FailureConfig:
     gate_dwell_cycles: int = _f(5, lo=1, hi=MAX_CYCLES)  # features averaged, standing still, before the gate decides
     backout_speed_cm_s: float = _f(8.0, gt=0, hi=MAX_SPEED_CM_S)
     backout_max_cm: float = _f(80.0, gt=0, hi=COORD_LIMIT_CM)  # give up backing out (blind) after this far
-    reposition_cm: float = _f(40.0, lo=0, hi=COORD_LIMIT_CM)  # after a fruitless search turn, back off this far (0: never)
+    # after a fruitless search turn, back off this far (0: never)
+    reposition_cm: float = _f(40.0, lo=0, hi=COORD_LIMIT_CM)
     search_sweep: bool = _f(False)  # Blind: sweep the pan servo before turning the body
     sweep_rate_deg_s: float = _f(60.0, gt=0, hi=MAX_RATE_DEG_S)
 
@@ -276,7 +278,8 @@ class TrackerConfig:
 
     enabled: bool = _f(True)
     max_missed: int = _f(3, lo=0, hi=MAX_CYCLES)  # frames predicted through before B is declared lost
-    max_missed_far: int = _f(10, lo=0, hi=MAX_CYCLES)  # the same while B is far (dl below far_dl_px): detections flicker there
+    # the same while B is far (dl below far_dl_px): detections flicker there
+    max_missed_far: int = _f(10, lo=0, hi=MAX_CYCLES)
     far_dl_px: float = _f(12.0, gt=0, hi=MAX_PX)
     gate_sigma: float = _f(4.0, gt=0, hi=100)  # Mahalanobis gate, in standard deviations
     meas_sigma_px: float = _f(0.4, gt=0, hi=MAX_PX)  # measurement noise of u and dl
@@ -360,7 +363,8 @@ class ServeConfig:
 
     bind: str = _f("127.0.0.1:8080")  # HOST:PORT; a non-loopback HOST needs a token
     token: Optional[str] = _f(None)  # or the environment's VDOCK_SERVE_TOKEN; at least 16 characters
-    deadman_s: Optional[float] = _f(None, gt=0, hi=MAX_DURATION_S)  # a docking stops when no client has polled for this long
+    # a docking stops when no client has polled for this long
+    deadman_s: Optional[float] = _f(None, gt=0, hi=MAX_DURATION_S)
     motion_rate_per_s: float = _f(2.0, gt=0, hi=1000)  # dock, undock and cancel requests (stop is never limited)
     motion_burst: int = _f(5, lo=1, hi=1000)
     max_stream_clients: int = _f(32, lo=1, hi=1000)  # status and camera streams at once
@@ -384,11 +388,14 @@ class SimConfig:
     # by a real camera, 0 (ideal colours, the simple nuisances) to 1 (at least as harsh as a
     # faded print, a 2700 K lamp balanced only partly, half exposure, shade, glare, blur, noise, JPEG)
     real_light: float = _f(0.0, lo=0, hi=1)
-    park_line_y_cm: float = _f(0.0, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)  # contact (docked) when the robot origin reaches this y_g
-    entrance_half_width_cm: float = _f(15.0, gt=0, hi=COORD_LIMIT_CM)  # outside it, y_g = park line is the mother's hull
+    # contact (docked) when the robot origin reaches this y_g
+    park_line_y_cm: float = _f(0.0, lo=-COORD_LIMIT_CM, hi=COORD_LIMIT_CM)
+    # outside it, y_g = park line is the mother's hull
+    entrance_half_width_cm: float = _f(15.0, gt=0, hi=COORD_LIMIT_CM)
     contact_lateral_cm: float = _f(3.0, gt=0, hi=COORD_LIMIT_CM)  # the charging contact closes only this well aligned
     contact_heading_deg: float = _f(10.0, gt=0, hi=180)
-    dock_depth_cm: float = _f(5.0, gt=0, hi=COORD_LIMIT_CM)  # past the park line, deeper than this: inside the mother robot
+    # past the park line, deeper than this: inside the mother robot
+    dock_depth_cm: float = _f(5.0, gt=0, hi=COORD_LIMIT_CM)
 
     def validate(self, prefix: str, src) -> None:
         if self.t_max_s / self.dt_s > MAX_SIM_CYCLES:
