@@ -325,7 +325,7 @@ def test_ctrl_c_says_interrupted(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "sim", "--out", str(tmp_path)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t_end = time.monotonic() + 120
-    log = tmp_path / "log.csv"
+    log = tmp_path / "log.csv.partial"  # log.csv when the run is done
     while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") > 5):
         time.sleep(0.1)  # the loop runs (and has its signal handlers)
     p.send_signal(signal.SIGINT)
@@ -380,7 +380,7 @@ def test_sim_log_is_on_disk_while_it_runs(tmp_path):
     import time
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "sim", "--no-plots", "--out", str(tmp_path)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log, rows = tmp_path / "log.csv", 0
+    log, rows = tmp_path / "log.csv.partial", 0  # log.csv when the run is done
     t_end = time.monotonic() + 120
     while time.monotonic() < t_end and p.poll() is None and rows < 30:
         rows = log.read_text().count("\n") if log.exists() else 0
@@ -388,8 +388,9 @@ def test_sim_log_is_on_disk_while_it_runs(tmp_path):
     assert p.poll() is None and rows >= 30  # rows on disk long before the run ends
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
-    assert p.returncode == 130 and "Traceback" not in err and err.strip() == "vdock: interrupted", (p.returncode, err)
-    assert log.read_text().count("\n") >= rows
+    assert p.returncode == 130 and "Traceback" not in err, (p.returncode, err)
+    assert err.strip() == f"vdock sim: interrupted; the log so far is in {log}", err
+    assert log.read_text().count("\n") >= rows and not (tmp_path / "log.csv").exists()
 
 
 def test_run_gives_the_signal_handlers_back(capsys, tmp_path):
