@@ -125,13 +125,21 @@ def test_an_empty_config_is_the_defaults(tmp_path, text):
 
 @pytest.mark.parametrize("text,got", [("[1, 2]\n", "list"), ("5\n", "int"), ("just words\n", "str"),
                                        ("- a\n- b\n", "list")])
-def test_a_config_that_is_not_a_mapping_is_one_line_naming_the_file(tmp_path, text, got):
+def test_a_config_that_is_not_a_mapping_names_the_file(tmp_path, text, got):
     p = tmp_path / "notamap.yaml"
     p.write_text(text)
+    with pytest.raises(ConfigError) as ei:
+        config.load(p)
+    assert str(ei.value) == f"config {p}: (top level): expected a mapping, got {got}"
+
+
+def test_a_config_that_is_not_a_mapping_is_one_line_before_any_work(tmp_path):
+    p = tmp_path / "notamap.yaml"
+    p.write_text("- a\n- b\n")
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "1", "--config", str(p),
                         "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
-    assert str(p) in r.stderr and f"expected a mapping, got {got}" in r.stderr, r.stderr
+    assert str(p) in r.stderr and "expected a mapping, got list" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
 
 

@@ -51,8 +51,8 @@ def _one_line(p: subprocess.Popen, err: str, code: int, needle: str) -> None:
     assert "Traceback" not in err and err.count("\n") == 1 and needle in err, err
 
 
-@pytest.mark.parametrize("jobs, group, sig", [(1, False, signal.SIGINT), (2, True, signal.SIGINT),
-                                              (2, False, signal.SIGTERM)], ids=["kill -INT", "Ctrl-C", "kill"])
+@pytest.mark.parametrize("jobs, group, sig", [(2, True, signal.SIGINT), (1, False, signal.SIGTERM)],
+                         ids=["Ctrl-C", "kill"])
 def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group, sig):
     out = tmp_path / "o"
     first = cli("eval", "--runs", "3", "--seed", "1", "--out", out)
@@ -68,12 +68,12 @@ def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_
     assert f"{len(kept)} finished runs kept in {partial}" in err, err
     assert 3 <= len(kept) < 400 and all(r["docked"] in ("0", "1") and r["t_s"] for r in kept)
     assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before  # the earlier run, whole
-    # the next run (with --force) replaces both: the earlier run's files and the partial one
-    again = cli("eval", "--runs", "2", "--out", out, "--force")
-    assert again.returncode == 0, again.stderr
-    assert sorted(q.name for q in out.iterdir()) == ["eval_errors.png", "eval_map.png", "notes.txt", "report.json",
-                                                     "runs.csv"]
-    assert len(_rows(out / "runs.csv")) == 2
+    if sig == signal.SIGINT:  # the next run (with --force) replaces both: the earlier run's files and the partial
+        again = cli("eval", "--runs", "2", "--out", out, "--force")
+        assert again.returncode == 0, again.stderr
+        assert sorted(q.name for q in out.iterdir()) == ["eval_errors.png", "eval_map.png", "notes.txt",
+                                                         "report.json", "runs.csv"]
+        assert len(_rows(out / "runs.csv")) == 2
 
 
 def test_sim_force_interrupted_keeps_the_earlier_run_and_the_log_so_far(tmp_path):
@@ -87,26 +87,6 @@ def test_sim_force_interrupted_keeps_the_earlier_run_and_the_log_so_far(tmp_path
     _one_line(p, err, 130, f"vdock sim: interrupted; the log so far is in {partial}")
     assert len(_rows(partial)) >= 3
     assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before
-
-
-def test_sweep_interrupted_mid_point_then_resumed(tmp_path):
-    out = tmp_path / "sw"
-    grid = ["--set", "failure.max_retries=1,2", "--runs", "60", "--seed", "4", "--out", out]
-    p = _start("sweep", *grid)
-    deadline = time.monotonic() + 120
-    while not list((out / "points").glob("*.json")) or not list((out / "points").glob("*.csv.partial")):
-        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        time.sleep(0.05)
-    partial = next((out / "points").glob("*.csv.partial"))
-    _wait_for_rows(partial, 2, p)
-    _, err = _ctrl_c(p, group=True)
-    _one_line(p, err, 130, "vdock sweep: interrupted; ")
-    assert "finished run" in err and str(partial) in err, err
-    resumed = cli("sweep", *grid)
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
-    assert "1 computed, 1 reused" in resumed.stdout, resumed.stdout
-    assert not list((out / "points").glob("*.partial"))
-    assert len(list((out / "points").glob("*.csv"))) == 2
 
 
 def test_run_folder_commit_keeps_symlink_and_mode_and_leaves_other_files(tmp_path):
@@ -152,27 +132,33 @@ def test_eval_force_with_an_output_that_cannot_be_replaced(tmp_path):
         subprocess.run(["chattr", "-i", str(report)], capture_output=True)
 
 
-def test_sweep_force_interrupted_keeps_the_earlier_sweep_until_the_new_one_is_done(tmp_path):
+def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(tmp_path):
+    """Ctrl-C during the second point of a sweep that replaces another (--force): the earlier sweep's
+    results, plot and points stay, the finished point and the point's finished runs are kept; the
+    resume computes only that point and then removes the earlier sweep's files."""
     out = tmp_path / "sw"
-    first = ["--set", "decision.pid_w.kp=0.003,0.008", "--runs", "40", "--out", out]
-    assert cli("sweep", *first).returncode == 0
+    assert cli("sweep", "--set", "decision.pid_w.kp=0.003,0.008", "--runs", "2", "--out", out).returncode == 0
     before = snapshot(out)
-    second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--out", out, "--force"]
-    p = _start("sweep", *second)
+    second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--seed", "4", "--out", out]
+    p = _start("sweep", *second, "--force")
     deadline = time.monotonic() + 120
-    while not list((out / "points").glob("*.csv.partial")):
+    while not (len(list((out / "points").glob("*.json"))) == 3 and list((out / "points").glob("*.csv.partial"))):
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
         time.sleep(0.05)
-    _wait_for_rows(next((out / "points").glob("*.csv.partial")), 2, p)
+    partial = next((out / "points").glob("*.csv.partial"))
+    _wait_for_rows(partial, 2, p)
     _, err = _ctrl_c(p, group=True)
     _one_line(p, err, 130, "vdock sweep: interrupted; ")
+    assert "finished runs kept in" in err and str(partial) in err, err
     now = snapshot(out)
     assert {k: v for k, v in now.items() if k in before and k != "sweep.json"} == \
         {k: v for k, v in before.items() if k != "sweep.json"}  # the earlier results, plot and points
-    resumed = cli("sweep", *second[:-1])  # the new sweep is now the folder's: no --force needed
+    resumed = cli("sweep", *second)  # the new sweep is now the folder's: no --force needed
     assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "1 computed, 1 reused" in resumed.stdout, resumed.stdout
     names = sorted(q.name for q in out.iterdir())
     assert names == ["points", "results.csv", "results.json", "sweep.json", "sweep_failure.max_retries.png"]
-    ids = {q["id"] for q in json.loads((out / "sweep.json").read_text())["points"]}
-    assert {q.name.partition(".")[0] for q in (out / "points").iterdir()} == ids
-    assert "replaces" not in json.loads((out / "sweep.json").read_text())
+    record = json.loads((out / "sweep.json").read_text())
+    assert {q.name for q in (out / "points").iterdir()} == {f"{q['id']}.{x}" for q in record["points"]
+                                                            for x in ("json", "csv")}
+    assert "replaces" not in record

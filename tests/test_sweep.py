@@ -10,7 +10,7 @@ from clitools import cli, digest, refused, snapshot
 from vdock.config import Config
 from vdock.errors import VdockError
 from vdock.sim.evaluation import EvalSettings, report, run_many
-from vdock.sweep import build_points, parse_set, rank_key, ranked
+from vdock.sweep import build_points, check_keys_matter, parse_set, rank_key, ranked
 
 GRID = ["--set", "decision.pid_w.kp=0.003,0.008", "--set", "failure.max_retries=1,2", "--runs", "4", "--seed", "2"]
 
@@ -198,10 +198,13 @@ def test_retries_without_cluster_refused(tmp_path):
                 "--retries needs --cluster")
 
 
-@pytest.mark.parametrize("key", ["detector.min_area_px=5,50", "sim.real_light=0,0.5",
-                                 "benchmark.colours.red=[220,30,30],[200,30,30]"])
-def test_a_key_only_images_read_needs_the_rendered_camera(tmp_path, key):
+def test_a_key_only_images_read_needs_the_rendered_camera(tmp_path):
     """With the analytic camera every point would be the same evaluation: refused before any work."""
-    refused(cli("sweep", "--set", key, "--runs", "2", "--out", tmp_path / "o"),
-            f"--set {key.split('=')[0]}: has no effect with the analytic camera")
+    for key in ("sim.real_light", "benchmark.colours.red", "detector"):
+        with pytest.raises(VdockError, match=f"--set {key}: has no effect with the analytic camera"):
+            check_keys_matter(["decision.pid_w.kp", key], "analytic")
+        check_keys_matter([key], "rendered")
+    check_keys_matter(["detectorx.a", "sim.real_lights"], "analytic")  # only those keys and their insides
+    refused(cli("sweep", "--set", "detector.min_area_px=5,50", "--runs", "2", "--out", tmp_path / "o"),
+            "--set detector.min_area_px: has no effect with the analytic camera")
     assert not (tmp_path / "o").exists()

@@ -139,7 +139,7 @@ def write_runs(path, results: list) -> None:
     write_rows(path, [run_row(r) for r in sorted(results, key=lambda r: r.index)], RUN_FIELDS)
 
 
-def _count(n: int, thing: str) -> str:
+def count_of(n: int, thing: str) -> str:
     """``1 run``, ``2 runs``."""
     return f"{n} {thing}" + ("" if n == 1 else "s")
 
@@ -180,7 +180,7 @@ def streamed_runs(partial: Path, flag: str = "--out") -> Iterator[Callable]:
         count += 1
 
     def kept() -> str:
-        return f"{_count(count, 'finished run')} kept in {partial}" if count else "no run had finished"
+        return f"{count_of(count, 'finished run')} kept in {partial}" if count else "no run had finished"
 
     try:
         with noted(kept):

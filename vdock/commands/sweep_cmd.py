@@ -19,8 +19,8 @@ from pathlib import Path
 
 from vdock import config
 from vdock.argtypes import integer
-from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
-                                     say, streamed_runs, terminate_as_interrupt, write_runs)
+from vdock.commands.eval_cmd import (add_eval_arguments, count_of, eval_settings, open_runner, progress_bar,
+                                     report_errors, say, streamed_runs, terminate_as_interrupt, write_runs)
 from vdock.errors import InputError
 from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
@@ -111,7 +111,7 @@ def run(args) -> int:
     s = eval_settings(args, base)
     def announce(n: int) -> None:  # a big grid takes a while to check, point by point: say what comes
         if n >= ANNOUNCE_POINTS:
-            say(f"sweep: {_count(n, 'point')} x {_count(args.runs, 'run')} = {_count(n * args.runs, 'run')}; "
+            say(f"sweep: {count_of(n, 'point')} x {count_of(args.runs, 'run')} = {count_of(n * args.runs, 'run')}; "
                 f"checking every point's config")
 
     keys, points = build_points(base, args.sets, args.zip, args.max_points, announce)
@@ -164,7 +164,7 @@ def run(args) -> int:
 def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, where: str, out: Path,
                    plots: list[Path]) -> None:
     n = len(best)
-    print(f"{_count(n, 'point')} x {_count(best[0]['report']['runs'], 'run')}: {n - reused} computed, {reused} reused "
+    print(f"{count_of(n, 'point')} x {count_of(best[0]['report']['runs'], 'run')}: {n - reused} computed, {reused} reused "
           f"(already in {out}), {wall:.1f} s wall, {where}")
     for p in best:
         r = p["report"]
@@ -177,9 +177,3 @@ def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, 
         print(f"  {p['rank']:3d}. {over}: {r['docked']}/{r['runs']} docked "
               f"({100 * lo:.1f}-{100 * hi:.1f} %){extra}{fails}")
     print("wrote " + ", ".join(str(q) for q in [out / "results.csv", out / "results.json", *plots]))
-
-
-
-def _count(n: int, thing: str) -> str:
-    """``1 point``, ``2 points``."""
-    return f"{n} {thing}" + ("" if n == 1 else "s")
