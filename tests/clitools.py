@@ -36,6 +36,14 @@ def snapshot(folder: Path) -> dict:
     return {str(p.relative_to(folder)): digest(p) for p in sorted(Path(folder).rglob("*")) if p.is_file()}
 
 
+def earlier_run(out, names) -> dict:
+    """An earlier run's files (and a file of the user's) in ``out``; returns their snapshot."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (*names, "notes.txt"):
+        (out / name).write_text(f"the earlier {name}\n")
+    return snapshot(out)
+
+
 def can_write_in(folder: Path) -> bool:
     try:
         fd, p = tempfile.mkstemp(dir=folder)

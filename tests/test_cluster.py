@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from clitools import ROOT, cli, refused, snapshot
+from clitools import ROOT, cli, earlier_run, refused, snapshot
 from vdock.config import Config
+from vdock.runlog import EVAL_FILES
 from vdock.sim.evaluation import EvalSettings, run_many
 
 distributed = pytest.importorskip("distributed")
@@ -209,8 +210,7 @@ def test_scheduler_killed_midway_is_exit_3_and_nothing_stored(tmp_path, command)
     if command == "sweep":
         args += ["--set", "decision.pid_w.kp=0.004,0.006"]
     else:
-        assert cli("eval", "--runs", "2", "--out", tmp_path / "o").returncode == 0
-        earlier = snapshot(tmp_path / "o")
+        earlier = earlier_run(tmp_path / "o", EVAL_FILES)
         args.append("--force")
     with dask_processes() as (address, scheduler):
         with subprocess.Popen([sys.executable, "-m", "vdock.cli", command, "--cluster", address, *map(str, args)],

@@ -11,10 +11,11 @@ import sys
 import time
 
 import pytest
-from clitools import ROOT, cli, snapshot
+from clitools import ROOT, cli, earlier_run, snapshot
 
 from vdock.errors import InputError
 from vdock.fileio import RunFolder
+from vdock.runlog import EVAL_FILES, SIM_FILES
 
 
 def _rows(path):
@@ -55,10 +56,7 @@ def _one_line(p: subprocess.Popen, err: str, code: int, needle: str) -> None:
                          ids=["Ctrl-C", "kill"])
 def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group, sig):
     out = tmp_path / "o"
-    first = cli("eval", "--runs", "3", "--seed", "1", "--out", out)
-    assert first.returncode == 0, first.stderr
-    (out / "notes.txt").write_text("mine\n")
-    before = snapshot(out)
+    before = earlier_run(out, EVAL_FILES)
     p = _start("eval", "--runs", "400", "--jobs", jobs, "--out", out, "--force")
     partial = out / "runs.csv.partial"
     _wait_for_rows(partial, 3, p)
@@ -78,8 +76,7 @@ def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_
 
 def test_sim_force_interrupted_keeps_the_earlier_run_and_the_log_so_far(tmp_path):
     out = tmp_path / "o"
-    assert cli("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out).returncode == 0
-    before = snapshot(out)
+    before = earlier_run(out, SIM_FILES)
     p = _start("sim", "--camera", "rendered", "--start=10,-300,95", "--out", out, "--force")
     partial = out / "log.csv.partial"
     _wait_for_rows(partial, 3, p)
@@ -117,8 +114,7 @@ def test_run_folder_commit_keeps_symlink_and_mode_and_leaves_other_files(tmp_pat
 def test_eval_force_with_an_output_that_cannot_be_replaced(tmp_path):
     """An earlier report that cannot be replaced (immutable): one line, and the earlier run whole."""
     out = tmp_path / "o"
-    assert cli("eval", "--runs", "2", "--out", out).returncode == 0
-    before = snapshot(out)
+    before = earlier_run(out, EVAL_FILES)
     report = out / "report.json"
     if subprocess.run(["chattr", "+i", str(report)], capture_output=True).returncode != 0:
         pytest.skip("cannot make a file immutable here")
