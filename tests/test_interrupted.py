@@ -138,10 +138,15 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--seed", "4", "--out", out]
     p = _start("sweep", *second, "--force")
     deadline = time.monotonic() + 120
-    while not (len(list((out / "points").glob("*.json"))) == 3 and list((out / "points").glob("*.csv.partial"))):
+
+    def second_point() -> list:  # the partial runs of a point not yet done (not the first's, just done)
+        done = {q.stem for q in (out / "points").glob("*.json")}
+        return [q for q in (out / "points").glob("*.csv.partial") if q.name.partition(".")[0] not in done]
+
+    while not (len(list((out / "points").glob("*.json"))) == 3 and second_point()):
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
         time.sleep(0.05)
-    partial = next((out / "points").glob("*.csv.partial"))
+    partial = second_point()[0]
     _wait_for_rows(partial, 2, p)
     _, err = _ctrl_c(p, group=True)
     _one_line(p, err, 130, "vdock sweep: interrupted; ")

@@ -14,7 +14,7 @@ from typing import Iterable, Optional, Sequence
 
 from vdock.fileio import atomic_path, atomic_write_text
 
-# the files each kind of run writes in its --out folder (cleared by --force, see vdock.fileio)
+# the files each kind of run writes in its --out folder (replaced by --force, see vdock.fileio.RunFolder)
 RUN_PLOTS = ("trajectory.png", "states.png", "features.png")
 EVAL_PLOTS = ("eval_map.png", "eval_errors.png")
 SIM_FILES = ("log.csv", "summary.json", *RUN_PLOTS)
