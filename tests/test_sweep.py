@@ -10,7 +10,7 @@ from clitools import cli, digest, refused, snapshot
 from vdock.config import Config
 from vdock.errors import VdockError
 from vdock.sim.evaluation import EvalSettings, report, run_many
-from vdock.sweep import build_points, parse_set, rank_key, ranked
+from vdock.sweep import build_points, check_keys_matter, parse_set, rank_key, ranked
 
 GRID = ["--set", "decision.pid_w.kp=0.003,0.008", "--set", "failure.max_retries=1,2", "--runs", "4", "--seed", "2"]
 
@@ -93,6 +93,13 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     (["decision.pid_w.kp=1,1.0"], "give the same config"),
     (["a..b=1"], "not a dotted config key"),
     (["failure.max_retries=-1"], "failure.max_retries: must be >= 0"),
+    (["failure.max_retries=1,1000000000000"], "failure.max_retries: must be <= 100, got 1000000000000"),
+    (["failure.max_retries=1e12"], "failure.max_retries: expected an integer"),
+    (["failure.total_timeout_s=60,1e300"], "failure.total_timeout_s: must be <= 86400.0"),
+    (["decision.pid_w.kp=.nan"], "decision.pid_w.kp: must be finite, got nan"),
+    (["decision.pid_w.kp=0.005,.inf"], "decision.pid_w.kp: must be finite, got inf"),
+    (["decision.pid_w.kp=1e200"], "decision.pid_w.kp: must be <= 10000.0"),
+    (["tracker.max_missed=10000000000"], "tracker.max_missed: must be <= 1000"),
     (["decision.pid_w.kp=[1,2"], "is not a YAML value"),
     ([], "give at least one"),
 ])
@@ -189,3 +196,15 @@ def test_retries_without_cluster_refused(tmp_path):
         extra = ["--set", "decision.pid_w.kp=0.004"] if command == "sweep" else []
         refused(cli(command, *extra, "--runs", "2", "--retries", "3", "--out", tmp_path / "o"),
                 "--retries needs --cluster")
+
+
+def test_a_key_only_images_read_needs_the_rendered_camera(tmp_path):
+    """With the analytic camera every point would be the same evaluation: refused before any work."""
+    for key in ("sim.real_light", "benchmark.colours.red", "detector"):
+        with pytest.raises(VdockError, match=f"--set {key}: has no effect with the analytic camera"):
+            check_keys_matter(["decision.pid_w.kp", key], "analytic")
+        check_keys_matter([key], "rendered")
+    check_keys_matter(["detectorx.a", "sim.real_lights"], "analytic")  # only those keys and their insides
+    refused(cli("sweep", "--set", "detector.min_area_px=5,50", "--runs", "2", "--out", tmp_path / "o"),
+            "--set detector.min_area_px: has no effect with the analytic camera")
+    assert not (tmp_path / "o").exists()

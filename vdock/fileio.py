@@ -7,14 +7,17 @@ never an output, and a place that cannot be written (a missing or read-only
 folder, a path under a file) is refused in one line.  Files are then written
 atomically (:func:`atomic_write_bytes`, :func:`atomic_path`): into a temporary
 file beside the target, then ``os.replace``, through a symlink to its target and
-keeping the target's mode, so a failure leaves the old file whole.
+keeping the target's mode, so a failure leaves the old file whole.  A run's folder
+(:class:`RunFolder`) keeps the earlier run until the new one is done.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import secrets
+import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -155,10 +158,13 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
                   inputs: Iterable[PathLike] = ()) -> Path:
     """Refuse ``path`` as a run's output folder when it is a file, cannot be written, or already
     holds files (an earlier run) and ``force`` is not given; with ``force``, when one of the files
-    it would clear (``own_files``, vdock's own) is an input.  Nothing is changed here."""
+    it would replace (``own_files``, vdock's own, or their ``.partial`` files) is an input.
+    Nothing is changed here (see :class:`RunFolder`)."""
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{flag} {p}: exists and is not a folder")
+    if p.is_symlink() and not p.exists():
+        raise InputError(f"{flag} {p}: is a symlink to {os.readlink(p)}, which does not exist")
     check_writable_dir(p, flag, p)
     if p.is_dir():
         held = sorted(q.name for q in p.iterdir())
@@ -166,23 +172,112 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
             shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
             raise InputError(f"{flag} {p}: holds an earlier run or other files ({shown}); "
                              f"add --force to replace vdock's files in it, or choose another folder")
-        for name in own_files:
+        for name in (n for own in own_files for n in (own, partial_name(own))):
             for i in inputs:
                 if i is not None and (p / name).exists() and same_file(p / name, i):
                     raise InputError(f"{flag} {p}: {name} in it is an input of this command; write elsewhere")
     return p
 
 
-def prepare_run_dir(path: PathLike, flag: str, own_files: Iterable[str]) -> Path:
-    """Create the folder checked by :func:`check_run_dir` and remove vdock's own files of an
-    earlier run from it (so two runs never mix); other files are left alone."""
-    p = Path(path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        for name in own_files:
-            q = p / name
-            if q.is_file() or q.is_symlink():
-                q.unlink()
-    except OSError as exc:
-        raise InputError(f"{flag} {p}: {exc.strerror}") from None
-    return p
+PARTIAL = ".partial"  # a file streamed while a run goes on: <name>.partial until the run is done
+
+
+def partial_name(name: str) -> str:
+    """The name a streamed output has until its run is done (``log.csv`` -> ``log.csv.partial``)."""
+    return name + PARTIAL
+
+
+STAGING_PREFIX = ".vdock-new-"  # the folder, inside a run's --out, holding its outputs until they are done
+
+
+class RunFolder:
+    """A run's output folder (checked first by :func:`check_run_dir`) in which an earlier run stays
+    whole until this one is done (``with RunFolder(...) as out:``).
+
+    Nothing of the earlier run is touched while the run goes on.  A file streamed meanwhile (a
+    log, the finished runs of an evaluation) is written to ``<name>.partial`` (:meth:`partial`):
+    a run that is interrupted or dies keeps everything it logged there, beside the earlier run's
+    files.  The other outputs are written into a staging folder inside (:attr:`new`, removed when
+    the ``with`` ends).  :meth:`commit` then moves each into place, replacing the earlier file
+    atomically (through a symlink, keeping its mode, as :func:`atomic_path`), and removes vdock's
+    own files of the earlier run that this one did not write, so two runs never mix.  All the
+    writing is done before the first file is replaced.  Other files in the folder are never touched."""
+
+    def __init__(self, path: PathLike, flag: str, own_files: Iterable[str]):
+        self.path, self.flag, self.own = Path(path), flag, tuple(own_files)
+        self._new: Optional[Path] = None
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            for old in self.path.glob(STAGING_PREFIX + "*"):  # left by a run that was killed
+                shutil.rmtree(old, ignore_errors=True)
+        except OSError as exc:
+            raise InputError(f"{flag} {self.path}: {exc.strerror}") from None
+
+    def __enter__(self) -> "RunFolder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._new is not None:
+            shutil.rmtree(self._new, ignore_errors=True)
+            self._new = None
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+    @property
+    def new(self) -> Path:
+        """The staging folder: write the run's outputs (other than streamed ones) here."""
+        if self._new is None:
+            try:
+                self._new = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.path))
+            except OSError as exc:
+                raise InputError(f"{self.flag} {self.path}: cannot write in it ({exc.strerror})") from None
+        return self._new
+
+    def partial(self, name: str) -> Path:
+        """The file to stream ``name`` into while the run goes on (one left by an earlier,
+        interrupted run is replaced; a symlink there is removed, never written through)."""
+        p = self.path / partial_name(name)
+        try:
+            if p.is_symlink() or p.exists():
+                p.unlink()
+        except OSError as exc:
+            raise InputError(f"{self.flag} {self.path}: cannot remove {p.name} ({exc.strerror})") from None
+        return p
+
+    def commit(self, names: Iterable[str]) -> list[Path]:
+        """Move the run's outputs ``names`` (each from the staging folder, or else its ``.partial``
+        file) into place, in that order, then remove vdock's own files (and ``.partial`` files) of
+        the earlier run that are not among them.  Returns the outputs' paths."""
+        names = list(names)
+        for name in names:
+            staged = self.new / name
+            self._move(staged if staged.exists() else self.path / partial_name(name), self.path / name)
+        for name in self.own:
+            for q in (self.path / name, self.path / partial_name(name)):
+                if q.name in names:
+                    continue
+                try:
+                    if q.is_file() or q.is_symlink():
+                        q.unlink()
+                except OSError as exc:
+                    raise InputError(f"{self.flag} {self.path}: cannot remove the earlier run's {q.name} "
+                                     f"({exc.strerror})") from None
+        return [self.path / name for name in names]
+
+    def _move(self, src: Path, target: Path) -> None:
+        with atomic_path(target, self.flag) as tmp:
+            try:
+                os.replace(src, tmp)
+            except OSError as exc:
+                if exc.errno != errno.EXDEV:
+                    raise InputError(f"{self.flag} {target}: cannot write its new version "
+                                     f"({exc.strerror or exc})") from None
+                shutil.copyfile(src, tmp)  # a symlink to another file system: copied there
+        src.unlink(missing_ok=True)

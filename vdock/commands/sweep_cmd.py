@@ -6,7 +6,8 @@ The sweep folder (``--out``) holds ``sweep.json`` (what the sweep is), ``points/
 resumes: points already there are reused.  A folder holding anything else (another sweep, other
 files) is refused unless ``--force``, which replaces vdock's sweep files but keeps the points the
 new sweep shares (a point's name is a hash of its config, settings, runs and seed) and never
-touches other files.
+touches other files; the earlier sweep's files are removed only when the new sweep is done, so
+an interrupted one loses nothing.
 """
 
 from __future__ import annotations
@@ -18,13 +19,13 @@ from pathlib import Path
 
 from vdock import config
 from vdock.argtypes import integer
-from vdock.commands.eval_cmd import (add_eval_arguments, eval_settings, open_runner, progress_bar, report_errors,
-                                     say, write_runs)
+from vdock.commands.eval_cmd import (add_eval_arguments, count_of, eval_settings, open_runner, progress_bar,
+                                     report_errors, say, streamed_runs, terminate_as_interrupt, write_runs)
 from vdock.errors import InputError
-from vdock.fileio import add_force, atomic_path, check_run_dir
+from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
-from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points, is_point_file,
-                         load_point, ranked, read_sweep, result_row)
+from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points,
+                         check_keys_matter, is_point_file, load_point, ranked, read_sweep, result_row)
 
 
 ANNOUNCE_POINTS = 1000  # from this many points, their count is said before they are checked
@@ -61,24 +62,43 @@ def _check_out(out: Path, sweep_id: str, args, plots: list[str]) -> dict | None:
     return prev
 
 
+def _is_plot_name(name: object) -> bool:
+    return isinstance(name, str) and name.startswith("sweep_") and name.endswith(".png") and "/" not in name
+
+
 def _prepare(out: Path, prev: dict | None, record: dict) -> None:
-    """Create the folder, clear the earlier sweep's own files that this one does not share, and
-    write ``sweep.json`` first (an interrupted sweep is then resumed as the same sweep)."""
-    points = out / POINTS_DIR
+    """Create the folder and write ``sweep.json`` first (an interrupted sweep is then resumed as
+    the same sweep).  Nothing of an earlier sweep is removed here: its plots that this sweep does
+    not make are listed in ``record["replaces"]`` and removed, with its points this one does not
+    share, only when this sweep is done (:func:`_clear_replaced`)."""
+    replaces = list(prev.get("replaces", [])) if prev is not None else []
+    if prev is not None and prev["sweep"] != record["sweep"]:
+        replaces += prev.get("plots", [])
+    replaced = sorted({n for n in replaces if _is_plot_name(n)} - set(record["plots"]))
+    if replaced:
+        record["replaces"] = replaced
     try:
-        points.mkdir(parents=True, exist_ok=True)
-        if prev is not None and prev["sweep"] != record["sweep"]:
-            keep = {p["id"] for p in record["points"]}
-            old = [out / n for n in RESULT_FILES]
-            old += [out / n for n in prev.get("plots", []) if isinstance(n, str) and n.startswith("sweep_")
-                    and n.endswith(".png") and "/" not in n]
-            old += [q for q in points.iterdir() if is_point_file(q) and q.stem not in keep]
-            for q in old:
-                if q.is_file() or q.is_symlink():
-                    q.unlink()
+        (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out}: {exc.strerror}") from None
     write_json(out / SWEEP_FILE, record)
+
+
+def _clear_replaced(out: Path, record: dict) -> None:
+    """When the sweep is done: remove an earlier sweep's plots that this one replaced and the
+    points (and interrupted points' ``.partial`` runs) that are not this sweep's."""
+    keep = {p["id"] for p in record["points"]}
+    old = [out / n for n in record.get("replaces", [])]
+    old += [q for q in (out / POINTS_DIR).iterdir() if is_point_file(q)
+            and (q.name.partition(".")[0] not in keep or q.name.endswith(PARTIAL))]
+    try:
+        for q in old:
+            if q.is_file() or q.is_symlink():
+                q.unlink()
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot remove the earlier sweep's {q.name} ({exc.strerror})") from None
+    if record.get("replaces"):
+        write_json(out / SWEEP_FILE, {k: v for k, v in record.items() if k != "replaces"})
 
 
 def run(args) -> int:
@@ -91,10 +111,11 @@ def run(args) -> int:
     s = eval_settings(args, base)
     def announce(n: int) -> None:  # a big grid takes a while to check, point by point: say what comes
         if n >= ANNOUNCE_POINTS:
-            say(f"sweep: {_count(n, 'point')} x {_count(args.runs, 'run')} = {_count(n * args.runs, 'run')}; "
+            say(f"sweep: {count_of(n, 'point')} x {count_of(args.runs, 'run')} = {count_of(n * args.runs, 'run')}; "
                 f"checking every point's config")
 
     keys, points = build_points(base, args.sets, args.zip, args.max_points, announce)
+    check_keys_matter(keys, s.camera)
     sweep_id = assign_ids(points, s, args.runs, args.seed)
     out = Path(args.out)
     plot_names = [f"sweep_{k}.png" for k in keys]
@@ -105,7 +126,7 @@ def run(args) -> int:
               "plots": plot_names}
     done, reused = [], 0
     t0 = time.perf_counter()
-    with open_runner(args, say) as (run_many, where):
+    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where):
         _prepare(out, prev, record)
         bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
         for k, p in enumerate(points):
@@ -113,13 +134,16 @@ def run(args) -> int:
             d = load_point(stored, p.id) if stored.with_suffix(".csv").is_file() else None
             if d is None:  # not there, or half of it: computed (again)
                 t1 = time.perf_counter()
-                results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"))
+                partial = out / POINTS_DIR / partial_name(f"{p.id}.csv")
+                with streamed_runs(partial) as keep:  # an interrupted point keeps its finished runs there
+                    results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"),
+                                       keep)
                 report_errors(results)
                 d = {"id": p.id, "overrides": p.overrides, "runs": args.runs, "seed": args.seed,
                      "report": report(results), "wall_s": round(time.perf_counter() - t1, 2), "executor": where}
-                with atomic_path(stored.with_suffix(".csv"), "--out") as tmp:
-                    write_runs(tmp, results)
+                write_runs(stored.with_suffix(".csv"), results)
                 write_json(stored, d)  # last: a point is done when its JSON is there
+                partial.unlink(missing_ok=True)
             else:
                 reused += 1
             done.append({"id": p.id, "overrides": p.overrides, "report": d["report"], "wall_s": d.get("wall_s")})
@@ -130,9 +154,9 @@ def run(args) -> int:
     write_json(out / "results.json", {"sweep": sweep_id, "keys": keys, "runs": args.runs, "seed": args.seed,
                                       "settings": asdict(s), "points": best})
     rows = [result_row(p, keys) for p in best]
-    with atomic_path(out / "results.csv", "--out") as tmp:
-        write_rows(tmp, rows, list(rows[0]))
+    write_rows(out / "results.csv", rows, list(rows[0]))
     plots = sweep_plots(best, keys, out)
+    _clear_replaced(out, record)
     _print_summary(best, keys, reused, wall, where, out, plots)
     return 0
 
@@ -140,7 +164,7 @@ def run(args) -> int:
 def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, where: str, out: Path,
                    plots: list[Path]) -> None:
     n = len(best)
-    print(f"{_count(n, 'point')} x {_count(best[0]['report']['runs'], 'run')}: {n - reused} computed, {reused} reused "
+    print(f"{count_of(n, 'point')} x {count_of(best[0]['report']['runs'], 'run')}: {n - reused} computed, {reused} reused "
           f"(already in {out}), {wall:.1f} s wall, {where}")
     for p in best:
         r = p["report"]
@@ -153,9 +177,3 @@ def _print_summary(best: list[dict], keys: list[str], reused: int, wall: float, 
         print(f"  {p['rank']:3d}. {over}: {r['docked']}/{r['runs']} docked "
               f"({100 * lo:.1f}-{100 * hi:.1f} %){extra}{fails}")
     print("wrote " + ", ".join(str(q) for q in [out / "results.csv", out / "results.json", *plots]))
-
-
-
-def _count(n: int, thing: str) -> str:
-    """``1 point``, ``2 points``."""
-    return f"{n} {thing}" + ("" if n == 1 else "s")

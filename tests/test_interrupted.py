@@ -1,0 +1,165 @@
+"""An interrupted command loses nothing: the earlier run in its --out folder stays whole until
+the new run's files replace it, and what the new run had finished is kept in ``<name>.partial``."""
+
+import csv
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+
+import pytest
+from clitools import ROOT, cli, earlier_run, snapshot
+
+from vdock.errors import InputError
+from vdock.fileio import RunFolder
+from vdock.runlog import EVAL_FILES, SIM_FILES
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _start(*args) -> subprocess.Popen:
+    """The vdock command in its own process group (as a shell runs a foreground job)."""
+    return subprocess.Popen([sys.executable, "-m", "vdock.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            start_new_session=True)
+
+
+def _wait_for_rows(path, n: int, p: subprocess.Popen, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (path.is_file() and len(path.read_text().splitlines()) > n):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, f"{path} never had {n} rows"
+        time.sleep(0.05)
+
+
+def _ctrl_c(p: subprocess.Popen, group: bool, sig: int = signal.SIGINT) -> tuple[str, str]:
+    """SIGINT to the process (``kill -INT``) or to its whole group (Ctrl-C in a terminal)."""
+    if group:
+        os.killpg(p.pid, sig)
+    else:
+        p.send_signal(sig)
+    return p.communicate(timeout=60)
+
+
+def _one_line(p: subprocess.Popen, err: str, code: int, needle: str) -> None:
+    assert p.returncode == code, (p.returncode, err[-2000:])
+    assert "Traceback" not in err and err.count("\n") == 1 and needle in err, err
+
+
+@pytest.mark.parametrize("jobs, group, sig", [(2, True, signal.SIGINT), (1, False, signal.SIGTERM)],
+                         ids=["Ctrl-C", "kill"])
+def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_path, jobs, group, sig):
+    out = tmp_path / "o"
+    before = earlier_run(out, EVAL_FILES)
+    p = _start("eval", "--runs", "400", "--jobs", jobs, "--out", out, "--force")
+    partial = out / "runs.csv.partial"
+    _wait_for_rows(partial, 3, p)
+    _, err = _ctrl_c(p, group, sig)
+    _one_line(p, err, 130, "vdock eval: interrupted; ")
+    kept = _rows(partial)
+    assert f"{len(kept)} finished runs kept in {partial}" in err, err
+    assert 3 <= len(kept) < 400 and all(r["docked"] in ("0", "1") and r["t_s"] for r in kept)
+    assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before  # the earlier run, whole
+    if sig == signal.SIGINT:  # the next run (with --force) replaces both: the earlier run's files and the partial
+        again = cli("eval", "--runs", "2", "--out", out, "--force")
+        assert again.returncode == 0, again.stderr
+        assert sorted(q.name for q in out.iterdir()) == ["eval_errors.png", "eval_map.png", "notes.txt",
+                                                         "report.json", "runs.csv"]
+        assert len(_rows(out / "runs.csv")) == 2
+
+
+def test_sim_force_interrupted_keeps_the_earlier_run_and_the_log_so_far(tmp_path):
+    out = tmp_path / "o"
+    before = earlier_run(out, SIM_FILES)
+    p = _start("sim", "--camera", "rendered", "--start=10,-300,95", "--out", out, "--force")
+    partial = out / "log.csv.partial"
+    _wait_for_rows(partial, 3, p)
+    _, err = _ctrl_c(p, group=True)
+    _one_line(p, err, 130, f"vdock sim: interrupted; the log so far is in {partial}")
+    assert len(_rows(partial)) >= 3
+    assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before
+
+
+def test_run_folder_commit_keeps_symlink_and_mode_and_leaves_other_files(tmp_path):
+    real = tmp_path / "elsewhere" / "log.csv"
+    real.parent.mkdir()
+    real.write_text("old\n")
+    real.chmod(0o640)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "log.csv").symlink_to(real)
+    (out / "summary.json").write_text("{}")
+    (out / "plot.png").write_text("old plot")
+    (out / "theirs.txt").write_text("x")
+    with RunFolder(out, "--out", ("log.csv", "summary.json", "plot.png")) as folder:
+        folder.partial("log.csv").write_text("new\n")
+        (folder.new / "summary.json").write_text('{"new": 1}')
+        assert real.read_text() == "old\n" and (out / "summary.json").read_text() == "{}"  # nothing replaced yet
+        assert folder.commit(["log.csv", "summary.json"]) == [out / "log.csv", out / "summary.json"]
+        assert (out / "log.csv").is_symlink() and real.read_text() == "new\n"
+        assert stat.S_IMODE(real.stat().st_mode) == 0o640
+        assert (out / "summary.json").read_text() == '{"new": 1}'
+    assert sorted(q.name for q in out.iterdir()) == ["log.csv", "summary.json", "theirs.txt"]  # no staging left
+    with RunFolder(out, "--out", ("log.csv",)) as folder, pytest.raises(InputError, match="log.csv"):
+        folder.commit(["log.csv"])  # nothing written: said, nothing changed
+    assert real.read_text() == "new\n"
+
+
+def test_eval_force_with_an_output_that_cannot_be_replaced(tmp_path):
+    """An earlier report that cannot be replaced (immutable): one line, and the earlier run whole."""
+    out = tmp_path / "o"
+    before = earlier_run(out, EVAL_FILES)
+    report = out / "report.json"
+    if subprocess.run(["chattr", "+i", str(report)], capture_output=True).returncode != 0:
+        pytest.skip("cannot make a file immutable here")
+    try:
+        r = cli("eval", "--runs", "3", "--out", out, "--force")
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        assert f"{report}: cannot replace it" in r.stderr, r.stderr
+        assert {k: v for k, v in snapshot(out).items() if not k.endswith(".partial")} == before
+        assert not list(out.glob(".vdock-new-*"))
+    finally:
+        subprocess.run(["chattr", "-i", str(report)], capture_output=True)
+
+
+def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(tmp_path):
+    """Ctrl-C during the second point of a sweep that replaces another (--force): the earlier sweep's
+    results, plot and points stay, the finished point and the point's finished runs are kept; the
+    resume computes only that point and then removes the earlier sweep's files."""
+    out = tmp_path / "sw"
+    assert cli("sweep", "--set", "decision.pid_w.kp=0.003,0.008", "--runs", "2", "--out", out).returncode == 0
+    before = snapshot(out)
+    second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--seed", "4", "--out", out]
+    p = _start("sweep", *second, "--force")
+    deadline = time.monotonic() + 120
+
+    def second_point() -> list:  # the partial runs of a point not yet done (not the first's, just done)
+        done = {q.stem for q in (out / "points").glob("*.json")}
+        return [q for q in (out / "points").glob("*.csv.partial") if q.name.partition(".")[0] not in done]
+
+    while not (len(list((out / "points").glob("*.json"))) == 3 and second_point()):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.05)
+    partial = second_point()[0]
+    _wait_for_rows(partial, 2, p)
+    _, err = _ctrl_c(p, group=True)
+    _one_line(p, err, 130, "vdock sweep: interrupted; ")
+    assert "finished runs kept in" in err and str(partial) in err, err
+    now = snapshot(out)
+    assert {k: v for k, v in now.items() if k in before and k != "sweep.json"} == \
+        {k: v for k, v in before.items() if k != "sweep.json"}  # the earlier results, plot and points
+    resumed = cli("sweep", *second)  # the new sweep is now the folder's: no --force needed
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "1 computed, 1 reused" in resumed.stdout, resumed.stdout
+    names = sorted(q.name for q in out.iterdir())
+    assert names == ["points", "results.csv", "results.json", "sweep.json", "sweep_failure.max_retries.png"]
+    record = json.loads((out / "sweep.json").read_text())
+    assert {q.name for q in (out / "points").iterdir()} == {f"{q['id']}.{x}" for q in record["points"]
+                                                            for x in ("json", "csv")}
+    assert "replaces" not in record
