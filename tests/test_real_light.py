@@ -57,11 +57,14 @@ def test_curves_follow_srgb():
 
 
 @pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "blur3", "blur5", "blur15", "defocus",
-                                  "defocus3", "defocus5", "defocus9", "all"])
+                                  "defocus3", "defocus5", "defocus9", "blur3+defocus3", "blur3+defocus5", "all"])
 def test_one_pass_matches_the_numpy_formulas(cfg, case):
     """Noise off: the compiled pass gives, to one level, what decode, vignette x shadow gain,
-    channel gains, the highlight, cv2.filter2D's box, cv2.GaussianBlur and encode give."""
+    channel gains, the highlight, cv2.filter2D's box, cv2.GaussianBlur and encode give; with
+    hard stripes at the frame's left and right edges, where the border rules act."""
     img, alpha = _scene(cfg)
+    img[:, [0, 3, 637]] = 255
+    img[:, [1, 2, 638, 639]] = 0
     h, w = img.shape[:2]
     cg = np.array([0.9, 1.0, 1.15], np.float32)
     vig = 0.3
@@ -76,6 +79,10 @@ def test_one_pass_matches_the_numpy_formulas(cfg, case):
     # 7 taps or fewer are summed in registers, longer filters tap by tap: both are checked
     if case in ("blur", "all"):
         box = box_kernel(6.3)[0]
+    # a short blur and the defocus are one kernel of up to 7 taps, two passes at the frame's edges
+    if "+" in case:
+        box = box_kernel(2.6)[0]
+        case = case.split("+")[1]
     if case in ("blur3", "blur5", "blur15"):
         box = box_kernel({"blur3": 2.6, "blur5": 4.2, "blur15": 15.0}[case])[0]
         assert len(box) == int(case[4:])

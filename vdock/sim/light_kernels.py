@@ -66,10 +66,13 @@ def encode(x, emid, einv, ec):
     return min(max(v + np.float32(0.5), np.float32(0.0)), np.float32(255.0))
 
 
+_CURVES = (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2],
+           np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
+
+
 def curves() -> tuple:
     """The polynomial sRGB curves' constants, as :func:`expose` takes them."""
-    return (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2],
-            np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
+    return _CURVES
 
 
 BANK_SIZE = 1 << 18  # standard normals (1 MB, so it stays in the core's cache): a frame reads
@@ -217,6 +220,22 @@ def _hfilter_row(src, dst, taps, reflect):
 
 
 @njit(cache=True, fastmath=True)
+def _two_pass_px(src, dst, box, taps, x, W):
+    """Column ``x`` of the box (BORDER_REPLICATE) then the Gaussian (BORDER_REFLECT_101), exactly
+    as two passes would give it: for the columns where one combined kernel's border rule differs."""
+    rb, rg = box.shape[0] // 2, taps.shape[0] // 2
+    for c in range(3):
+        s = np.float32(0.0)
+        for j in range(-rg, rg + 1):
+            xb = _edge(x + j, W, True)
+            v = np.float32(0.0)
+            for i in range(-rb, rb + 1):
+                v += box[i + rb] * src[3 * _edge(xb + i, W, False) + c]
+            s += taps[j + rg] * v
+        dst[3 * x + c] = s
+
+
+@njit(cache=True, fastmath=True)
 def _vfilter_row(ring, y, taps, H, out):
     """Row ``y`` of the vertical filter (``taps``, odd length <= 7, BORDER_REFLECT_101) of the
     horizontally filtered rows y - r .. y + r, held in ``ring`` (row i in slot i % len(ring))."""
@@ -320,11 +339,26 @@ def expose(img, cur, cg, vig, shadow, blob, alpha, ax, ay, box, taps, bank, seed
     r = taps.shape[0] // 2
     k = 2 * r + 1
     ring = np.empty((k, W3), np.float32)
+    # a short blur and the defocus as one horizontal kernel (one pass), the frame's outer
+    # columns, where their border rules differ, done two-pass (:func:`_two_pass_px`)
+    both = np.zeros(box.shape[0] + taps.shape[0] - 1, np.float32)
+    for i in range(box.shape[0]):
+        for j in range(taps.shape[0]):
+            both[i + j] += box[i] * taps[j]
+    one = blur and both.shape[0] <= 7
+    rt = both.shape[0] // 2
     done = 0  # rows in the ring so far
     for y in range(H):
         while done <= min(H - 1, y + r):
             _linear_row(img, done, cur, lut, shadow, blob, alpha, ax, ay, a)
-            if blur:
+            if one:
+                dst = ring[done % k]
+                _hfilter_row(a, dst, both, True)
+                for x in range(min(rt, W3 // 3)):
+                    _two_pass_px(a, dst, box, taps, x, W3 // 3)
+                for x in range(max(rt, W3 // 3 - rt), W3 // 3):
+                    _two_pass_px(a, dst, box, taps, x, W3 // 3)
+            elif blur:
                 _hfilter_row(a, b, box, False)
                 _hfilter_row(b, ring[done % k], taps, True)
             else:

@@ -137,10 +137,14 @@ class Light:
         return lt
 
     def channel_gains(self) -> np.ndarray:
-        """BGR gain of the light after the camera's white balance, times the exposure."""
-        rgb = blackbody_rgb(self.kelvin) ** (1.0 - self.wb_fraction)
-        rgb = rgb / rgb[1]  # balance keeps green
-        return (self.exposure * rgb[::-1]).astype(np.float32)
+        """BGR gain of the light after the camera's white balance, times the exposure (kept
+        for the light's values: a frame asks for it each time)."""
+        key = (self.kelvin, self.wb_fraction, self.exposure)
+        if getattr(self, "_gains", (None,))[0] != key:
+            rgb = blackbody_rgb(self.kelvin) ** (1.0 - self.wb_fraction)
+            rgb = rgb / rgb[1]  # balance keeps green
+            self._gains = (key, (self.exposure * rgb[::-1]).astype(np.float32))
+        return self._gains[1]
 
     def _shadow(self, h: int, w: int) -> np.ndarray:
         """A soft-edged half-plane of shade (down to 35 % of the light) at a random angle:
