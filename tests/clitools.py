@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -18,6 +19,13 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, "-m", "vdock.cli", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, env=env)
+
+
+def as_from_a_terminal() -> None:
+    """``preexec_fn`` for a command a test will interrupt: SIGINT at its default, as a terminal
+    starts a job.  A test run started in the background by a script inherits SIGINT ignored
+    (POSIX), and Python then sets no KeyboardInterrupt handler in the command: it would run on."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def refused(r: subprocess.CompletedProcess, needle: str) -> None:

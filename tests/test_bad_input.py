@@ -322,8 +322,9 @@ def test_ctrl_c_says_interrupted(tmp_path):
     import subprocess
     import sys
     import time
+    from clitools import as_from_a_terminal
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "run", "--backend", "sim", "--out", str(tmp_path)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal)
     t_end = time.monotonic() + 120
     log = tmp_path / "log.csv.partial"  # log.csv when the run is done
     while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") > 5):
@@ -378,8 +379,9 @@ def test_sim_log_is_on_disk_while_it_runs(tmp_path):
     import subprocess
     import sys
     import time
+    from clitools import as_from_a_terminal
     p = subprocess.Popen([sys.executable, "-m", "vdock.cli", "sim", "--no-plots", "--out", str(tmp_path)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal)
     log, rows = tmp_path / "log.csv.partial", 0  # log.csv when the run is done
     t_end = time.monotonic() + 120
     while time.monotonic() < t_end and p.poll() is None and rows < 30:

@@ -11,7 +11,7 @@ import sys
 import time
 
 import pytest
-from clitools import ROOT, cli, earlier_run, snapshot
+from clitools import ROOT, as_from_a_terminal, cli, earlier_run, snapshot
 
 from vdock.errors import InputError
 from vdock.fileio import RunFolder
@@ -27,7 +27,7 @@ def _start(*args) -> subprocess.Popen:
     """The vdock command in its own process group (as a shell runs a foreground job)."""
     return subprocess.Popen([sys.executable, "-m", "vdock.cli", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=as_from_a_terminal)
 
 
 def _wait_for_rows(path, n: int, p: subprocess.Popen, timeout_s: float = 120) -> None:
