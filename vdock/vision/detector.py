@@ -225,19 +225,22 @@ class MarkerDetector:
                        score=min(1.0, bw * bh / 50.0))
 
     # ------------------------------------------------------------------ assembly
+    def _mid_band(self, seg: Segment, origin: tuple[int, int]) -> tuple:
+        """``seg`` in the coarse image: its first and past-last columns, the rows of the middle
+        half of its band, and the band's top and bottom rows."""
+        ds = self.d.downsample
+        ox, oy = origin
+        t = int((min(seg.top_l, seg.top_r) - oy) // ds)
+        b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
+        return (seg.x - ox) // ds, (seg.x + seg.w - ox) // ds, t + (b - t) // 4, b - (b - t) // 4 + 1, t, b
+
     def _neighbour(self, lab: np.ndarray, seg: Segment, side: str, cid: int, origin: tuple[int, int],
                    columns: slice = slice(0, 3)) -> bool:
         """Is colour class ``cid`` just beside ``seg`` (left or right) at mid-band, in the
         ``columns`` counted outwards from it?  ``lab`` is the coarse class image (2-D), or the
         coarse image itself (3-D), whose pixels are then classified against the segment's own
         black and white references."""
-        ds = self.d.downsample
-        ox, oy = origin
-        x0 = (seg.x - ox) // ds
-        x1 = (seg.x + seg.w - ox) // ds
-        t = int((min(seg.top_l, seg.top_r) - oy) // ds)
-        b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
-        yt, yb = t + (b - t) // 4, b - (b - t) // 4 + 1
+        x0, x1, yt, yb, t, b = self._mid_band(seg, origin)
         # three columns: the one next to the segment is often a mixed colour (green+red
         # anti-aliases to yellow); as many columns as half the band is tall (up to 8), since a
         # horizontal motion blur mixes a wider stretch (blue and yellow blur to a green or a
@@ -396,12 +399,8 @@ class MarkerDetector:
         refs = self._refs(seg)
         if refs is None:
             return False
-        ds = self.d.downsample
-        ox, oy = origin
-        x0, x1 = int((seg.x - ox) // ds), int((seg.x + seg.w - ox) // ds)
-        t = int((min(seg.top_l, seg.top_r) - oy) // ds)
-        b = int((max(seg.bot_l, seg.bot_r) - oy) // ds)
-        yt, yb = max(0, t + (b - t) // 4), max(0, b - (b - t) // 4 + 1)
+        x0, x1, yt, yb, _, _ = self._mid_band(seg, origin)
+        x0, x1, yt, yb = int(x0), int(x1), max(0, yt), max(0, yb)
         xs = slice(max(0, x0 - 7), max(0, x0 - 3)) if side == "left" else slice(x1 + 3, x1 + 7)
         patch = small[yt:yb, xs].reshape(-1, 3)
         if not len(patch):
