@@ -163,3 +163,22 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     assert {q.name for q in (out / "points").iterdir()} == {f"{q['id']}.{x}" for q in record["points"]
                                                             for x in ("json", "csv")}
     assert "replaces" not in record
+
+
+def test_ctrl_c_inside_a_compiled_function_is_an_interrupt_too():
+    """Ctrl-C that lands inside a numba function comes out as SystemError ("returned a result with
+    an exception set") caused by the KeyboardInterrupt: still an interrupt, with its note, not a
+    traceback (the sim test above met it once); any other SystemError goes on."""
+    from vdock.errors import Interrupted, noted
+
+    def compiled_call_interrupted():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("CPUDispatcher(<function banded_runs>) returned a result with an exception set") from ki
+
+    with pytest.raises(Interrupted, match="interrupted; the log so far is in x"):
+        with noted(lambda: "the log so far is in x"):
+            compiled_call_interrupted()
+    with pytest.raises(SystemError), noted(lambda: "x"):
+        raise SystemError("something else")

@@ -103,7 +103,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except VdockError as exc:
         sys.stderr.write(f"vdock {args.command}: {exc}\n")
         return exc.exit_code
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        from vdock.errors import is_ctrl_c
+
+        if not is_ctrl_c(exc):
+            raise
         sys.stderr.write("vdock: interrupted\n")
         return 130
     except BrokenPipeError:

@@ -46,13 +46,22 @@ class Interrupted(VdockError):
     exit_code = 130
 
 
+def is_ctrl_c(exc: BaseException) -> bool:
+    """Ctrl-C, also as the SystemError a compiled (numba) function returns when the signal
+    arrives inside it ("returned a result with an exception set", caused by the KeyboardInterrupt)."""
+    return isinstance(exc, KeyboardInterrupt) or (isinstance(exc, SystemError)
+                                                  and isinstance(exc.__cause__, KeyboardInterrupt))
+
+
 @contextmanager
 def noted(note: Callable[[], str]) -> Iterator[None]:
     """A vdock error or Ctrl-C raised inside says ``note()`` too, in its one line (where the work
     done so far is kept); Ctrl-C becomes :class:`Interrupted`."""
     try:
         yield
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not is_ctrl_c(exc):
+            raise
         raise Interrupted(f"interrupted; {note()}") from None
     except VdockError as exc:
         exc.args = (f"{exc}; {note()}",)
