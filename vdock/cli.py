@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 
 from vdock import __version__
 from vdock.argtypes import number, triple
-from vdock.errors import VdockError
+from vdock.errors import VdockError, is_ctrl_c
 from vdock.fileio import add_force
 
 
@@ -104,8 +104,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sys.stderr.write(f"vdock {args.command}: {exc}\n")
         return exc.exit_code
     except (KeyboardInterrupt, SystemError) as exc:
-        from vdock.errors import is_ctrl_c
-
         if not is_ctrl_c(exc):
             raise
         sys.stderr.write("vdock: interrupted\n")
