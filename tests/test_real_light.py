@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from vdock.sim.light_kernels import add_noise, curves, decode, encode, expose, noise_bank
+from vdock.sim.light_kernels import ENCODE_MAX, add_noise, curves, decode, encode, expose, noise_bank
 from vdock.sim.nuisance import Nuisance, box_kernel
-from vdock.sim.real_light import SiteCamera, jpeg_box
+from vdock.sim.real_light import DEFOCUS_CUT, SiteCamera, defocus_taps, jpeg_box
 from vdock.sim.renderer import Renderer
 
 _ONE = np.ones(1, np.float32)
@@ -56,8 +56,34 @@ def test_curves_follow_srgb():
     assert np.mean(np.floor(enc) != exact) < 3e-3  # only where the curve is within 0.011 of a half level
 
 
-@pytest.mark.parametrize("case", ["plain", "shadow", "highlight", "blur", "blur3", "blur5", "blur15", "defocus",
-                                  "defocus3", "defocus5", "defocus9", "blur3+defocus3", "blur3+defocus5", "all"])
+def test_the_encode_stays_below_256_so_truncation_is_its_clip():
+    """The sensor pass stores int(curve + 0.5) unclipped: the polynomial must stay below 256."""
+    _, _, _, emid, einv, ec = curves()
+    t = np.linspace(0.0031308 ** 0.5, 1.0, 100001)
+    top = np.polyval(ec.astype(np.float64), (t - emid) * einv).max() + 0.5
+    assert 255.5 <= top < 256.0 and abs(top - ENCODE_MAX) < 1e-4
+
+
+@pytest.mark.parametrize("sigma", [0.2, 0.25, 0.3, 0.45, 0.52, 0.6, 0.8, 0.81, 0.9])
+def test_defocus_taps_leave_out_less_than_their_cut(sigma):
+    """The short kernel blurs a black-to-white edge (255 levels) as OpenCV's full 4-sigma one does,
+    to within DEFOCUS_CUT x 255 (0.26) of a level, and no tap more is kept than that needs."""
+    full = cv2.getGaussianKernel(2 * math.ceil(4 * sigma) + 1, sigma, cv2.CV_64F)[:, 0]
+    short = defocus_taps(sigma)
+    assert short.dtype == np.float32 and abs(short.sum() - 1) < 1e-6 and len(short) % 2 == 1
+    edge = np.r_[np.zeros(20), np.full(20, 255.0)]
+    a = np.convolve(edge, full, "same")[8:32]
+    b = np.convolve(edge, short.astype(np.float64), "same")[8:32]
+    assert np.abs(a - b).max() <= DEFOCUS_CUT * 255
+    r, R = len(short) // 2, len(full) // 2
+    if r < R:  # one tap fewer on each side would leave out the cut or more
+        assert 1 - full[R - r + 1:R + r].sum() >= DEFOCUS_CUT if r > 0 else True
+    assert 1 - full[R - r:R + r + 1].sum() < DEFOCUS_CUT
+
+
+@pytest.mark.parametrize("case", ["plain", "shadow", "shadow-rows", "shadow-left", "shadow-right", "highlight",
+                                  "blur", "blur3", "blur5", "blur15", "defocus", "defocus3", "defocus5", "defocus9",
+                                  "blur3+defocus3", "blur3+defocus5", "all"])
 def test_one_pass_matches_the_numpy_formulas(cfg, case):
     """Noise off: the compiled pass gives, to one level, what decode, vignette x shadow gain,
     channel gains, the highlight, cv2.filter2D's box, cv2.GaussianBlur and encode give; with
@@ -73,6 +99,14 @@ def test_one_pass_matches_the_numpy_formulas(cfg, case):
     box, taps = _ONE, _ONE
     if case in ("shadow", "all"):
         shadow = np.array([0.45, math.cos(2.0), math.sin(2.0), 17.0, 300.0, 210.0])
+    # the smoothstep is worked out only near the shadow's edge: an edge along the rows (no x
+    # term), a sharp one near the left side, and one that reaches past the right side
+    if case == "shadow-rows":
+        shadow = np.array([0.45, math.cos(math.pi / 2), 1.0, 40.0, 300.0, 210.0])
+    if case == "shadow-left":
+        shadow = np.array([0.45, -1.0, 0.0, 4.0, 20.0, 210.0])
+    if case == "shadow-right":
+        shadow = np.array([0.45, math.cos(0.3), math.sin(0.3), 60.0, 630.0, 210.0])
     if case in ("highlight", "all"):
         ys, xs = np.nonzero(alpha > 0.5)
         blob = np.array([0.4, float(xs[len(xs) // 2]), float(ys[len(xs) // 2]), 9.0])

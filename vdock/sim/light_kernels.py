@@ -66,6 +66,10 @@ def encode(x, emid, einv, ec):
     return min(max(v + np.float32(0.5), np.float32(0.0)), np.float32(255.0))
 
 
+# the highest level the encode gives before rounding (+ 0.5): below 256, so a truncation is the clip
+ENCODE_MAX = float(np.polyval(_ENC[2].astype(np.float64), (np.linspace(_ENC[0] - _ENC[1], 1.0, 20001) - _ENC[0])
+                              / _ENC[1]).max()) + 0.5
+
 _CURVES = (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2],
            np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
 
@@ -115,6 +119,13 @@ def add_noise(img, bank, seed, sigma):
             row[i] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _smooth_fade(t, fade):
+    """The shadow's light factor at edge coordinate ``t`` (clipped to 0..1, smoothstep)."""
+    t = min(max(t, np.float32(0.0)), np.float32(1.0))
+    return np.float32(1.0) - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t))
+
+
 @njit(cache=True, fastmath=True)
 def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
     """Row ``y`` of the scene in linear light times the gains, plus the highlight: into ``row`` (3W, BGR BGR ..).
@@ -134,10 +145,25 @@ def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
         fade = np.float32(1.0 - shadow[0])
         ca = np.float32(shadow[1] / shadow[3])
         t0 = np.float32(0.5 + ((0 - shadow[4]) * shadow[1] + (y - shadow[5]) * shadow[2]) / shadow[3])
-        for i in range(n3):
-            t = min(max(t0 + xs3[i] * ca, np.float32(0.0)), one)
-            g = (base * cg3[i] - vx3[i]) * (one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t)))
-            row[i] = decode(src[i], dmid, dinv, dc) * g
+        # t = t0 + x ca is 0 or 1 but between x = -t0 / ca and (1 - t0) / ca (+- a pixel): the
+        # smoothstep only there, a constant factor on either side
+        lo, hi = W, W
+        if abs(ca) > 1e-9:
+            xa, xb = -t0 / ca, (one - t0) / ca
+            lo = min(max(int(math.floor(min(xa, xb))) - 1, 0), W)
+            hi = min(max(int(math.ceil(max(xa, xb))) + 2, lo), W)
+        f = _smooth_fade(t0, fade)
+        for i in range(3 * lo):
+            row[i] = decode(src[i], dmid, dinv, dc) * ((base * cg3[i] - vx3[i]) * f)
+        f = _smooth_fade(t0 + np.float32(W - 1) * ca, fade)
+        s2, r2, c2, v2 = src[3 * hi:], row[3 * hi:], cg3[3 * hi:], vx3[3 * hi:]  # views: indices from 0
+        for i in range(n3 - 3 * hi):
+            r2[i] = decode(s2[i], dmid, dinv, dc) * ((base * c2[i] - v2[i]) * f)
+        s2, r2, c2, v2, x2 = src[3 * lo:3 * hi], row[3 * lo:], cg3[3 * lo:], vx3[3 * lo:], xs3[3 * lo:]
+        for i in range(s2.shape[0]):
+            t = min(max(t0 + x2[i] * ca, np.float32(0.0)), one)
+            g = (base * c2[i] - v2[i]) * (one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t)))
+            r2[i] = decode(s2[i], dmid, dinv, dc) * g
     else:
         for i in range(n3):
             row[i] = decode(src[i], dmid, dinv, dc) * (base * cg3[i] - vx3[i])
@@ -276,7 +302,9 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
 
     Written out (not through :func:`encode`) with the coefficients in locals, and the uint8
     store in a loop of its own: in this form the compiler vectorises both loops (through the
-    call, or with the store in the same loop, it did not, and this was most of the frame's time)."""
+    call, or with the store in the same loop, it did not, and this was most of the frame's time).
+    ``lin`` is never negative (gains and taps are not), and the curve stays below 255.5
+    (:data:`ENCODE_MAX`), so only the noisy value is clipped."""
     n3 = lin.shape[0]
     emid, einv, ec = cur[3], cur[4], cur[5]
     c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = ec[0], ec[1], ec[2], ec[3], ec[4], ec[5], ec[6], ec[7], ec[8], ec[9]
@@ -285,13 +313,13 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
     ifw, rv = np.float32(inv_full_well), np.float32(read_var)
     zero, one = np.float32(0.0), np.float32(1.0)
     for i in range(n3):
-        v = min(max(lin[i], zero), one)
+        v = min(lin[i], one)  # lin >= 0: every gain and filter tap is
         v += noise[i] * np.sqrt(v * ifw + rv)
         x = min(max(v, zero), one)
         z = (np.sqrt(x) - emid) * einv
         curve = ((((((((c0 * z + c1) * z + c2) * z + c3) * z + c4) * z + c5) * z + c6) * z + c7) * z + c8) * z + c9
         w = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
-        lin[i] = min(max(w + np.float32(0.5), zero), np.float32(255.0))
+        lin[i] = w + np.float32(0.5)  # 0.5 .. 255.5 + the curve's 0.011 (ENCODE_MAX): no clip needed
     for i in range(n3):
         o[i] = np.uint8(np.int32(lin[i]))
 

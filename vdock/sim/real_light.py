@@ -181,12 +181,7 @@ class Light:
         if blur_px is None:
             blur_px = s * rng.uniform(0.0, 15.0) if sensor and rng.random() < 0.5 else 0.0
         box = box_kernel(blur_px)[0] if blur_px >= 0.5 else np.ones(1, np.float32)
-        taps = np.ones(1, np.float32)
-        if sensor and rng.random() < 0.5:
-            sigma = 0.2 + s * rng.uniform(0.0, 0.7)
-            # OpenCV's Gaussian taps, cut at 3 sigma (OpenCV's own float kernel reaches 4 sigma:
-            # the taps beyond weigh 1e-4 at most, and 7 taps or fewer are summed in registers)
-            taps = cv2.getGaussianKernel(2 * math.ceil(3 * sigma) + 1, sigma, cv2.CV_32F)[:, 0]
+        taps = defocus_taps(0.2 + s * rng.uniform(0.0, 0.7)) if sensor and rng.random() < 0.5 else _NO_TAPS
         seed = int(rng.integers(1 << 31))
         alpha = _NO_ALPHA if marker_alpha is None else np.ascontiguousarray(marker_alpha, np.float32)
         out = expose(img.reshape(h, -1), curves(), self.channel_gains(), float(self.vignetting), shadow,
@@ -204,6 +199,23 @@ class Light:
             else:  # no print in view: the whole frame, as a false detection may come from anywhere
                 jpeg_box(out, quality, (0, 0, w, h))
         return out
+
+
+DEFOCUS_CUT = 1e-3  # the share of a Gaussian's weight its taps may leave out
+
+
+def defocus_taps(sigma: float, cut: float = DEFOCUS_CUT) -> np.ndarray:
+    """OpenCV's Gaussian taps for ``sigma`` (float32, summing to 1), as few as leave out less than
+    ``cut`` of the sampled Gaussian's weight: at a full black-to-white edge that changes a pixel by
+    0.26 of a level at most, below the read noise (0.5 levels and more).  Sigmas below 0.257 px
+    give one tap (no defocus: 99.9 % of the weight is in the centre pixel), up to 0.523 px 3 taps,
+    up to 0.808 px 5, then 7 (7 or fewer are summed in registers)."""
+    r = math.ceil(4 * sigma)
+    g = np.exp(-np.arange(-r, r + 1) ** 2 / (2.0 * sigma * sigma))
+    g /= g.sum()
+    outside = 1.0 - 2.0 * np.cumsum(g[r:]) + g[r]  # the weight beyond k px, k = 0 .. r
+    k = int(np.argmax(outside < cut))
+    return cv2.getGaussianKernel(2 * k + 1, sigma, cv2.CV_32F)[:, 0] if k else _NO_TAPS
 
 
 def _pixel_on_print(alpha: np.ndarray, rng: np.random.Generator, tries: int = 64) -> Optional[tuple[int, int]]:
@@ -242,6 +254,7 @@ def jpeg_box(img: np.ndarray, quality: int, box: tuple[int, int, int, int]) -> N
 _NO_SHADOW = np.array([1.0, 1.0, 0.0, 1.0, 0.0, 0.0])
 _NO_BLOB = np.zeros(4)
 _NO_ALPHA = np.zeros((1, 1), np.float32)
+_NO_TAPS = np.ones(1, np.float32)
 
 
 def palette_config(cfg, look: PrintLook):
