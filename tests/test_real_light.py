@@ -45,12 +45,13 @@ def test_a_seed_gives_the_same_frames(cfg):
 
 
 def test_curves_follow_srgb():
-    dmid, dinv, dc, emid, einv, ec = curves()
+    dmid, dinv, dc, ec = curves()
     levels = np.arange(256)
     got = np.array([decode(np.uint8(v), dmid, dinv, dc) for v in levels])
     assert np.abs(got - _srgb_decode(levels)).max() < 1e-5
     x = np.linspace(0.0, 1.0, 20001, dtype=np.float32)
-    enc = np.array([encode(v, emid, einv, ec) for v in x])
+    enc = np.array([encode(v, ec) for v in x])
+    assert np.abs(enc - np.minimum(_srgb_encode(x.astype(np.float64)) + 0.5, 255)).max() < 0.012
     exact = np.floor(_srgb_encode(x.astype(np.float64)) + 0.5)
     assert np.abs(np.floor(enc) - exact).max() <= 1
     assert np.mean(np.floor(enc) != exact) < 3e-3  # only where the curve is within 0.011 of a half level
@@ -58,9 +59,9 @@ def test_curves_follow_srgb():
 
 def test_the_encode_stays_below_256_so_truncation_is_its_clip():
     """The sensor pass stores int(curve + 0.5) unclipped: the polynomial must stay below 256."""
-    _, _, _, emid, einv, ec = curves()
+    ec = curves()[3]
     t = np.linspace(0.0031308 ** 0.5, 1.0, 100001)
-    top = np.polyval(ec.astype(np.float64), (t - emid) * einv).max() + 0.5
+    top = np.polyval(ec.astype(np.float64), t).max()
     assert 255.5 <= top < 256.0 and abs(top - ENCODE_MAX) < 1e-4
 
 

@@ -30,10 +30,18 @@ def _fit(f, lo: float, deg: int) -> tuple[float, float, np.ndarray]:
     return mid, half, np.polyfit(z, f(mid + half * z), deg).astype(np.float32)
 
 
-# decode: u = level / 255 above 0.04045 -> linear; encode: t = sqrt(x) above 0.0031308 -> level 0..255
-# (in sqrt(x), one square root a value: 0.02 of a level at most; x ** 0.25 would be exact but two)
+def _fit_t(f, lo: float, deg: int) -> np.ndarray:
+    """A polynomial for ``f`` on [lo, 1] in t itself (coefficients high first, float32), interpolating
+    at Chebyshev nodes: one operation a value fewer than in z, and as exact in float32 at degree 9."""
+    t = (1.0 + lo) / 2 + (1.0 - lo) / 2 * np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+    return np.polyfit(t, f(t), deg).astype(np.float32)
+
+
+# decode: u = level / 255 above 0.04045 -> linear; encode: t = sqrt(x) above 0.0031308 -> level + 1/2
+# (the rounding's half folded in) 0.5 .. 255.5; in sqrt(x), one square root a value, 0.011 of a level
+# at most off the exact curve (x ** 0.25 would be exact but two)
 _DEC = _fit(lambda u: ((u + 0.055) / 1.055) ** 2.4, 0.04045, 7)
-_ENC = _fit(lambda t: 255.0 * (1.055 * t ** (2 / 2.4) - 0.055), 0.0031308 ** 0.5, 9)
+_ENC = _fit_t(lambda t: 255.0 * (1.055 * t ** (2 / 2.4) - 0.055) + 0.5, 0.0031308 ** 0.5, 9)
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -58,20 +66,19 @@ def decode(level, dmid, dinv, dc):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def encode(x, emid, einv, ec):
-    """Linear x -> sRGB level, rounded and clipped to 0..255 (as a float)."""
+def encode(x, ec):
+    """Linear x -> sRGB level + 1/2, clipped to 0..255 (its floor is the rounded level).
+    :func:`_sensor_row` writes the same out, without the clips that cannot act there."""
     x = min(max(x, np.float32(0.0)), np.float32(1.0))
-    curve = _horner9(ec, (np.sqrt(x) - emid) * einv)
-    v = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
-    return min(max(v + np.float32(0.5), np.float32(0.0)), np.float32(255.0))
+    curve = _horner9(ec, np.sqrt(x))
+    v = x * np.float32(255.0 * 12.92) + np.float32(0.5) if x <= np.float32(0.0031308) else curve
+    return min(v, np.float32(255.0))
 
 
-# the highest level the encode gives before rounding (+ 0.5): below 256, so a truncation is the clip
-ENCODE_MAX = float(np.polyval(_ENC[2].astype(np.float64), (np.linspace(_ENC[0] - _ENC[1], 1.0, 20001) - _ENC[0])
-                              / _ENC[1]).max()) + 0.5
+# the highest level + 1/2 the encode gives: below 256, so a truncation is the clip
+ENCODE_MAX = float(np.polyval(_ENC.astype(np.float64), np.linspace(0.0031308 ** 0.5, 1.0, 20001)).max())
 
-_CURVES = (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2],
-           np.float32(_ENC[0]), np.float32(1.0 / _ENC[1]), _ENC[2])
+_CURVES = (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2], _ENC)
 
 
 def curves() -> tuple:
@@ -303,10 +310,10 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
     Written out (not through :func:`encode`) with the coefficients in locals, and the uint8
     store in a loop of its own: in this form the compiler vectorises both loops (through the
     call, or with the store in the same loop, it did not, and this was most of the frame's time).
-    ``lin`` is never negative (gains and taps are not), and the curve stays below 255.5
+    ``lin`` is never negative (gains and taps are not), and the curve stays below 256
     (:data:`ENCODE_MAX`), so only the noisy value is clipped."""
     n3 = lin.shape[0]
-    emid, einv, ec = cur[3], cur[4], cur[5]
+    ec = cur[3]
     c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = ec[0], ec[1], ec[2], ec[3], ec[4], ec[5], ec[6], ec[7], ec[8], ec[9]
     noise = _bank_row(bank, seed, y, n3)
     o = out[y]
@@ -316,10 +323,10 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
         v = min(lin[i], one)  # lin >= 0: every gain and filter tap is
         v += noise[i] * np.sqrt(v * ifw + rv)
         x = min(max(v, zero), one)
-        z = (np.sqrt(x) - emid) * einv
+        z = np.sqrt(x)
         curve = ((((((((c0 * z + c1) * z + c2) * z + c3) * z + c4) * z + c5) * z + c6) * z + c7) * z + c8) * z + c9
-        w = x * np.float32(255.0 * 12.92) if x <= np.float32(0.0031308) else curve
-        lin[i] = w + np.float32(0.5)  # 0.5 .. 255.5 + the curve's 0.011 (ENCODE_MAX): no clip needed
+        # level + 1/2: 0.5 .. ENCODE_MAX (below 256), so the truncation below is the clip
+        lin[i] = x * np.float32(255.0 * 12.92) + np.float32(0.5) if x <= np.float32(0.0031308) else curve
     for i in range(n3):
         o[i] = np.uint8(np.int32(lin[i]))
 
