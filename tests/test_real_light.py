@@ -45,9 +45,9 @@ def test_a_seed_gives_the_same_frames(cfg):
 
 
 def test_curves_follow_srgb():
-    dmid, dinv, dc, ec = curves()
+    zb, za, dc, ec = curves()
     levels = np.arange(256)
-    got = np.array([decode(np.uint8(v), dmid, dinv, dc) for v in levels])
+    got = np.array([decode(np.uint8(v), zb, za, dc) for v in levels])
     assert np.abs(got - _srgb_decode(levels)).max() < 1e-5
     x = np.linspace(0.0, 1.0, 20001, dtype=np.float32)
     enc = np.array([encode(v, ec) for v in x])

@@ -58,10 +58,11 @@ def _horner9(c, z):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def decode(level, dmid, dinv, dc):
-    """sRGB level (0-255) -> linear 0..1."""
-    u = np.float32(level) * np.float32(1.0 / 255.0)
-    curve = _horner(dc, (u - dmid) * dinv)
+def decode(level, zb, za, dc):
+    """sRGB level (0-255) -> linear 0..1 (the polynomial's z = level za + zb: one operation)."""
+    v = np.float32(level)
+    curve = _horner(dc, v * za + zb)
+    u = v * np.float32(1.0 / 255.0)
     return u * np.float32(1.0 / 12.92) if u <= np.float32(0.04045) else curve
 
 
@@ -78,7 +79,7 @@ def encode(x, ec):
 # the highest level + 1/2 the encode gives: below 256, so a truncation is the clip
 ENCODE_MAX = float(np.polyval(_ENC.astype(np.float64), np.linspace(0.0031308 ** 0.5, 1.0, 20001)).max())
 
-_CURVES = (np.float32(_DEC[0]), np.float32(1.0 / _DEC[1]), _DEC[2], _ENC)
+_CURVES = (np.float32(-_DEC[0] / _DEC[1]), np.float32(1.0 / (255.0 * _DEC[1])), _DEC[2], _ENC)  # zb, za, dc, ec
 
 
 def curves() -> tuple:
@@ -140,7 +141,7 @@ def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
     ``lut``: the frame's per-column constants (:func:`_columns`), so that this is one flat,
     vectorised loop over the row's 3W values."""
     H, W = img.shape[0], img.shape[1] // 3
-    dmid, dinv, dc = cur[0], cur[1], cur[2]
+    zb, za, dc = cur[0], cur[1], cur[2]
     cy = np.float32(0.5 * (H - 1))
     k = lut[3, 0]
     base = np.float32(1.0) - k * np.float32((y - cy) * (y - cy))
@@ -161,19 +162,19 @@ def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
             hi = min(max(int(math.ceil(max(xa, xb))) + 2, lo), W)
         f = _smooth_fade(t0, fade)
         for i in range(3 * lo):
-            row[i] = decode(src[i], dmid, dinv, dc) * ((base * cg3[i] - vx3[i]) * f)
+            row[i] = decode(src[i], zb, za, dc) * ((base * cg3[i] - vx3[i]) * f)
         f = _smooth_fade(t0 + np.float32(W - 1) * ca, fade)
         s2, r2, c2, v2 = src[3 * hi:], row[3 * hi:], cg3[3 * hi:], vx3[3 * hi:]  # views: indices from 0
         for i in range(n3 - 3 * hi):
-            r2[i] = decode(s2[i], dmid, dinv, dc) * ((base * c2[i] - v2[i]) * f)
+            r2[i] = decode(s2[i], zb, za, dc) * ((base * c2[i] - v2[i]) * f)
         s2, r2, c2, v2, x2 = src[3 * lo:3 * hi], row[3 * lo:], cg3[3 * lo:], vx3[3 * lo:], xs3[3 * lo:]
         for i in range(s2.shape[0]):
             t = min(max(t0 + x2[i] * ca, np.float32(0.0)), one)
             g = (base * c2[i] - v2[i]) * (one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t)))
-            r2[i] = decode(s2[i], dmid, dinv, dc) * g
+            r2[i] = decode(s2[i], zb, za, dc) * g
     else:
         for i in range(n3):
-            row[i] = decode(src[i], dmid, dinv, dc) * (base * cg3[i] - vx3[i])
+            row[i] = decode(src[i], zb, za, dc) * (base * cg3[i] - vx3[i])
     amp = blob[0]
     if amp > 0.0:  # a Gaussian highlight times the print's coverage, inside its +-3 sigma box
         bx, by, sig = blob[1], blob[2], blob[3]
