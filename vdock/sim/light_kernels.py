@@ -8,7 +8,7 @@ running sum, BORDER_REPLICATE as ``cv2.filter2D`` had), the defocus (a separable
 Gaussian with OpenCV's taps and BORDER_REFLECT_101, as ``cv2.GaussianBlur``),
 shot plus read noise and sRGB encode.  The noise is read from a fixed bank of
 standard normals at a random place per row (:func:`noise_bank`), not drawn anew.
-The sRGB curves are polynomials (errors below 3e-6 decoding, and 0.011 of a level
+The sRGB curves are polynomials (errors below 3e-6 decoding, and 0.021 of a level
 encoding, against the exact curve), not lookup tables: the compiler vectorises
 arithmetic, not table look-ups, and that is most of the speed.  Each row's loops are
 written so that they vectorise (no calls or narrowing stores inside a long loop, no
@@ -38,10 +38,10 @@ def _fit_t(f, lo: float, deg: int) -> np.ndarray:
 
 
 # decode: u = level / 255 above 0.04045 -> linear; encode: t = sqrt(x) above 0.0031308 -> level + 1/2
-# (the rounding's half folded in) 0.5 .. 255.5; in sqrt(x), one square root a value, 0.011 of a level
-# at most off the exact curve (x ** 0.25 would be exact but two)
+# (the rounding's half folded in) 0.5 .. 255.5; in sqrt(x), one square root a value, degree 8: 0.021
+# of a level at most off the exact curve, far below the read noise (x ** 0.25 would be exact but two)
 _DEC = _fit(lambda u: ((u + 0.055) / 1.055) ** 2.4, 0.04045, 7)
-_ENC = _fit_t(lambda t: 255.0 * (1.055 * t ** (2 / 2.4) - 0.055) + 0.5, 0.0031308 ** 0.5, 9)
+_ENC = _fit_t(lambda t: 255.0 * (1.055 * t ** (2 / 2.4) - 0.055) + 0.5, 0.0031308 ** 0.5, 8)
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -51,10 +51,10 @@ def _horner(c, z):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _horner9(c, z):
-    """Degree 9, unrolled."""
-    return ((((((((c[0] * z + c[1]) * z + c[2]) * z + c[3]) * z + c[4]) * z + c[5]) * z + c[6]) * z
-             + c[7]) * z + c[8]) * z + c[9]
+def _horner8(c, z):
+    """Degree 8, unrolled."""
+    return (((((((c[0] * z + c[1]) * z + c[2]) * z + c[3]) * z + c[4]) * z + c[5]) * z + c[6]) * z
+            + c[7]) * z + c[8]
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -71,7 +71,7 @@ def encode(x, ec):
     """Linear x -> sRGB level + 1/2, clipped to 0..255 (its floor is the rounded level).
     :func:`_sensor_row` writes the same out, without the clips that cannot act there."""
     x = min(max(x, np.float32(0.0)), np.float32(1.0))
-    curve = _horner9(ec, np.sqrt(x))
+    curve = _horner8(ec, np.sqrt(x))
     v = x * np.float32(255.0 * 12.92) + np.float32(0.5) if x <= np.float32(0.0031308) else curve
     return min(v, np.float32(255.0))
 
@@ -315,7 +315,7 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
     (:data:`ENCODE_MAX`), so only the noisy value is clipped."""
     n3 = lin.shape[0]
     ec = cur[3]
-    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9 = ec[0], ec[1], ec[2], ec[3], ec[4], ec[5], ec[6], ec[7], ec[8], ec[9]
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = ec[0], ec[1], ec[2], ec[3], ec[4], ec[5], ec[6], ec[7], ec[8]
     noise = _bank_row(bank, seed, y, n3)
     o = out[y]
     ifw, rv = np.float32(inv_full_well), np.float32(read_var)
@@ -325,7 +325,7 @@ def _sensor_row(lin, out, y, bank, seed, inv_full_well, read_var, cur):
         v += noise[i] * np.sqrt(v * ifw + rv)
         x = min(max(v, zero), one)
         z = np.sqrt(x)
-        curve = ((((((((c0 * z + c1) * z + c2) * z + c3) * z + c4) * z + c5) * z + c6) * z + c7) * z + c8) * z + c9
+        curve = (((((((c0 * z + c1) * z + c2) * z + c3) * z + c4) * z + c5) * z + c6) * z + c7) * z + c8
         # level + 1/2: 0.5 .. ENCODE_MAX (below 256), so the truncation below is the clip
         lin[i] = x * np.float32(255.0 * 12.92) + np.float32(0.5) if x <= np.float32(0.0031308) else curve
     for i in range(n3):
