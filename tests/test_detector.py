@@ -1,6 +1,7 @@
 import math
 
 import cv2
+import numpy as np
 import pytest
 
 from vdock.sim.renderer import Renderer
@@ -353,3 +354,39 @@ def test_refinement_uses_the_lens_slope(cfg):
     vertical._refiner.vertical_slope = None
     assert abs(lens.detect(img).features.u_B - t.u_B) < 0.06
     assert abs(vertical.detect(img).features.u_B - t.u_B) > 0.1
+
+
+def test_a_silhouette_whose_other_ink_is_as_dark_as_its_black_band_is_found_by_its_bands(cfg):
+    """Rendered real-light view (seed 0, view 235 of the accuracy set: S2, dl 24.3 px; crop put
+    back): this print's black ink is as bright as its faded green in every channel, so the green
+    has no colour class and the red silhouette has no other colour beside it.  Its black band
+    above B and white band below both end at the border, and have the marker's heights: B is
+    found at its truth (198.47 px).  Before, any silhouette without its other colour was
+    rejected."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_green_as_dark_as_its_black_band.png", (90, 140)))
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(198.47, abs=0.5)
+
+
+def test_a_lone_colour_box_whose_bands_go_on_past_its_edge_is_no_silhouette(cfg):
+    """Rendered real-light empty scene (seed 5, view 52; crop put back): a blue box on a grey
+    floor, a pink blob under it.  The floor above it passes for a black band and the blob for a
+    white one, with the marker's heights (the blob leaves the frame), but the floor goes on past
+    the box's left edge: no B.  With the heights alone this was a false S1 at 297.9 px."""
+    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_lone_blue_box_on_a_floor.png",
+                                                         (230, 200))).features.B_f
+
+
+def test_spurs_are_cut_from_a_segments_box():
+    """One coarse column of "blue" reaching up from a segment into its black band (a dark line
+    crossing it) made the box too tall to be a segment; the box is the body's rows again.  A
+    one-column strip (a panel seen edge-on) keeps every row."""
+    from vdock.vision.detector import _without_spurs
+
+    m = np.zeros((22, 15), np.uint8)
+    m[11:, :14] = 1
+    m[:11, 14] = 1
+    assert _without_spurs(m, 94, 22) == (105, 11)
+    strip = np.ones((12, 1), np.uint8)
+    assert _without_spurs(strip, 30, 12) == (30, 12)
+    slant = np.tril(np.ones((10, 10), np.uint8))  # a steep slanted edge loses its one-pixel tip only
+    assert _without_spurs(slant, 0, 10) == (1, 9)

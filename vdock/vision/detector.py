@@ -66,6 +66,21 @@ def _hue_lut(cfg) -> np.ndarray:
     return lut_of(configured_ranges(cfg))
 
 
+def _without_spurs(sub: np.ndarray, y: int, bh: int, width_max: int = 2, share: float = 0.15) -> tuple[int, int]:
+    """A segment's box rows (top, height) without the spurs at its top and bottom: rows of at most
+    ``width_max`` coarse pixels and under ``share`` of its widest row.  Where a dark line crosses
+    the black band, a column or two of it can pass for the colour and reach up from the segment,
+    and its box then held too little of the colour to count as a segment."""
+    rows = np.count_nonzero(sub, axis=1)
+    thin = (rows <= width_max) & (rows < share * rows.max())
+    t, b = 0, bh
+    while t < b and thin[t]:
+        t += 1
+    while b > t and thin[b - 1]:
+        b -= 1
+    return y + t, b - t
+
+
 class MarkerDetector:
     def __init__(self, cfg: Config):
         self.cfg = cfg
@@ -178,6 +193,7 @@ class MarkerDetector:
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             for c in contours:
                 x, y, bw, bh = cv2.boundingRect(c)
+                y, bh = _without_spurs(mask[y:y + bh, x:x + bw], y, bh)
                 # a colour segment: at most ~1.4 times wider than tall face-on
                 # (one coarse column is enough: a panel seen near edge-on is a thin strip)
                 if bh < 3 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
@@ -327,17 +343,16 @@ class MarkerDetector:
             # lies beyond it: seen from behind that panel, its back hides the rest of the other
             # colour and cuts its bands as short
             hidden = want and not in4 and self._back_beyond(cls, seg, side, origin)
-            if not self._silhouette_plausible(img, kind, seg, other or hidden):
-                self._reject(kind, r, b, "silhouette without its panel's other colour ("
-                             + ("green" if kind == "S2" else "yellow") + ") beside it")
-                return None
+            # without its panel's other colour beside it (an ink that the light makes as dark as
+            # the black band is not classified), a silhouette must show the marker's band heights
+            lone = not self._silhouette_plausible(img, kind, seg, other or hidden)
             edge_on = not other and self._one_column(seg)
         else:
-            edge_on = False
-        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on)
+            edge_on = lone = False
+        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone)
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
-                          want_r: bool, edge_on: bool) -> Optional[Detection]:
+                          want_r: bool, edge_on: bool, lone: bool = False) -> Optional[Detection]:
         b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
         jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
         names = ["B"]
@@ -363,6 +378,12 @@ class MarkerDetector:
             return None
         if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
             self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
+            return None
+        if lone and not (self._bands_end_at_border(img, fb, kind)
+                         and self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r)):
+            self._reject(kind, r, b, "silhouette without its panel's other colour ("
+                         + ("green" if kind == "S2" else "yellow") + ") beside it, and whose black and white "
+                         "bands are not the marker's heights")
             return None
         if self._why is not None:
             self._reject(kind, r, b, "accepted")
@@ -479,6 +500,33 @@ class MarkerDetector:
         hw, w_clipped = extent(b0, 1, like(w))
         return ((k_clipped or 0.7 * exp_k <= hk + 1 <= 1.3 * exp_k)
                 and (w_clipped or 0.7 * exp_w <= hw + 1 <= 1.3 * exp_w))
+
+    def _bands_end_at_border(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+        """Do the black band above B and the white band below it both end where the colour does,
+        at the silhouette's border?  Outside the marker is background, which cannot look like
+        both bands.  A blob of the colour on a floor or a wall, whose "bands" are that floor or
+        wall above and below it, shows them going on past its edge."""
+        H, W = img.shape[:2]
+        dl = f.v_bottom - f.v
+        b = self.cfg.benchmark
+        out = -1 if kind == "S1" else 1  # the side of B away from the segment
+        u = f.u if kind == "S1" else f.u
+        ins = [int(round(u - out * j)) for j in (2, 3, 4)]
+        outs = [int(round(u + out * j)) for j in (3, 4, 5)]
+        if not all(0 <= c < W for c in ins):
+            return False
+        if not all(0 <= c < W for c in outs):
+            return True  # the frame ends there
+        kh, wh = dl * b.top_band_cm / b.border_cm, dl * b.bottom_band_cm / b.border_cm
+        k0, k1 = max(0, int(f.v - 0.6 * kh)), int(math.floor(f.v)) - 1
+        w0, w1 = int(math.ceil(f.v_bottom)) + 2, min(H, int(f.v_bottom + 0.6 * wh) + 1)
+        if k1 - k0 < 2 or w1 - w0 < 2:
+            return False
+        im = img.astype(np.float32)
+        kin, kout = np.median(im[k0:k1, ins].reshape(-1, 3), axis=0), np.median(im[k0:k1, outs].reshape(-1, 3), axis=0)
+        win, wout = np.median(im[w0:w1, ins].reshape(-1, 3), axis=0), np.median(im[w0:w1, outs].reshape(-1, 3), axis=0)
+        tol = max(12.0, 0.25 * float((win - kin).max()))
+        return bool(np.abs(kout - kin).max() > tol and np.abs(wout - win).max() > tol)
 
     # ------------------------------------------------------------------ fine
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
