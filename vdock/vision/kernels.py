@@ -89,15 +89,16 @@ def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat
 
 
 @njit(cache=True)
-def _differs(ref_mx, ref_mn, mx, mn, jump, slack):
+def _differs(smx, smn, n, mx, mn, jump, slack):
     """Has a pixel's brightest (``mx``) or darkest (``mn``) channel, or its chroma (mx - mn), left
-    the run's (a factor ``jump``, plus ``slack`` levels of noise on the small darkest channel of a
-    saturated colour)?  The chroma splits a tinted black ink from a dark, faded ink of about its
-    brightness."""
-    ch, ref_ch = mx - mn, ref_mx - ref_mn
-    return (mx > jump * ref_mx + 0.25 * slack or ref_mx > jump * mx + 0.25 * slack
-            or mn > jump * ref_mn + slack or ref_mn > jump * mn + slack
-            or ch > jump * ref_ch + slack or ref_ch > jump * ch + slack)
+    the run's mean (``smx`` / n, ``smn`` / n: the run's sums over its ``n`` pixels) by a factor
+    ``jump``, plus ``slack`` levels of noise on the small darkest channel of a saturated colour?
+    The chroma splits a tinted black ink from a dark, faded ink of about its brightness.  Tested
+    multiplied through by n: no division in the column walk's dependency chain."""
+    ch, sch = mx - mn, smx - smn
+    return (n * mx > jump * smx + 0.25 * slack * n or smx > n * (jump * mx + 0.25 * slack)
+            or n * mn > jump * smn + slack * n or smn > n * (jump * mn + slack)
+            or n * ch > jump * sch + slack * n or sch > n * (jump * ch + slack))
 
 
 @njit(cache=True)
@@ -135,11 +136,11 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
                 b1, g1, r1 = float(bgr[r, col, 0]), float(bgr[r, col, 1]), float(bgr[r, col, 2])
                 mx1 = max(b1, max(g1, r1))
                 mn1 = min(b1, min(g1, r1))
-                if mx1 - mn1 < chroma_min or _differs(mx0, mn0, mx1, mn1, jump, slack):
+                # the reference is the run's mean (mx0, mn0 are its sums over r - s pixels)
+                if mx1 - mn1 < chroma_min or _differs(mx0, mn0, float(r - s), mx1, mn1, jump, slack):
                     break
-                n = r - s  # the reference is the run's running mean
-                mx0 = (mx0 * n + mx1) / (n + 1)
-                mn0 = (mn0 * n + mn1) / (n + 1)
+                mx0 += mx1
+                mn0 += mn1
                 r += 1
             e = r
             ln = e - s
