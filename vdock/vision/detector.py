@@ -31,7 +31,7 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs, classify_patch, column_band_class, warm_up
+from vdock.vision.kernels import banded_runs, classify_patch, column_band_class, refs_where, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -71,6 +71,8 @@ def _without_spurs(sub: np.ndarray, y: int, bh: int, width_max: int = 2, share: 
     ``width_max`` coarse pixels and under ``share`` of its widest row.  Where a dark line crosses
     the black band, a column or two of it can pass for the colour and reach up from the segment,
     and its box then held too little of the colour to count as a segment."""
+    if bh < 2 or (cv2.countNonZero(sub[:1]) > width_max and cv2.countNonZero(sub[-1:]) > width_max):
+        return y, bh  # (the usual case, told cheaply)
     rows = np.count_nonzero(sub, axis=1)
     thin = (rows <= width_max) & (rows < share * rows.max())
     t, b = 0, bh
@@ -212,10 +214,10 @@ class MarkerDetector:
         if seg.kref is None and seg.coarse is not None and self._refs_of_frame is not None:
             lab, kref, wref = self._refs_of_frame
             x, y, bw, bh, cid = seg.coarse
-            sel = lab[y:y + bh, x:x + bw] == cid  # (not the pixels the closing added: they have none)
-            if sel.any():
-                seg.kref = tuple(np.median(kref[y:y + bh, x:x + bw][sel], axis=0).tolist())
-                seg.wref = tuple(np.median(wref[y:y + bh, x:x + bw][sel], axis=0).tolist())
+            # (not the pixels the closing added: they have none)
+            m = refs_where(kref, wref, lab, y, x, bh, bw, cid)
+            if len(m):
+                seg.kref, seg.wref = tuple(m[:3].tolist()), tuple(m[3:].tolist())
         return None if seg.kref is None else (seg.kref, seg.wref)
 
     @staticmethod

@@ -203,6 +203,33 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
 
 
 @njit(cache=True)
+def refs_where(kref, wref, lab, y, x, h, w, cid):
+    """The per-channel medians of ``kref`` and of ``wref`` over the pixels of the box (x, y, w, h)
+    whose class in ``lab`` is ``cid`` (6 values, black then white; empty when there are none):
+    what np.median gives, without its overhead, which was most of a segment's cost."""
+    n = 0
+    for i in range(y, y + h):
+        for j in range(x, x + w):
+            if lab[i, j] == cid:
+                n += 1
+    if n == 0:
+        return np.zeros(0)
+    vals = np.empty((6, n))
+    m = 0
+    for i in range(y, y + h):
+        for j in range(x, x + w):
+            if lab[i, j] == cid:
+                for ch in range(3):
+                    vals[ch, m] = kref[i, j, ch]
+                    vals[3 + ch, m] = wref[i, j, ch]
+                m += 1
+    out = np.empty(6)
+    for ch in range(6):
+        out[ch] = np.median(vals[ch])
+    return out
+
+
+@njit(cache=True)
 def classify_patch(patch, k, w, lut, sat_min):
     """Colour classes of a patch's pixels after the two-point normalisation against the black
     ``k`` and white ``w`` references of the segment it lies beside (same panel, same light)."""
@@ -438,6 +465,7 @@ def warm_up() -> None:
     lut = np.zeros(256, np.uint8)
     banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     classify_patch(u8, np.zeros(3), np.ones(3), lut, 0.3)
+    refs_where(u8, u8, np.ones((8, 8), np.uint8), 0, 0, 2, 2, 1)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
