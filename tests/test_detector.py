@@ -390,3 +390,14 @@ def test_spurs_are_cut_from_a_segments_box():
     assert _without_spurs(strip, 30, 12) == (30, 12)
     slant = np.tril(np.ones((10, 10), np.uint8))  # a steep slanted edge loses its one-pixel tip only
     assert _without_spurs(slant, 0, 10) == (1, 9)
+
+
+def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(cfg):
+    """Rendered real-light frame of a docking run (seed 1, run 161 of `vdock eval --camera rendered
+    --light 1`; crop put back): a navy floor between a black disc above and a beige one below
+    passes for a blue band between the black and the white, with the marker's heights, and both
+    discs end at the candidate's border (79 and 89 levels across it).  The floor goes on past
+    it (2 levels across): no B.  With the black and white checked alone this was an S1 at
+    333.4 px, dl 73 px, that the robot chased for 225 s, 12 m away from the dock."""
+    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_floor_between_a_dark_and_a_light_disc.png",
+                                                         (280, 180))).features.B_f

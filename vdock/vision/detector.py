@@ -331,8 +331,12 @@ class MarkerDetector:
         (not in the fourth coarse column out): the black and white bands run over both segments
         of a panel, so a wide yellow (green) box beside a blue (red) one, without them, is
         clutter."""
-        want_l = r is not None and self._neighbour(cls, r, "left", 3, origin)
-        want_r = b is not None and self._neighbour(cls, b, "right", 2, origin)
+        # the other colour beside a segment, judged against the segment's bands, or against its
+        # own (glare on one part of the black band must not hide it)
+        want_l = r is not None and (self._neighbour(cls, r, "left", 3, origin)
+                                    or self._neighbour(lab, r, "left", 3, origin))
+        want_r = b is not None and (self._neighbour(cls, b, "right", 2, origin)
+                                    or self._neighbour(lab, b, "right", 2, origin))
         if kind != "pair":
             seg, side, cid = (r, "left", 3) if kind == "S2" else (b, "right", 2)
             # (near the dock the black band leaves the top of the frame: no banding to judge)
@@ -504,31 +508,32 @@ class MarkerDetector:
                 and (w_clipped or 0.7 * exp_w <= hw + 1 <= 1.3 * exp_w))
 
     def _bands_end_at_border(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
-        """Do the black band above B and the white band below it both end where the colour does,
-        at the silhouette's border?  Outside the marker is background, which cannot look like
-        both bands.  A blob of the colour on a floor or a wall, whose "bands" are that floor or
-        wall above and below it, shows them going on past its edge."""
+        """Do the black band above B, the colour and the white band below it all end at the
+        silhouette's border?  Outside the marker is background, which cannot look like all
+        three.  A blob of the colour on a floor or a wall, whose "bands" are that floor or wall
+        above and below it, shows them going on past its edge; a floor of the colour between a
+        dark blob and a light one goes on past the blobs' edge."""
         H, W = img.shape[:2]
         dl = f.v_bottom - f.v
         b = self.cfg.benchmark
         out = -1 if kind == "S1" else 1  # the side of B away from the segment
-        u = f.u if kind == "S1" else f.u
-        ins = [int(round(u - out * j)) for j in (2, 3, 4)]
-        outs = [int(round(u + out * j)) for j in (3, 4, 5)]
+        ins = [int(round(f.u - out * j)) for j in (2, 3, 4)]
+        outs = [int(round(f.u + out * j)) for j in (3, 4, 5)]
         if not all(0 <= c < W for c in ins):
             return False
         if not all(0 <= c < W for c in outs):
             return True  # the frame ends there
         kh, wh = dl * b.top_band_cm / b.border_cm, dl * b.bottom_band_cm / b.border_cm
-        k0, k1 = max(0, int(f.v - 0.6 * kh)), int(math.floor(f.v)) - 1
-        w0, w1 = int(math.ceil(f.v_bottom)) + 2, min(H, int(f.v_bottom + 0.6 * wh) + 1)
-        if k1 - k0 < 2 or w1 - w0 < 2:
+        rows = ((max(0, int(f.v - 0.6 * kh)), int(math.floor(f.v)) - 1),
+                (int(math.ceil(f.v)) + 1, int(math.floor(f.v_bottom))),
+                (int(math.ceil(f.v_bottom)) + 2, min(H, int(f.v_bottom + 0.6 * wh) + 1)))
+        if any(r1 - r0 < 2 for r0, r1 in rows):
             return False
         im = img.astype(np.float32)
-        kin, kout = np.median(im[k0:k1, ins].reshape(-1, 3), axis=0), np.median(im[k0:k1, outs].reshape(-1, 3), axis=0)
-        win, wout = np.median(im[w0:w1, ins].reshape(-1, 3), axis=0), np.median(im[w0:w1, outs].reshape(-1, 3), axis=0)
-        tol = max(12.0, 0.25 * float((win - kin).max()))
-        return bool(np.abs(kout - kin).max() > tol and np.abs(wout - win).max() > tol)
+        med = [(np.median(im[r0:r1, ins].reshape(-1, 3), axis=0), np.median(im[r0:r1, outs].reshape(-1, 3), axis=0))
+               for r0, r1 in rows]
+        tol = max(12.0, 0.25 * float((med[2][0] - med[0][0]).max()))
+        return all(float(np.abs(o - i).max()) > tol for i, o in med)
 
     # ------------------------------------------------------------------ fine
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
