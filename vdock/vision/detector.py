@@ -331,12 +331,14 @@ class MarkerDetector:
         (not in the fourth coarse column out): the black and white bands run over both segments
         of a panel, so a wide yellow (green) box beside a blue (red) one, without them, is
         clutter."""
-        # the other colour beside a segment, judged against the segment's bands, or against its
-        # own (glare on one part of the black band must not hide it)
+        # the other colour beside a segment, judged against the segment's bands, or, beside a
+        # pair, against its own (glare on one part of the black band must not hide it; beside a
+        # silhouette that let a clutter line with a yellow box near it pass for an S1)
+        pair = kind == "pair"
         want_l = r is not None and (self._neighbour(cls, r, "left", 3, origin)
-                                    or self._neighbour(lab, r, "left", 3, origin))
+                                    or (pair and self._neighbour(lab, r, "left", 3, origin)))
         want_r = b is not None and (self._neighbour(cls, b, "right", 2, origin)
-                                    or self._neighbour(lab, b, "right", 2, origin))
+                                    or (pair and self._neighbour(lab, b, "right", 2, origin)))
         if kind != "pair":
             seg, side, cid = (r, "left", 3) if kind == "S2" else (b, "right", 2)
             # (near the dock the black band leaves the top of the frame: no banding to judge)
