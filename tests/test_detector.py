@@ -399,5 +399,7 @@ def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(
     discs end at the candidate's border (79 and 89 levels across it).  The floor goes on past
     it (2 levels across): no B.  With the black and white checked alone this was an S1 at
     333.4 px, dl 73 px, that the robot chased for 225 s, 12 m away from the dock."""
-    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_floor_between_a_dark_and_a_light_disc.png",
-                                                         (280, 180))).features.B_f
+    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_floor_between_a_dark_and_a_light_disc.png", (280, 180)),
+                                   explain=True)
+    assert not d.features.B_f
+    assert any("colour and white band do not all end at its border" in w for w in d.explain)  # --explain says so

@@ -387,12 +387,16 @@ class MarkerDetector:
         if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
             self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
             return None
-        if lone and not (self._bands_end_at_border(img, fb, kind)
-                         and self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r)):
-            self._reject(kind, r, b, "silhouette without its panel's other colour ("
-                         + ("green" if kind == "S2" else "yellow") + ") beside it, and whose black and white "
-                         "bands are not the marker's heights")
-            return None
+        if lone:
+            alone = "silhouette without its panel's other colour (" + ("green" if kind == "S2" else "yellow") + \
+                    ") beside it"
+            if not self._bands_end_at_border(img, fb, kind):
+                self._reject(kind, r, b, alone + ", and its black band, colour and white band do not all end at "
+                                                 "its border")
+                return None
+            if not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
+                self._reject(kind, r, b, alone + ", and its black and white bands are not the marker's heights")
+                return None
         if self._why is not None:
             self._reject(kind, r, b, "accepted")
         fits: dict[str, VertexFit] = {n: f for n, f in zip(names, res) if f is not None}
