@@ -352,7 +352,8 @@ class MarkerDetector:
             # colour and cuts its bands as short
             hidden = want and not in4 and self._back_beyond(cls, seg, side, origin)
             # without its panel's other colour beside it (an ink that the light makes as dark as
-            # the black band is not classified), a silhouette must show the marker's band heights
+            # the black band is not classified), a silhouette's bands must end at its border and
+            # have the marker's heights (_refine_candidate)
             lone = not self._silhouette_plausible(img, kind, seg, other or hidden)
             edge_on = not other and self._one_column(seg)
         else:
@@ -535,8 +536,7 @@ class MarkerDetector:
                 (int(math.ceil(f.v_bottom)) + 2, min(H, int(f.v_bottom + 0.6 * wh) + 1)))
         if any(r1 - r0 < 2 for r0, r1 in rows):
             return False
-        im = img.astype(np.float32)
-        med = [(np.median(im[r0:r1, ins].reshape(-1, 3), axis=0), np.median(im[r0:r1, outs].reshape(-1, 3), axis=0))
+        med = [tuple(np.median(img[r0:r1, cs].reshape(-1, 3).astype(np.float32), axis=0) for cs in (ins, outs))
                for r0, r1 in rows]
         tol = max(12.0, 0.25 * float((med[2][0] - med[0][0]).max()))
         return all(float(np.abs(o - i).max()) > tol for i, o in med)
