@@ -93,3 +93,20 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0), window=(200, 100, 440, 300))
     assert det.detect(Renderer(cfg).render(30.0, -150.0, 1.77, 0.0)).features.B_f
     assert {k: list(getattr(kernels, k).signatures) for k in names} == before
+
+
+def test_refs_where_gives_numpys_medians_over_the_class_pixels():
+    """A segment's black and white references: the per-channel medians over its class's pixels
+    in its box, as np.median gives them (odd and even counts), and nothing for an absent class."""
+    from vdock.vision.kernels import refs_where
+
+    rng = np.random.default_rng(3)
+    kref = rng.integers(0, 256, (12, 15, 3), dtype=np.uint8)
+    wref = rng.integers(0, 256, (12, 15, 3), dtype=np.uint8)
+    lab = rng.integers(0, 3, (12, 15), dtype=np.uint8)
+    for (y, x, h, w) in ((2, 3, 7, 9), (0, 0, 12, 15), (5, 5, 2, 3)):
+        sel = lab[y:y + h, x:x + w] == 1
+        got = refs_where(kref, wref, lab, y, x, h, w, 1)
+        want = np.r_[np.median(kref[y:y + h, x:x + w][sel], axis=0), np.median(wref[y:y + h, x:x + w][sel], axis=0)]
+        assert np.array_equal(got, want)
+    assert len(refs_where(kref, wref, lab, 0, 0, 12, 15, 4)) == 0
