@@ -221,6 +221,12 @@ class FailureConfig:
     reposition_cm: float = _f(40.0, lo=0, hi=COORD_LIMIT_CM)
     search_sweep: bool = _f(False)  # Blind: sweep the pan servo before turning the body
     sweep_rate_deg_s: float = _f(60.0, gt=0, hi=MAX_RATE_DEG_S)
+    # a B whose border line does not grow as the robot drives toward it is not the marker
+    # (control/approach_check.py): judged after this much driving in Adistance (0: never)...
+    approach_check_cm: float = _f(100.0, lo=0, hi=COORD_LIMIT_CM)
+    approach_growth_share: float = _f(0.4, gt=0, hi=1)  # ...by this share of the marker's growth
+    false_target_hold_s: float = _f(20.0, lo=0, hi=MAX_DURATION_S)  # ...and ignored this long
+    false_target_deg: float = _f(8.0, gt=0, hi=180)  # ...within this of its bearing
 
 
 # --------------------------------------------------------------------------- vision

@@ -13,7 +13,11 @@ supervisor watches it and steps in:
   and retries when either is beyond tolerance;
 - docking is confirmed by the contact signal (park line in sim, a mapped CAN
   signal on hardware) within ``parking_timeout_s``;
-- undocking backs out of the station to R_g.
+- undocking backs out of the station to R_g;
+- a B whose border line does not grow while Adistance drives toward it is not the marker
+  (:mod:`vdock.control.approach_check`): its bearing is ignored for a while and the search
+  goes on.  The bearing is the camera's (heading integrated from the commanded turn rate, plus
+  the servo, plus B's place in the image), so the supervisor needs no odometry.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from typing import Optional
 import numpy as np
 
 from vdock.config import Config
+from vdock.control.approach_check import ApproachCheck
 from vdock.control.decision import Command, DecisionMaker, State
 from vdock.control.pose_estimate import EntrancePoseEstimator, PoseEstimate
 from vdock.features import Features
@@ -86,6 +91,12 @@ class DockingSupervisor:
         self.outcome: Optional[Outcome] = None
         self.events: list[tuple[float, str]] = []
         self._estimator = EntrancePoseEstimator(cfg)
+        self._approach = ApproachCheck(cfg.camera.ky_px, cfg.benchmark.border_cm, self.f.approach_check_cm,
+                                       self.f.approach_growth_share) if self.f.approach_check_cm > 0 else None
+        self._heading = 0.0  # rad, integrated from the commanded turn rate (relative to the start)
+        self._last_cmd = Command.stop(initial_servo_deg)
+        self._unseen_s = 0.0  # since B was last seen
+        self._ignored: list[tuple[float, float]] = []  # (bearing rad, until t_s) of false targets
 
     # ------------------------------------------------------------------ status
     @property
@@ -199,6 +210,54 @@ class DockingSupervisor:
     def step(self, feats: Features, servo_deg: float, dt: float, contact: bool = False) -> Command:
         """One cycle: features and servo read back in, the command out.  ``contact`` is the
         docking-confirmed signal (park line in sim, charging contact on hardware)."""
+        self._heading += self._last_cmd.w_rad_s * dt
+        feats = self._unless_ignored(feats, servo_deg)
+        cmd = self._step(feats, servo_deg, dt, contact)
+        self._last_cmd = cmd
+        return cmd
+
+    # ------------------------------------------------------------------ false targets
+    def _bearing(self, f: Features, servo_deg: float) -> float:
+        """B's bearing, rad, in the frame of the integrated heading (counter-clockwise)."""
+        cam = self.cfg.camera
+        return self._heading + math.radians(servo_deg) + math.atan((cam.u0_px - f.u_B) / cam.kx_px)
+
+    def _unless_ignored(self, f: Features, servo_deg: float) -> Features:
+        """``f``, or no B when it lies where a false target was found (while that is ignored)."""
+        self._ignored = [(b, until) for b, until in self._ignored if until > self.t]
+        if not f.B_f or f.u_B is None or not self._ignored:
+            return f
+        tol = math.radians(self.f.false_target_deg)
+        here = self._bearing(f, servo_deg)
+        if any(abs(math.remainder(here - b, 2 * math.pi)) < tol for b, _ in self._ignored):
+            return Features.none()
+        return f
+
+    def _check_approach(self, f: Features, servo_deg: float, dt: float) -> bool:
+        """Judge the B that Adistance drives toward; False (and the search resumed) when it is not
+        the marker."""
+        a = self._approach
+        if a is None:
+            return True
+        self._unseen_s = 0.0 if f.B_f else self._unseen_s + dt
+        # one approach: Adistance and the Aiming between, with B lost for a second at most
+        if self.mode != Mode.RUN or self.dm.state not in (State.AIMING, State.ADISTANCE) or self._unseen_s > 1.0:
+            a.reset()
+            return True
+        v = self._last_cmd.v_cm_s if self.dm.state == State.ADISTANCE else 0.0
+        if a.update(f.dl if f.B_f else None, v, dt) is not False:
+            return True
+        self._ignored.append((self._bearing(f, servo_deg) if f.B_f and f.u_B is not None else self._heading,
+                              self.t + self.f.false_target_hold_s))
+        self.events.append((self.t, f"B not the marker: its border line went {a.dl0_px:.1f} -> {a.dl_now_px:.1f} px "
+                                    f"over {a.travelled_cm:.0f} cm driven toward it (the marker's would be "
+                                    f"x{a.expected:.2f}); ignored for {self.f.false_target_hold_s:.0f} s"))
+        a.reset()
+        self.dm.restart(State.BLIND)
+        self.t_state = 0.0
+        return False
+
+    def _step(self, feats: Features, servo_deg: float, dt: float, contact: bool) -> Command:
         self.t += dt
         if self.done:
             return Command.stop(servo_deg)
@@ -231,6 +290,8 @@ class DockingSupervisor:
             self.dm.confirm_docked()
             self._finish(docked=True)
             return Command.stop(0.0)
+        if not self._check_approach(feats, servo_deg, dt):
+            return Command.stop(servo_deg)
         prev = self.dm.state
         cmd = self.dm.step(feats, servo_deg, dt)
         s = self.dm.state
