@@ -188,7 +188,7 @@ def main() -> None:
         _KEEP.append(at)  # its teardown can corrupt the heap: never collected, os._exit below
         methods["pupil-apriltags (36h11, decimate 2)"] = (at.detect, lambda it: grays[it[0]])
     except ImportError:
-        print("  pupil-apriltags not installed (pip install pupil-apriltags): baseline skipped")
+        print("  pupil-apriltags not installed (pip install 'vdock[bench]'): baseline skipped")
     ar = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
                                  cv2.aruco.DetectorParameters())
     methods["cv2.aruco (36h11)"] = (ar.detectMarkers, lambda it: imgs[it[0]])
