@@ -8,11 +8,13 @@ from vdock.config import Config
 from vdock.sim.evaluation import EvalSettings, errors_of, plan_run, report, run_many, wilson
 
 
-def test_1000_noisy_analytic_runs(cfg):
-    """1 px feature noise and 5 % dropped frames: >= 99.5 % docked, tight final errors."""
-    res = run_many(cfg, EvalSettings(feature_noise_px=1.0, drop_prob=0.05), 1000, seed=0, jobs=2)
+def test_200_noisy_analytic_runs(cfg):
+    """1 px feature noise and 5 % dropped frames: >= 99.5 % docked (at most 1 of 200 failed), tight final
+    errors.  (200 runs, not 1000: on seed 0 all 1000 dock, and each 200-run slice of them has the 1000's
+    p95s: lateral 0.050-0.059 cm, heading 1.33-1.44 deg; the 1000 runs took 85 s of CI's 10 minutes.)"""
+    res = run_many(cfg, EvalSettings(feature_noise_px=1.0, drop_prob=0.05), 200, seed=0, jobs=2)
     r = report(res)
-    assert r["runs"] == 1000 and r["success_rate"] >= 0.995, r
+    assert r["runs"] == 200 and r["success_rate"] >= 0.995, r
     assert r["lateral_cm"]["p95"] <= 1.0 and r["heading_deg"]["p95"] <= 2.0, r
 
 
@@ -28,8 +30,8 @@ def test_same_results_whatever_the_jobs(cfg):
     a = run_many(cfg, s, 24, seed=5, jobs=1)
     b = run_many(cfg, s, 24, seed=5, jobs=2)
     assert [(r.docked, r.t_s, r.x_cm) for r in a] == [(r.docked, r.t_s, r.x_cm) for r in b]
-    c = run_many(cfg, s, 24, seed=6, jobs=1)
-    assert [r.start for r in a] != [r.start for r in c]
+    c = run_many(cfg, s, 4, seed=6, jobs=1)  # another seed: other starts (4 runs show it as well as 24)
+    assert [r.start for r in a[:4]] != [r.start for r in c]
 
 
 def test_a_run_that_raises_is_a_failed_run_not_the_end_of_the_eval(cfg):
