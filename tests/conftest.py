@@ -6,3 +6,15 @@ from vdock.config import Config
 @pytest.fixture
 def cfg() -> Config:
     return Config()
+
+
+@pytest.fixture(scope="session")
+def near_docking(tmp_path_factory) -> dict:
+    """One rendered docking from 110 cm (start 10, -110, 95) recorded to MCAP (foxglove schemas), made
+    once for the tests that read or replay such a recording (none writes to it): {"mcap", "log"}."""
+    from vdock.cli import main
+    d = tmp_path_factory.mktemp("near")
+    (d / "near.yaml").write_text("start: [10, -110, 95]\n")
+    assert main(["sim", "--scenario", str(d / "near.yaml"), "--out", str(d / "o"), "--record", str(d / "rec.mcap"),
+                 "--no-plots"]) == 0
+    return {"mcap": d / "rec.mcap", "log": d / "o" / "log.csv"}

@@ -186,13 +186,10 @@ def test_json_output_is_strict():
 
 # ------------------------------------------------------------------ replay of a damaged recording
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    d = tmp_path_factory.mktemp("rec")
-    (d / "near.yaml").write_text("start: [10, -110, 95]\n")
-    assert main(["sim", "--scenario", str(d / "near.yaml"), "--out", str(d / "o"), "--record", str(d / "rec.mcap"),
-                 "--no-plots"]) == 0
+def recording(tmp_path_factory, near_docking):
     from clitools import folder_recording
-    return folder_recording(d / "rec.mcap", d / "rec")  # the recording folder of earlier versions: cycles.csv
+    # the recording folder of earlier versions (cycles.csv) made from the shared docking's MCAP
+    return folder_recording(near_docking["mcap"], tmp_path_factory.mktemp("rec") / "rec")
 
 
 def _cell(line, i, text):
@@ -227,10 +224,10 @@ def test_replay_refuses_a_damaged_cycles_log(capsys, tmp_path, recording, edit, 
     _refused(capsys, "replay", str(rec), needle=needle)
 
 
-def test_replay_of_the_undamaged_recording(capsys, recording):
+def test_replay_of_the_undamaged_recording(capsys, recording, near_docking):
     rc, out, _ = _run(capsys, "replay", str(recording))
     assert rc == 0 and "no differences" in out
-    rc, out, _ = _run(capsys, "replay", str(recording.with_name("rec.mcap")))
+    rc, out, _ = _run(capsys, "replay", str(near_docking["mcap"]))
     assert rc == 0 and "no differences" in out
 
 

@@ -42,18 +42,14 @@ def _vdock(*args, **kw):
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    """One rendered docking recorded (foxglove schemas) and once more with ROS 2 schemas."""
+def recording(tmp_path_factory, near_docking):
+    """One rendered docking recorded (foxglove schemas: the shared one, conftest.near_docking) and once
+    more with ROS 2 schemas."""
     d = tmp_path_factory.mktemp("rec")
-    sc = _near(d)
-    out = {}
-    for name, extra in (("fox", []), ("ros2", ["--ros2"])):
-        rec = d / f"{name}.mcap"
-        assert main(["sim", "--scenario", str(sc), "--out", str(d / name), "--record", str(rec), "--no-plots",
-                     *extra]) == 0
-        out[name] = rec
-    out["log"] = read_rows(d / "fox" / "log.csv")
-    return out
+    rec = d / "ros2.mcap"
+    assert main(["sim", "--scenario", str(_near(d)), "--out", str(d / "ros2"), "--record", str(rec), "--no-plots",
+                 "--ros2"]) == 0
+    return {"fox": near_docking["mcap"], "ros2": rec, "log": read_rows(near_docking["log"])}
 
 
 def _summary(path):

@@ -65,12 +65,8 @@ def test_bad_videos(tmp_path):
         assert r.stderr.strip().count("\n") == 0
 
 
-def test_record_then_replay(tmp_path):
-    sc = tmp_path / "near.yaml"
-    sc.write_text("start: [10, -110, 95]\n")
-    rec = tmp_path / "rec.mcap"
-    assert main(["sim", "--scenario", str(sc), "--out", str(tmp_path / "o"), "--record", str(rec),
-                 "--no-plots"]) == 0
+def test_record_then_replay(tmp_path, near_docking):
+    rec = near_docking["mcap"]  # `vdock sim --record` of a rendered docking from 110 cm (conftest)
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
     assert r.returncode == 0 and "no differences" in r.stdout, r.stdout + r.stderr
     alt = tmp_path / "alt.yaml"
