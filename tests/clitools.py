@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import os
 import signal
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import vdock
@@ -19,6 +22,35 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run([sys.executable, "-m", "vdock.cli", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, env=env)
+
+
+def cli_here(*args, cwd=None) -> subprocess.CompletedProcess:
+    """``vdock args`` run in this process by ``vdock.cli.main``, answered as ``cli`` answers: for a
+    refusal vdock makes before any work (an argument, a config or scenario file, an output
+    place), where a second interpreter adds only its start (~1.7 s, mostly imports) to each check;
+    test_bad_input and test_property_cli check refusals so too.  Warnings are put on stderr as a
+    fresh interpreter shows them, so ``refused`` still counts them as lines; an exception escapes
+    to the test, as the traceback a process would print would fail it."""
+    from vdock.cli import main
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.resetwarnings()  # the interpreter's default filters, not pytest's
+        for category in (ResourceWarning, ImportWarning, PendingDeprecationWarning, DeprecationWarning):
+            warnings.simplefilter("ignore", category)
+        warnings.filterwarnings("default", category=DeprecationWarning, module="__main__")
+        try:
+            os.chdir(cwd or here)
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    rc = main(argv)
+                except SystemExit as exc:  # argparse
+                    rc = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+        finally:
+            os.chdir(here)
+    said = "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in shown)
+    return subprocess.CompletedProcess(["vdock", *argv], rc, out.getvalue(), err.getvalue() + said)
 
 
 def as_from_a_terminal() -> None:

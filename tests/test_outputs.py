@@ -1,5 +1,8 @@
 """Nothing a user has is lost: outputs that exist are refused unless --force, inputs are never
-outputs, unwritable places are refused before any work, writes keep symlinks and modes."""
+outputs, unwritable places are refused before any work, writes keep symlinks and modes.
+
+The refusals run in-process (``cli_here``); the runs that write, and the refusal of a video name
+no writer takes, are real ``vdock`` processes."""
 
 import math
 import os
@@ -7,7 +10,7 @@ import stat
 
 import cv2
 import pytest
-from clitools import cli, digest, make_read_only, refused, snapshot, undo_read_only
+from clitools import cli, cli_here, digest, make_read_only, refused, snapshot, undo_read_only
 
 from vdock.config import Config
 from vdock.sim.nuisance import Nuisance
@@ -44,19 +47,19 @@ def marker_video(tmp_path_factory):
 @pytest.mark.parametrize("flag", ["--out", "--csv"])
 def test_video_never_writes_over_its_input(marker_video, flag):
     before = digest(marker_video)
-    refused(cli("video", marker_video, flag, marker_video, "--force"), "is an input")
+    refused(cli_here("video", marker_video, flag, marker_video, "--force"), "is an input")
     assert digest(marker_video) == before
 
 
 def test_video_outputs_exist_folder_read_only(marker_video, tmp_path, read_only):
     csv = tmp_path / "f.csv"
     csv.write_text("precious\n")
-    refused(cli("video", marker_video, "--csv", csv), "exists; add --force")
+    refused(cli_here("video", marker_video, "--csv", csv), "exists; add --force")
     assert csv.read_text() == "precious\n"
-    refused(cli("video", marker_video, "--csv", tmp_path), "is a folder")
-    refused(cli("video", marker_video, "--csv", csv / "x.csv", "--force"), "is a file, not a folder")
-    refused(cli("video", marker_video, "--csv", read_only / "f.csv"), "cannot write")
-    refused(cli("video", marker_video, "--csv", tmp_path / "a.avi", "--out", tmp_path / "a.avi"), "same file")
+    refused(cli_here("video", marker_video, "--csv", tmp_path), "is a folder")
+    refused(cli_here("video", marker_video, "--csv", csv / "x.csv", "--force"), "is a file, not a folder")
+    refused(cli_here("video", marker_video, "--csv", read_only / "f.csv"), "cannot write")
+    refused(cli_here("video", marker_video, "--csv", tmp_path / "a.avi", "--out", tmp_path / "a.avi"), "same file")
     r = cli("video", marker_video, "--csv", csv, "--force")
     assert r.returncode == 0, r.stderr
     assert csv.read_text().startswith("frame,") and len(csv.read_text().splitlines()) == 9
@@ -71,7 +74,7 @@ def test_sim_refuses_an_earlier_run_and_force_does_not_mix_runs(tmp_path):
     (out / "notes.txt").write_text("mine\n")
     before = snapshot(out)
     assert {"log.csv", "summary.json", "trajectory.png"} <= set(before)
-    refused(cli("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out, "--no-plots"), "--force")
+    refused(cli_here("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out, "--no-plots"), "--force")
     assert snapshot(out) == before
     r = cli("sim", "--camera", "analytic", "--start=-10,-110,85", "--out", out, "--no-plots", "--force")
     assert r.returncode == 0, r.stderr
@@ -82,13 +85,13 @@ def test_sim_refuses_an_earlier_run_and_force_does_not_mix_runs(tmp_path):
 def test_run_folders_in_unwritable_places(tmp_path, read_only):
     afile = tmp_path / "afile"
     afile.write_text("x")
-    refused(cli("sim", "--camera", "analytic", "--out", read_only / "o"), "cannot write")
-    refused(cli("sim", "--camera", "analytic", "--out", afile / "o"), "is a file, not a folder")
+    refused(cli_here("sim", "--camera", "analytic", "--out", read_only / "o"), "cannot write")
+    refused(cli_here("sim", "--camera", "analytic", "--out", afile / "o"), "is a file, not a folder")
     (tmp_path / "dangling").symlink_to(tmp_path / "gone")
-    refused(cli("eval", "--runs", "1", "--out", tmp_path / "dangling"), f"is a symlink to {tmp_path / 'gone'}, which")
-    refused(cli("sim", "--out", tmp_path / "o", "--record", read_only / "rec"), "--record")
-    refused(cli("sim", "--out", tmp_path / "o2", "--record", afile), "--record")
-    refused(cli("run", "--backend", "sim", "--fast", "--out", tmp_path / "o3", "--record", read_only / "rec"),
+    refused(cli_here("eval", "--runs", "1", "--out", tmp_path / "dangling"), f"is a symlink to {tmp_path / 'gone'}, which")
+    refused(cli_here("sim", "--out", tmp_path / "o", "--record", read_only / "rec"), "--record")
+    refused(cli_here("sim", "--out", tmp_path / "o2", "--record", afile), "--record")
+    refused(cli_here("run", "--backend", "sim", "--fast", "--out", tmp_path / "o3", "--record", read_only / "rec"),
             "--record")
 
 
@@ -96,8 +99,8 @@ def test_run_record_keeps_an_earlier_recording(tmp_path):
     rec = tmp_path / "field1.mcap"
     rec.write_bytes(b"an earlier field recording")
     before = digest(rec)
-    refused(cli("run", "--backend", "sim", "--fast", "--out", tmp_path / "o", "--record", rec), "--record")
-    refused(cli("sim", "--out", tmp_path / "o2", "--record", rec), "--record")
+    refused(cli_here("run", "--backend", "sim", "--fast", "--out", tmp_path / "o", "--record", rec), "--record")
+    refused(cli_here("sim", "--out", tmp_path / "o2", "--record", rec), "--record")
     assert digest(rec) == before
     assert not (tmp_path / "o").exists()  # refused before the run folder or any device
 
@@ -123,7 +126,7 @@ def test_detect_annotates_same_named_inputs_apart(tmp_path):
     assert names == ["a_jpg_det.png", "a_png_det.png", "sub_a_png_det.png"]
     assert all(cv2.imread(str(ann / n)) is not None for n in names)
     before = snapshot(ann)
-    refused(cli("detect", *paths, "--annotate", ann), "exists; add --force")
+    refused(cli_here("detect", *paths, "--annotate", ann), "exists; add --force")
     assert snapshot(ann) == before
     assert cli("detect", *paths, "--annotate", ann, "--force").returncode == 0
     # annotating a folder into itself: an output may never be an input
@@ -131,16 +134,16 @@ def test_detect_annotates_same_named_inputs_apart(tmp_path):
     one.mkdir()
     cv2.imwrite(str(one / "b.png"), cv2.imread(str(paths[0])))
     assert cli("detect", one, "--annotate", one).returncode == 0
-    refused(cli("detect", one, "--annotate", one, "--force"), "is an input")
+    refused(cli_here("detect", one, "--annotate", one, "--force"), "is an input")
 
 
 def test_detect_refuses_an_unwritable_annotate_folder_up_front(tmp_path, read_only):
     paths = _images(tmp_path)
-    r = cli("detect", *paths, "--annotate", read_only)
+    r = cli_here("detect", *paths, "--annotate", read_only)
     refused(r, "cannot write")
     assert r.stdout == ""  # refused before any image
-    refused(cli("detect", *paths, "--annotate", paths[0] / "ann"), "is a file, not a folder")
-    refused(cli("detect", *paths, "--annotate", paths[0]), "not a folder")
+    refused(cli_here("detect", *paths, "--annotate", paths[0] / "ann"), "is a file, not a folder")
+    refused(cli_here("detect", *paths, "--annotate", paths[0]), "not a folder")
 
 
 # --- marker, view --render ------------------------------------------------------------------------
@@ -148,12 +151,12 @@ def test_detect_refuses_an_unwritable_annotate_folder_up_front(tmp_path, read_on
 def test_marker_out(tmp_path):
     out = tmp_path / "m.svg"
     assert cli("marker", "--out", out).returncode == 0
-    refused(cli("marker", "--out", out), "exists; add --force")
-    refused(cli("marker", "--out", tmp_path), "")  # a folder (no .pdf/.svg name)
+    refused(cli_here("marker", "--out", out), "exists; add --force")
+    refused(cli_here("marker", "--out", tmp_path), "")  # a folder (no .pdf/.svg name)
     d = tmp_path / "d.svg"
     d.mkdir()
-    refused(cli("marker", "--out", d), "is a folder")
-    refused(cli("marker", "--out", out / "m.pdf"), "is a file, not a folder")
+    refused(cli_here("marker", "--out", d), "is a folder")
+    refused(cli_here("marker", "--out", out / "m.pdf"), "is a file, not a folder")
     # --force through a symlink: the link stays, its target is replaced, its mode kept
     target = tmp_path / "real.svg"
     target.write_text("old")
@@ -168,7 +171,7 @@ def test_marker_out(tmp_path):
 def test_view_render(tmp_path):
     out = tmp_path / "v.png"
     out.write_bytes(b"a photo of mine")
-    refused(cli("view", "--pose=0,-60,90", "--render", out), "exists; add --force")
+    refused(cli_here("view", "--pose=0,-60,90", "--render", out), "exists; add --force")
     assert out.read_bytes() == b"a photo of mine"
     assert cli("view", "--pose=0,-60,90", "--render", out, "--force").returncode == 0
     assert cv2.imread(str(out)).shape == (480, 640, 3)
@@ -179,17 +182,17 @@ def test_view_render(tmp_path):
 def test_lset_write_targets(marker_video, tmp_path):
     conf = tmp_path / "robot.yaml"
     conf.write_text("# mine\ndecision: {v_set_cm_s: 5}\n")
-    refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", tmp_path),
+    refused(cli_here("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", tmp_path),
             "is a folder")
     binary = tmp_path / "blob.yaml"
     binary.write_bytes(bytes(range(256)))
-    refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", binary),
+    refused(cli_here("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", binary),
             "not a text file")
     assert binary.read_bytes() == bytes(range(256))
-    refused(cli("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", marker_video),
+    refused(cli_here("calibrate", "lset", "--distance-cm", "40", "--video", marker_video, "--write", marker_video),
             "is an input")
     for bad in ("inf", "nan", "-3", "0"):
-        refused(cli("calibrate", "lset", "--distance-cm", bad, "--video", marker_video, "--write", conf),
+        refused(cli_here("calibrate", "lset", "--distance-cm", bad, "--video", marker_video, "--write", conf),
                 "--distance-cm")
     # into a folder that does not exist yet: created
     new = tmp_path / "new" / "robot.yaml"
@@ -234,7 +237,7 @@ def test_colours_margin_out_of_range_leaves_the_config(tmp_path):
     conf.write_text("detector:\n  red: {hue_lo: 170, hue_hi: 10}   # works\n")
     before = digest(conf)
     for bad in ("90", "1000", "-1", "nan", "inf"):
-        refused(cli("calibrate", "colours", "--images", d, "--margin", bad, "--write", conf), "--margin")
+        refused(cli_here("calibrate", "colours", "--images", d, "--margin", bad, "--write", conf), "--margin")
     assert digest(conf) == before
 
 
