@@ -7,6 +7,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from clitools import cli_here
 
 from vdock import config
 from vdock.calibration.camera_info import read_camera_info
@@ -95,7 +96,7 @@ def test_lset_from_a_rendered_video(cfg, tmp_path, capsys):
     (["calibrate", "lset", "--distance-cm", "-3", "--images", "."], "--distance-cm"),
 ])
 def test_bad_inputs(args, needle, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", *args], capture_output=True, text=True, cwd=tmp_path)
+    r = cli_here(*args, cwd=tmp_path)  # in-process: refused before any work
     assert r.returncode == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
 
 
@@ -172,8 +173,7 @@ def test_colours_margin_out_of_range_is_refused_and_nothing_written(cfg, tmp_pat
     _write_views(cfg, d, 3)
     conf = tmp_path / "robot.yaml"
     conf.write_text("detector:\n  downsample: 2\n")
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "calibrate", "colours", "--images", str(d),
-                        f"--margin={margin}", "--write", str(conf)], capture_output=True, text=True)
+    r = cli_here("calibrate", "colours", "--images", d, f"--margin={margin}", "--write", conf)  # in-process
     assert r.returncode == 2 and "--margin" in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert conf.read_text() == "detector:\n  downsample: 2\n"
 

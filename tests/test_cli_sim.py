@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import pytest
+from clitools import cli_here
 
 from vdock.cli import main
 from vdock.runlog import read_rows
@@ -59,9 +60,7 @@ def test_view_json(capsys):
     (["bogus"], "bogus"),
 ])
 def test_bad_arguments_one_line_exit_2(args, needle, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", *args, "--out", str(tmp_path)]
-                       if args[0] == "sim" else [sys.executable, "-m", "vdock.cli", *args],
-                       capture_output=True, text=True, cwd=tmp_path)
+    r = cli_here(*args, *(["--out", tmp_path] if args[0] == "sim" else []), cwd=tmp_path)  # in-process
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
 

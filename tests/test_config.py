@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import pytest
+from clitools import cli_here
 
 from vdock import config
 from vdock.errors import ConfigError
@@ -136,8 +137,7 @@ def test_a_config_that_is_not_a_mapping_names_the_file(tmp_path, text, got):
 def test_a_config_that_is_not_a_mapping_is_one_line_before_any_work(tmp_path):
     p = tmp_path / "notamap.yaml"
     p.write_text("- a\n- b\n")
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "1", "--config", str(p),
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    r = cli_here("eval", "--runs", "1", "--config", p, "--out", tmp_path / "o")  # in-process
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert str(p) in r.stderr and "expected a mapping, got list" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+from clitools import cli_here
 
 from vdock.sim.runner import simulate
 from vdock.sim.scenario import Event, Scenario, builtin
@@ -98,9 +99,9 @@ def test_undock_and_refusals(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "u" / "summary.json").read_text())
     assert s["undocked"] and abs(s["final_pose"]["y_cm"] + 40) < 3  # backed out to about R_g
-    r = _cli("undock", "--start=100,-100,90", "--out", str(tmp_path / "u2"))
+    r = cli_here("undock", "--start=100,-100,90", "--out", tmp_path / "u2")  # the refusals in-process
     assert r.returncode == 2 and "refused: not docked" in r.stderr and r.stderr.count("\n") == 1
-    r = _cli("sim", "--camera", "analytic", "--start=0,1,90", "--out", str(tmp_path / "s"))
+    r = cli_here("sim", "--camera", "analytic", "--start=0,1,90", "--out", tmp_path / "s")
     assert r.returncode == 2 and "already docked" in r.stderr
 
 

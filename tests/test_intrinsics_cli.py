@@ -4,7 +4,7 @@ wrong sizes refused with their likely cause, outputs checked before the calibrat
 import cv2
 import numpy as np
 import pytest
-from clitools import cli, digest, make_read_only, refused, undo_read_only
+from clitools import cli, cli_here, digest, make_read_only, refused, undo_read_only
 
 from vdock.calibration.camera_info import read_camera_info
 from vdock.calibration.intrinsics import Board
@@ -82,10 +82,10 @@ def test_out_is_checked_before_the_calibration(chessboard, tmp_path):
     for out, needle in ((conf, "exists; add --force"), (tmp_path, "is a folder"),
                         (conf / "cam.yaml", "is a file, not a folder"),
                         (chessboard / "view00.png", "is an input")):
-        r = cli(*args, "--out", out, "--force" if out.suffix == ".png" else "--size=9x6")
+        r = cli_here(*args, "--out", out, "--force" if out.suffix == ".png" else "--size=9x6")
         refused(r, needle)
         assert r.stdout == ""  # refused before any view was looked at
-    r = cli(*args, "--config", conf, "--out", conf, "--force")
+    r = cli_here(*args, "--config", conf, "--out", conf, "--force")
     refused(r, "is an input")
     assert digest(conf) == before
 
@@ -97,7 +97,7 @@ def test_out_in_a_read_only_folder(chessboard, tmp_path):
         undo_read_only(ro)
         pytest.skip("cannot make a read-only folder here")
     try:
-        r = cli("calibrate", "intrinsics", "--images", chessboard, "--out", ro / "cam.yaml")
+        r = cli_here("calibrate", "intrinsics", "--images", chessboard, "--out", ro / "cam.yaml")
         refused(r, "cannot write")
         assert r.stdout == ""
     finally:
@@ -114,7 +114,7 @@ def test_out_in_a_read_only_folder(chessboard, tmp_path):
     (["--max-rms-px", "nan"], "--max-rms-px"),
 ])
 def test_bad_board_arguments(chessboard, tmp_path, extra, needle):
-    refused(cli("calibrate", "intrinsics", "--images", chessboard, *extra, "--out", tmp_path / "c.yaml"), needle)
+    refused(cli_here("calibrate", "intrinsics", "--images", chessboard, *extra, "--out", tmp_path / "c.yaml"), needle)
 
 
 @pytest.mark.parametrize("sub", [["intrinsics", "--out", "c.yaml"], ["lset", "--distance-cm", "40"],
@@ -122,4 +122,4 @@ def test_bad_board_arguments(chessboard, tmp_path, extra, needle):
 def test_frames_zero(tmp_path, sub):
     vid = tmp_path / "v.avi"
     vid.write_bytes(b"")
-    refused(cli("calibrate", sub[0], "--video", vid, "--frames", "0", *sub[1:], cwd=tmp_path), "--frames")
+    refused(cli_here("calibrate", sub[0], "--video", vid, "--frames", "0", *sub[1:], cwd=tmp_path), "--frames")

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from clitools import cli, digest, refused, snapshot
+from clitools import cli, cli_here, digest, refused, snapshot
 from vdock.config import Config
 from vdock.errors import VdockError
 from vdock.sim.evaluation import EvalSettings, report, run_many
@@ -66,7 +66,7 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     (out / "notes.txt").write_text("mine")
     old = snapshot(out)
     second = ["--set", "decision.pid_w.kp=0.008,0.005", "--runs", "3"]
-    refused(cli("sweep", *second, "--out", out), "holds another sweep (2 points over decision.pid_w.kp)")
+    refused(cli_here("sweep", *second, "--out", out), "holds another sweep (2 points over decision.pid_w.kp)")
     assert snapshot(out) == old
     r = cli("sweep", *second, "--out", out, "--force")
     assert r.returncode == 0 and "1 computed, 1 reused" in r.stdout, (r.stdout, r.stderr[-2000:])
@@ -78,9 +78,9 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     ev = tmp_path / "ev"
     ev.mkdir()
     (ev / "report.json").write_text("{}")
-    refused(cli("sweep", *first, "--out", ev), "holds an earlier run or other files")
+    refused(cli_here("sweep", *first, "--out", ev), "holds an earlier run or other files")
     # a different number of runs is a different sweep (the points' results differ)
-    refused(cli("sweep", "--set", "decision.pid_w.kp=0.008,0.005", "--runs", "4", "--out", out), "another sweep")
+    refused(cli_here("sweep", "--set", "decision.pid_w.kp=0.008,0.005", "--runs", "4", "--out", out), "another sweep")
 
 
 @pytest.mark.parametrize("sets, needle", [
@@ -110,8 +110,8 @@ def test_bad_sets_refused_in_one_line(sets, needle):
 
 
 def test_bad_set_on_the_command_line(tmp_path):
-    refused(cli("sweep", "--set", "decision.pid_w.kp=abc", "--out", tmp_path / "o"), "decision.pid_w.kp")
-    refused(cli("sweep", "--zip", "--set", "decision.pid_w.kp=1,2", "--set", "failure.max_retries=1",
+    refused(cli("sweep", "--set", "decision.pid_w.kp=abc", "--out", tmp_path / "o"), "decision.pid_w.kp")  # a process
+    refused(cli_here("sweep", "--zip", "--set", "decision.pid_w.kp=1,2", "--set", "failure.max_retries=1",
                 "--out", tmp_path / "o"), "--zip: the --set lists differ in length")
     assert not (tmp_path / "o").exists()
 
@@ -157,7 +157,7 @@ def test_a_huge_grid_is_counted_first_and_refused_above_the_limit(tmp_path):
     big = ["--set", "decision.pid_w.kp=" + ",".join(str(k) for k in range(1, 41)),
            "--set", "decision.pid_w.kd=" + ",".join(str(k) for k in range(1, 41)),
            "--set", "failure.max_retries=" + ",".join(str(k) for k in range(40))]
-    refused(cli("sweep", *big, "--out", tmp_path / "o"), "64000 points (40 x 40 x 40 values) is more than "
+    refused(cli_here("sweep", *big, "--out", tmp_path / "o"), "64000 points (40 x 40 x 40 values) is more than "
                                                            "--max-points 10000")
     said: list[int] = []
     _, pts = build_points(Config(), ["decision.pid_w.kp=1,2", "failure.max_retries=0,1,2"], announce=said.append)
@@ -174,7 +174,7 @@ def test_a_users_file_named_like_a_sweep_output_is_never_overwritten(tmp_path):
     out.mkdir()
     (out / "results.csv").write_text("my own results\n")
     for extra in ([], ["--force"]):
-        refused(cli("sweep", "--set", "decision.pid_w.kp=0.004", "--runs", "2", "--out", out, *extra),
+        refused(cli_here("sweep", "--set", "decision.pid_w.kp=0.004", "--runs", "2", "--out", out, *extra),
                 "results.csv in it is not from a sweep (no sweep.json)")
     assert (out / "results.csv").read_text() == "my own results\n" and sorted(os.listdir(out)) == ["results.csv"]
 
@@ -194,7 +194,7 @@ def test_a_point_missing_its_csv_is_recomputed(tmp_path):
 def test_retries_without_cluster_refused(tmp_path):
     for command in ("eval", "sweep"):
         extra = ["--set", "decision.pid_w.kp=0.004"] if command == "sweep" else []
-        refused(cli(command, *extra, "--runs", "2", "--retries", "3", "--out", tmp_path / "o"),
+        refused(cli_here(command, *extra, "--runs", "2", "--retries", "3", "--out", tmp_path / "o"),
                 "--retries needs --cluster")
 
 
@@ -205,6 +205,6 @@ def test_a_key_only_images_read_needs_the_rendered_camera(tmp_path):
             check_keys_matter(["decision.pid_w.kp", key], "analytic")
         check_keys_matter([key], "rendered")
     check_keys_matter(["detectorx.a", "sim.real_lights"], "analytic")  # only those keys and their insides
-    refused(cli("sweep", "--set", "detector.min_area_px=5,50", "--runs", "2", "--out", tmp_path / "o"),
+    refused(cli_here("sweep", "--set", "detector.min_area_px=5,50", "--runs", "2", "--out", tmp_path / "o"),
             "--set detector.min_area_px: has no effect with the analytic camera")
     assert not (tmp_path / "o").exists()

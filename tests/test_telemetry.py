@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clitools import cli_here
 from mcap.reader import make_reader
 from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
@@ -186,10 +187,10 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     rec = tmp_path / "r.mcap"
     rec.write_bytes(b"precious")
     args = ["sim", "--camera", "rendered", "--start=0,-60,90", "--out", str(tmp_path / "o"), "--no-plots"]
-    r = _vdock(*args, "--record", str(rec))
+    r = cli_here(*args, "--record", str(rec))  # in-process, as the recording run below
     assert r.returncode == 2 and "exists" in r.stderr and "--force" in r.stderr and r.stderr.count("\n") == 1
     assert rec.read_bytes() == b"precious"
-    r = _vdock(*args, "--record", str(tmp_path / "folder"))
+    r = cli_here(*args, "--record", str(tmp_path / "folder"))
     assert r.returncode == 2 and ".mcap" in r.stderr
     os.chmod(rec, 0o640)
     link = tmp_path / "link.mcap"
@@ -198,7 +199,7 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     assert link.is_symlink() and rec.read_bytes()[:8] == b"\x89MCAP0\r\n" and (rec.stat().st_mode & 0o777) == 0o640
     assert not list(tmp_path.glob(".*.partial"))
     args2 = [a if a != str(tmp_path / "o") else str(tmp_path / "o2") for a in args]
-    r = _vdock(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
+    r = cli_here(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
     assert r.returncode == 2 and "--video" in r.stderr  # failed before the first cycle: no recording left
     assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob(".*.partial"))
 
