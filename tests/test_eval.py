@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+from clitools import cli_here
+
 from vdock.config import Config
 from vdock.sim.evaluation import EvalSettings, errors_of, plan_run, report, run_many, wilson
 
@@ -66,7 +68,7 @@ def test_cli_json_report_and_plots(tmp_path):
     assert rep["runs"] == 12
     for p in ("eval_map.png", "eval_errors.png", "runs.csv", "report.json"):
         assert (tmp_path / p).exists()
-    bad = subprocess.run([sys.executable, "-m", "vdock.cli", "eval", "--runs", "0"], capture_output=True, text=True)
+    bad = cli_here("eval", "--runs", "0")  # in-process: refused before any work
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
