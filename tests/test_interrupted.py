@@ -135,8 +135,7 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     out = tmp_path / "sw"
     assert cli("sweep", "--set", "decision.pid_w.kp=0.003,0.008", "--runs", "2", "--out", out).returncode == 0
     before = snapshot(out)
-    # 20 runs a point: the second point has 18 runs to go (seconds) when it is interrupted after 2
-    second = ["--set", "failure.max_retries=1,3", "--runs", "20", "--seed", "4", "--out", out]
+    second = ["--set", "failure.max_retries=1,3", "--runs", "40", "--seed", "4", "--out", out]
     p = _start("sweep", *second, "--force")
     deadline = time.monotonic() + 120
 
