@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from clitools import ROOT, cli, earlier_run, refused, snapshot
+from clitools import ROOT, cli, cli_here, earlier_run, refused, snapshot
 from vdock.config import Config
 from vdock.runlog import EVAL_FILES
 from vdock.sim.evaluation import EvalSettings, run_many
@@ -245,7 +245,9 @@ def test_unusable_addresses_refused_fast_and_without_a_client(tmp_path):
                          ("127.0.0.1:1", "connection refused at 127.0.0.1:1"),
                          ("tcp://no-such-host.invalid:8786", "cannot resolve host no-such-host.invalid")):
         t0 = time.monotonic()
-        refused(cli("eval", "--runs", "2", "--cluster", addr, "--out", tmp_path / "o"), needle)
+        # a scheme is refused as the address is read (in-process); connecting, real processes
+        run = cli_here if needle.startswith("the scheme") else cli
+        refused(run("eval", "--runs", "2", "--cluster", addr, "--out", tmp_path / "o"), needle)
         assert time.monotonic() - t0 < 10, addr
     assert not (tmp_path / "o").exists()
 

@@ -11,7 +11,7 @@ import sys
 import time
 
 import pytest
-from clitools import ROOT, as_from_a_terminal, cli, earlier_run, snapshot
+from clitools import ROOT, as_from_a_terminal, cli, cli_here, earlier_run, snapshot
 
 from vdock.errors import InputError
 from vdock.fileio import RunFolder
@@ -67,7 +67,7 @@ def test_eval_force_interrupted_keeps_the_earlier_run_and_the_finished_runs(tmp_
     assert 3 <= len(kept) < 400 and all(r["docked"] in ("0", "1") and r["t_s"] for r in kept)
     assert {k: v for k, v in snapshot(out).items() if k != partial.name} == before  # the earlier run, whole
     if sig == signal.SIGINT:  # the next run (with --force) replaces both: the earlier run's files and the partial
-        again = cli("eval", "--runs", "2", "--out", out, "--force")
+        again = cli_here("eval", "--runs", "2", "--out", out, "--force")  # in-process
         assert again.returncode == 0, again.stderr
         assert sorted(q.name for q in out.iterdir()) == ["eval_errors.png", "eval_map.png", "notes.txt",
                                                          "report.json", "runs.csv"]
@@ -154,7 +154,7 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     now = snapshot(out)
     assert {k: v for k, v in now.items() if k in before and k != "sweep.json"} == \
         {k: v for k, v in before.items() if k != "sweep.json"}  # the earlier results, plot and points
-    resumed = cli("sweep", *second)  # the new sweep is now the folder's: no --force needed
+    resumed = cli_here("sweep", *second)  # in-process; the new sweep is now the folder's: no --force needed
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert "1 computed, 1 reused" in resumed.stdout, resumed.stdout
     names = sorted(q.name for q in out.iterdir())

@@ -1,8 +1,9 @@
 """Nothing a user has is lost: outputs that exist are refused unless --force, inputs are never
 outputs, unwritable places are refused before any work, writes keep symlinks and modes.
 
-The refusals run in-process (``cli_here``); the runs that write, and the refusal of a video name
-no writer takes, are real ``vdock`` processes."""
+The refusals, and a command run again in the same test, run in-process (``cli_here``); each
+test's first run that writes, and the refusal of a video name no writer takes, are real ``vdock``
+processes."""
 
 import math
 import os
@@ -76,7 +77,7 @@ def test_sim_refuses_an_earlier_run_and_force_does_not_mix_runs(tmp_path):
     assert {"log.csv", "summary.json", "trajectory.png"} <= set(before)
     refused(cli_here("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out, "--no-plots"), "--force")
     assert snapshot(out) == before
-    r = cli("sim", "--camera", "analytic", "--start=-10,-110,85", "--out", out, "--no-plots", "--force")
+    r = cli_here("sim", "--camera", "analytic", "--start=-10,-110,85", "--out", out, "--no-plots", "--force")
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["log.csv", "notes.txt", "summary.json"]  # old plots gone
     assert (out / "notes.txt").read_text() == "mine\n"
@@ -128,12 +129,12 @@ def test_detect_annotates_same_named_inputs_apart(tmp_path):
     before = snapshot(ann)
     refused(cli_here("detect", *paths, "--annotate", ann), "exists; add --force")
     assert snapshot(ann) == before
-    assert cli("detect", *paths, "--annotate", ann, "--force").returncode == 0
+    assert cli_here("detect", *paths, "--annotate", ann, "--force").returncode == 0
     # annotating a folder into itself: an output may never be an input
     one = tmp_path / "one"
     one.mkdir()
     cv2.imwrite(str(one / "b.png"), cv2.imread(str(paths[0])))
-    assert cli("detect", one, "--annotate", one).returncode == 0
+    assert cli_here("detect", one, "--annotate", one).returncode == 0
     refused(cli_here("detect", one, "--annotate", one, "--force"), "is an input")
 
 
@@ -163,7 +164,7 @@ def test_marker_out(tmp_path):
     target.chmod(0o600)
     link = tmp_path / "link.svg"
     link.symlink_to(target)
-    assert cli("marker", "--out", link, "--force").returncode == 0
+    assert cli_here("marker", "--out", link, "--force").returncode == 0
     assert link.is_symlink() and target.read_text().lstrip().startswith("<?xml")
     assert stat.S_IMODE(target.stat().st_mode) == 0o600
 

@@ -45,7 +45,7 @@ def test_grid_ranked_plotted_and_resumed(tmp_path):
 
     # the same sweep again: nothing recomputed, the points untouched
     before = {p.name: digest(p) for p in (out / "points").iterdir()}
-    again = cli("sweep", *GRID, "--out", out)
+    again = cli_here("sweep", *GRID, "--out", out)  # the reruns in-process
     assert again.returncode == 0, again.stderr[-2000:]
     assert "0 computed, 4 reused" in again.stdout
     assert {p.name: digest(p) for p in (out / "points").iterdir()} == before
@@ -54,7 +54,7 @@ def test_grid_ranked_plotted_and_resumed(tmp_path):
     # interrupted after 3 points (one point's JSON missing): only that one is run again
     missing = out / "points" / f"{point['id']}.json"
     missing.unlink()
-    resumed = cli("sweep", *GRID, "--out", out)
+    resumed = cli_here("sweep", *GRID, "--out", out)
     assert resumed.returncode == 0 and "1 computed, 3 reused" in resumed.stdout, resumed.stdout
     assert json.loads(missing.read_text())["report"] == direct
 
@@ -68,7 +68,7 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     second = ["--set", "decision.pid_w.kp=0.008,0.005", "--runs", "3"]
     refused(cli_here("sweep", *second, "--out", out), "holds another sweep (2 points over decision.pid_w.kp)")
     assert snapshot(out) == old
-    r = cli("sweep", *second, "--out", out, "--force")
+    r = cli_here("sweep", *second, "--out", out, "--force")
     assert r.returncode == 0 and "1 computed, 1 reused" in r.stdout, (r.stdout, r.stderr[-2000:])
     assert (out / "notes.txt").read_text() == "mine"
     ids = {p["id"] for p in json.loads((out / "sweep.json").read_text())["points"]}
@@ -186,7 +186,7 @@ def test_a_point_missing_its_csv_is_recomputed(tmp_path):
     csv_file = sorted((out / "points").glob("*.csv"))[0]
     before = csv_file.read_text()
     csv_file.unlink()
-    r = cli(*args)
+    r = cli_here(*args)  # the rerun in-process
     assert r.returncode == 0 and "1 computed, 1 reused" in r.stdout, (r.stdout, r.stderr[-2000:])
     assert csv_file.read_text() == before
 

@@ -346,7 +346,7 @@ def test_live_port_in_use_is_one_line_exit_2(tmp_path):
                    "--record", str(rec))
     assert r.returncode == 2 and "in use" in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert not rec.exists() and not list(tmp_path.glob(".*.partial"))
-    r = _vdock("sim", "--out", str(tmp_path / "o"), "--live", "nohost:")
+    r = cli_here("sim", "--out", tmp_path / "o", "--live", "nohost:")  # refused as it is read: in-process
     assert r.returncode == 2 and "[HOST:]PORT" in r.stderr and r.stderr.count("\n") == 1
 
 

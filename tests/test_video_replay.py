@@ -6,6 +6,7 @@ import sys
 
 import cv2
 import numpy as np
+from clitools import cli_here
 
 from vdock.cli import main
 from vdock.runlog import read_rows
@@ -60,7 +61,10 @@ def test_bad_videos(tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     for path, needle in ((tmp_path / "missing.mp4", "no such file"), (junk, "not a readable video"),
                          (cut, "truncated"), (tmp_path, "is a folder")):
-        r = subprocess.run([sys.executable, "-m", "vdock.cli", "video", str(path)], capture_output=True, text=True)
+        if not path.is_file():  # missing, a folder: refused before any decoding, in-process
+            r = cli_here("video", path)
+        else:  # a real process: what the decoder says on stderr counts
+            r = subprocess.run([sys.executable, "-m", "vdock.cli", "video", str(path)], capture_output=True, text=True)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (path, r.stderr)
         assert r.stderr.strip().count("\n") == 0
 
@@ -76,8 +80,7 @@ def test_record_then_replay(tmp_path, near_docking):
         text = next(a for a in make_reader(fh).iter_attachments() if a.name == "config.yaml").data.decode()
     alt.write_text(re.sub(r"edge_halfwidth_px: \d+", "edge_halfwidth_px: 3", text))
     assert alt.read_text() != text
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec), "--config", str(alt)],
-                       capture_output=True, text=True)
+    r = cli_here("replay", rec, "--config", alt)  # the second replay in-process
     assert r.returncode == 1 and "features differ in" in r.stdout and "cycle " in r.stdout
 
 
