@@ -18,3 +18,11 @@ def near_docking(tmp_path_factory) -> dict:
     assert main(["sim", "--scenario", str(d / "near.yaml"), "--out", str(d / "o"), "--record", str(d / "rec.mcap"),
                  "--no-plots"]) == 0
     return {"mcap": d / "rec.mcap", "log": d / "o" / "log.csv"}
+
+
+@pytest.fixture(scope="session")
+def near_folder(tmp_path_factory, near_docking):
+    """That docking as the recording folder of earlier versions (FFV1 frames.mkv, cycles.csv,
+    config.yaml: clitools.folder_recording); read, or copied, by the tests that use it."""
+    from clitools import folder_recording
+    return folder_recording(near_docking["mcap"], tmp_path_factory.mktemp("folder") / "rec")

@@ -186,10 +186,8 @@ def test_json_output_is_strict():
 
 # ------------------------------------------------------------------ replay of a damaged recording
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory, near_docking):
-    from clitools import folder_recording
-    # the recording folder of earlier versions (cycles.csv) made from the shared docking's MCAP
-    return folder_recording(near_docking["mcap"], tmp_path_factory.mktemp("rec") / "rec")
+def recording(near_folder):
+    return near_folder  # the recording folder of earlier versions (cycles.csv) made from the shared docking
 
 
 def _cell(line, i, text):

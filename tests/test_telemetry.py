@@ -178,7 +178,8 @@ def _bad(tmp_path, good: Path):
 
 def test_bad_recordings_one_line_exit_2(recording, tmp_path):
     for path, needle in _bad(tmp_path, recording["fox"]).items():
-        r = _vdock("replay", str(path))
+        # a missing file is refused before anything is read: in-process; the damaged files in real processes
+        r = _vdock("replay", str(path)) if path.exists() else cli_here("replay", path)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (path, r.stderr)
         assert r.stderr.count("\n") == 1, r.stderr
 
@@ -204,25 +205,21 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob(".*.partial"))
 
 
-def test_folder_recordings_still_replay(recording, tmp_path):
+def test_folder_recordings_still_replay(recording, near_folder, tmp_path):
     """An old recording folder (FFV1 frames + cycles.csv) made from the MCAP's frames and rows replays
-    with no differences."""
-    import cv2
+    with no differences.  The FFV1 frames and config.yaml are the shared folder's (conftest.near_folder,
+    made from this MCAP by clitools.folder_recording); the cycles.csv here has the rows' own columns."""
+    import shutil
 
-    from vdock.config import dump_yaml
     from vdock.runlog import CsvLog
     from vdock.telemetry.mcap_read import McapRecording
 
-    rec = McapRecording(recording["fox"])
     d = tmp_path / "old"
     d.mkdir()
-    (d / "config.yaml").write_text(dump_yaml(rec.config))
-    video = cv2.VideoWriter(str(d / "frames.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 10.0, (640, 480))
-    rows = []
-    for img, row in rec.frames():
-        video.write(img)
-        rows.append(row)
-    video.release()
+    for name in ("config.yaml", "frames.mkv"):
+        shutil.copyfile(near_folder / name, d / name)
+    rec = McapRecording(recording["fox"])
+    rows = [row for _, row in rec.frames()]
     rec.close()
     with CsvLog(d / "cycles.csv", list(rows[0]), digits=17) as log:  # as the folder format wrote it
         for row in rows:
