@@ -75,19 +75,30 @@ CAUSE = {"servo": "servo", "serial": "servo", "base feedback": "feedback silent"
 def test_fault_stops_the_base_within_200ms(cfg, tmp_path, name):
     cfg.runtime.on_fault = "exit"
     rig = Rig(cfg, tmp_path)
-    inject = {}
+    inject, seen, ready, over = {}, {"rows": 0, "Adistance": False}, threading.Event(), threading.Event()
 
-    def fire():
-        inject["t"] = time.monotonic()
-        FAULTS[name](rig)
+    def watch(row, frame, det):  # the loop's cycles: the robot drives in Adistance, 20 rows logged
+        seen["rows"] += 1
+        seen["Adistance"] |= row["state"] == "Adistance"
+        if seen["rows"] >= 20 and seen["Adistance"] and abs(rig.agx.v) > 0.01:
+            ready.set()
 
-    timer = threading.Timer(1.5, fire)
+    def fire():  # from another thread, as soon as that holds (it took a fixed 1.5 s wait before)
+        if ready.wait(5.0) and not over.is_set():
+            inject["t"] = time.monotonic()
+            FAULTS[name](rig)
+
+    rig.loop.on_cycle = watch
+    timer = threading.Thread(target=fire)
     timer.start()
     try:
         rep = rig.loop.run(max_time_s=6.0)
     finally:
-        timer.cancel()
+        over.set()
+        ready.set()
+        timer.join()
         rig.close()
+    assert "t" in inject, f"no fault injected: {seen}"
     moving = [v for t, v, w in rig.agx.commands if t < inject["t"] and abs(v) > 0.01]
     assert moving, "the robot was not moving before the fault"
     dt = _zero_after(rig.agx, inject["t"])
