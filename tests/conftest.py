@@ -21,6 +21,13 @@ def near_docking(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="session")
+def near_replay(near_docking):
+    """``vdock replay`` of that recording (a real process), run once for the tests that check it."""
+    from clitools import cli
+    return cli("replay", near_docking["mcap"])
+
+
+@pytest.fixture(scope="session")
 def near_folder(tmp_path_factory, near_docking):
     """That docking as the recording folder of earlier versions (FFV1 frames.mkv, cycles.csv,
     config.yaml: clitools.folder_recording); read, or copied, by the tests that use it."""

@@ -222,11 +222,11 @@ def test_replay_refuses_a_damaged_cycles_log(capsys, tmp_path, recording, edit, 
     _refused(capsys, "replay", str(rec), needle=needle)
 
 
-def test_replay_of_the_undamaged_recording(capsys, recording, near_docking):
+def test_replay_of_the_undamaged_recording(capsys, recording, near_replay):
     rc, out, _ = _run(capsys, "replay", str(recording))
     assert rc == 0 and "no differences" in out
-    rc, out, _ = _run(capsys, "replay", str(near_docking["mcap"]))
-    assert rc == 0 and "no differences" in out
+    # the MCAP it was made from: its replay is run once for this test and test_video_replay's (conftest)
+    assert near_replay.returncode == 0 and "no differences" in near_replay.stdout, near_replay.stderr
 
 
 # ------------------------------------------------------------------ devices

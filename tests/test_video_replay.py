@@ -69,9 +69,9 @@ def test_bad_videos(tmp_path):
         assert r.stderr.strip().count("\n") == 0
 
 
-def test_record_then_replay(tmp_path, near_docking):
+def test_record_then_replay(tmp_path, near_docking, near_replay):
     rec = near_docking["mcap"]  # `vdock sim --record` of a rendered docking from 110 cm (conftest)
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
+    r = near_replay  # `vdock replay` of it
     assert r.returncode == 0 and "no differences" in r.stdout, r.stdout + r.stderr
     alt = tmp_path / "alt.yaml"
     import re
