@@ -27,10 +27,12 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
 def cli_here(*args, cwd=None) -> subprocess.CompletedProcess:
     """``vdock args`` run in this process by ``vdock.cli.main``, answered as ``cli`` answers: for a
     refusal vdock makes before any work (an argument, a config or scenario file, an output
-    place), where a second interpreter adds only its start (~1.7 s, mostly imports) to each check;
-    test_bad_input and test_property_cli check refusals so too.  Warnings are put on stderr as a
-    fresh interpreter shows them, so ``refused`` still counts them as lines; an exception escapes
-    to the test, as the traceback a process would print would fail it."""
+    place), or a command a test runs again after a real process of it, where a second interpreter
+    adds only its start (~1.7 s, mostly imports); test_bad_input and test_property_cli check
+    refusals in-process too.  Warnings are put on stderr as a fresh interpreter shows them, so
+    ``refused`` still counts them as lines; an exception escapes to the test, as the traceback a
+    process would print would fail it.  Kept to real processes (``cli``): signals, clusters,
+    decoding damaged files, and each test's first run of a command."""
     from vdock.cli import main
     argv = [str(a) for a in args]
     out, err = io.StringIO(), io.StringIO()
@@ -47,6 +49,8 @@ def cli_here(*args, cwd=None) -> subprocess.CompletedProcess:
                     rc = main(argv)
                 except SystemExit as exc:  # argparse
                     rc = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+                    if isinstance(exc.code, str):
+                        err.write(exc.code + "\n")  # as the interpreter prints it
         finally:
             os.chdir(here)
     said = "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in shown)
