@@ -186,13 +186,8 @@ def test_json_output_is_strict():
 
 # ------------------------------------------------------------------ replay of a damaged recording
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    d = tmp_path_factory.mktemp("rec")
-    (d / "near.yaml").write_text("start: [10, -110, 95]\n")
-    assert main(["sim", "--scenario", str(d / "near.yaml"), "--out", str(d / "o"), "--record", str(d / "rec.mcap"),
-                 "--no-plots"]) == 0
-    from clitools import folder_recording
-    return folder_recording(d / "rec.mcap", d / "rec")  # the recording folder of earlier versions: cycles.csv
+def recording(near_folder):
+    return near_folder  # the recording folder of earlier versions (cycles.csv) made from the shared docking
 
 
 def _cell(line, i, text):
@@ -227,11 +222,11 @@ def test_replay_refuses_a_damaged_cycles_log(capsys, tmp_path, recording, edit, 
     _refused(capsys, "replay", str(rec), needle=needle)
 
 
-def test_replay_of_the_undamaged_recording(capsys, recording):
+def test_replay_of_the_undamaged_recording(capsys, recording, near_replay):
     rc, out, _ = _run(capsys, "replay", str(recording))
     assert rc == 0 and "no differences" in out
-    rc, out, _ = _run(capsys, "replay", str(recording.with_name("rec.mcap")))
-    assert rc == 0 and "no differences" in out
+    # the MCAP it was made from: its replay is run once for this test and test_video_replay's (conftest)
+    assert near_replay.returncode == 0 and "no differences" in near_replay.stdout, near_replay.stderr
 
 
 # ------------------------------------------------------------------ devices

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clitools import cli_here
 from mcap.reader import make_reader
 from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
@@ -42,18 +43,14 @@ def _vdock(*args, **kw):
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    """One rendered docking recorded (foxglove schemas) and once more with ROS 2 schemas."""
+def recording(tmp_path_factory, near_docking):
+    """One rendered docking recorded (foxglove schemas: the shared one, conftest.near_docking) and once
+    more with ROS 2 schemas."""
     d = tmp_path_factory.mktemp("rec")
-    sc = _near(d)
-    out = {}
-    for name, extra in (("fox", []), ("ros2", ["--ros2"])):
-        rec = d / f"{name}.mcap"
-        assert main(["sim", "--scenario", str(sc), "--out", str(d / name), "--record", str(rec), "--no-plots",
-                     *extra]) == 0
-        out[name] = rec
-    out["log"] = read_rows(d / "fox" / "log.csv")
-    return out
+    rec = d / "ros2.mcap"
+    assert main(["sim", "--scenario", str(_near(d)), "--out", str(d / "ros2"), "--record", str(rec), "--no-plots",
+                 "--ros2"]) == 0
+    return {"fox": near_docking["mcap"], "ros2": rec, "log": read_rows(near_docking["log"])}
 
 
 def _summary(path):
@@ -181,7 +178,8 @@ def _bad(tmp_path, good: Path):
 
 def test_bad_recordings_one_line_exit_2(recording, tmp_path):
     for path, needle in _bad(tmp_path, recording["fox"]).items():
-        r = _vdock("replay", str(path))
+        # a missing file is refused before anything is read: in-process; the damaged files in real processes
+        r = _vdock("replay", str(path)) if path.exists() else cli_here("replay", path)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (path, r.stderr)
         assert r.stderr.count("\n") == 1, r.stderr
 
@@ -190,10 +188,10 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     rec = tmp_path / "r.mcap"
     rec.write_bytes(b"precious")
     args = ["sim", "--camera", "rendered", "--start=0,-60,90", "--out", str(tmp_path / "o"), "--no-plots"]
-    r = _vdock(*args, "--record", str(rec))
+    r = cli_here(*args, "--record", str(rec))  # in-process, as the recording run below
     assert r.returncode == 2 and "exists" in r.stderr and "--force" in r.stderr and r.stderr.count("\n") == 1
     assert rec.read_bytes() == b"precious"
-    r = _vdock(*args, "--record", str(tmp_path / "folder"))
+    r = cli_here(*args, "--record", str(tmp_path / "folder"))
     assert r.returncode == 2 and ".mcap" in r.stderr
     os.chmod(rec, 0o640)
     link = tmp_path / "link.mcap"
@@ -202,30 +200,26 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     assert link.is_symlink() and rec.read_bytes()[:8] == b"\x89MCAP0\r\n" and (rec.stat().st_mode & 0o777) == 0o640
     assert not list(tmp_path.glob(".*.partial"))
     args2 = [a if a != str(tmp_path / "o") else str(tmp_path / "o2") for a in args]
-    r = _vdock(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
+    r = cli_here(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
     assert r.returncode == 2 and "--video" in r.stderr  # failed before the first cycle: no recording left
     assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob(".*.partial"))
 
 
-def test_folder_recordings_still_replay(recording, tmp_path):
+def test_folder_recordings_still_replay(recording, near_folder, tmp_path):
     """An old recording folder (FFV1 frames + cycles.csv) made from the MCAP's frames and rows replays
-    with no differences."""
-    import cv2
+    with no differences.  The FFV1 frames and config.yaml are the shared folder's (conftest.near_folder,
+    made from this MCAP by clitools.folder_recording); the cycles.csv here has the rows' own columns."""
+    import shutil
 
-    from vdock.config import dump_yaml
     from vdock.runlog import CsvLog
     from vdock.telemetry.mcap_read import McapRecording
 
-    rec = McapRecording(recording["fox"])
     d = tmp_path / "old"
     d.mkdir()
-    (d / "config.yaml").write_text(dump_yaml(rec.config))
-    video = cv2.VideoWriter(str(d / "frames.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 10.0, (640, 480))
-    rows = []
-    for img, row in rec.frames():
-        video.write(img)
-        rows.append(row)
-    video.release()
+    for name in ("config.yaml", "frames.mkv"):
+        shutil.copyfile(near_folder / name, d / name)
+    rec = McapRecording(recording["fox"])
+    rows = [row for _, row in rec.frames()]
     rec.close()
     with CsvLog(d / "cycles.csv", list(rows[0]), digits=17) as log:  # as the folder format wrote it
         for row in rows:
@@ -349,7 +343,7 @@ def test_live_port_in_use_is_one_line_exit_2(tmp_path):
                    "--record", str(rec))
     assert r.returncode == 2 and "in use" in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert not rec.exists() and not list(tmp_path.glob(".*.partial"))
-    r = _vdock("sim", "--out", str(tmp_path / "o"), "--live", "nohost:")
+    r = cli_here("sim", "--out", tmp_path / "o", "--live", "nohost:")  # refused as it is read: in-process
     assert r.returncode == 2 and "[HOST:]PORT" in r.stderr and r.stderr.count("\n") == 1
 
 

@@ -6,6 +6,7 @@ import sys
 
 import cv2
 import numpy as np
+from clitools import cli_here
 
 from vdock.cli import main
 from vdock.runlog import read_rows
@@ -60,18 +61,17 @@ def test_bad_videos(tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     for path, needle in ((tmp_path / "missing.mp4", "no such file"), (junk, "not a readable video"),
                          (cut, "truncated"), (tmp_path, "is a folder")):
-        r = subprocess.run([sys.executable, "-m", "vdock.cli", "video", str(path)], capture_output=True, text=True)
+        if not path.is_file():  # missing, a folder: refused before any decoding, in-process
+            r = cli_here("video", path)
+        else:  # a real process: what the decoder says on stderr counts
+            r = subprocess.run([sys.executable, "-m", "vdock.cli", "video", str(path)], capture_output=True, text=True)
         assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (path, r.stderr)
         assert r.stderr.strip().count("\n") == 0
 
 
-def test_record_then_replay(tmp_path):
-    sc = tmp_path / "near.yaml"
-    sc.write_text("start: [10, -110, 95]\n")
-    rec = tmp_path / "rec.mcap"
-    assert main(["sim", "--scenario", str(sc), "--out", str(tmp_path / "o"), "--record", str(rec),
-                 "--no-plots"]) == 0
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec)], capture_output=True, text=True)
+def test_record_then_replay(tmp_path, near_docking, near_replay):
+    rec = near_docking["mcap"]  # `vdock sim --record` of a rendered docking from 110 cm (conftest)
+    r = near_replay  # `vdock replay` of it
     assert r.returncode == 0 and "no differences" in r.stdout, r.stdout + r.stderr
     alt = tmp_path / "alt.yaml"
     import re
@@ -80,8 +80,7 @@ def test_record_then_replay(tmp_path):
         text = next(a for a in make_reader(fh).iter_attachments() if a.name == "config.yaml").data.decode()
     alt.write_text(re.sub(r"edge_halfwidth_px: \d+", "edge_halfwidth_px: 3", text))
     assert alt.read_text() != text
-    r = subprocess.run([sys.executable, "-m", "vdock.cli", "replay", str(rec), "--config", str(alt)],
-                       capture_output=True, text=True)
+    r = cli_here("replay", rec, "--config", alt)  # the second replay in-process
     assert r.returncode == 1 and "features differ in" in r.stdout and "cycle " in r.stdout
 
 
