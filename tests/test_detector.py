@@ -403,3 +403,13 @@ def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(
                                    explain=True)
     assert not d.features.B_f
     assert any("colour and white band do not all end at its border" in w for w in d.explain)  # --explain says so
+
+
+def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds(cfg):
+    """Rendered real-light view (seed 0, view 257 of the accuracy set: a pair, dl 28.4 px; crop put
+    back): glare lights the middle of the black band, so judged against the red's references the
+    green left of it is no green and L was not looked for.  The green has the banding of its
+    own: L is found at its truth (73.96 px)."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("pair_green_hidden_from_the_reds_glared_black_band.png",
+                                                  (20, 130))).features
+    assert f.u_B == pytest.approx(109.01, abs=0.5) and f.u_L == pytest.approx(73.96, abs=0.5)

@@ -22,18 +22,23 @@ import math
 import numpy as np
 from numba import njit
 
+def _nodes(lo: float, deg: int) -> tuple[float, float, np.ndarray]:
+    """Chebyshev nodes on [lo, 1] for a degree-``deg`` interpolation (close to the least maximum
+    error): (mid, half, z), the nodes being mid + half z."""
+    return (1.0 + lo) / 2, (1.0 - lo) / 2, np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+
+
 def _fit(f, lo: float, deg: int) -> tuple[float, float, np.ndarray]:
-    """A polynomial for ``f`` on [lo, 1] in z = (t - mid) / half: (mid, half, coefficients high first),
-    interpolating at Chebyshev nodes (close to the least maximum error)."""
-    mid, half = (1.0 + lo) / 2, (1.0 - lo) / 2
-    z = np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+    """A polynomial for ``f`` on [lo, 1] in z = (t - mid) / half: (mid, half, coefficients high first)."""
+    mid, half, z = _nodes(lo, deg)
     return mid, half, np.polyfit(z, f(mid + half * z), deg).astype(np.float32)
 
 
 def _fit_t(f, lo: float, deg: int) -> np.ndarray:
-    """A polynomial for ``f`` on [lo, 1] in t itself (coefficients high first, float32), interpolating
-    at Chebyshev nodes: one operation a value fewer than in z, and as exact in float32 at degree 9."""
-    t = (1.0 + lo) / 2 + (1.0 - lo) / 2 * np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+    """A polynomial for ``f`` on [lo, 1] in t itself (coefficients high first, float32): one
+    operation a value fewer than in z, and as exact in float32 at degree 8 (tested)."""
+    mid, half, z = _nodes(lo, deg)
+    t = mid + half * z
     return np.polyfit(t, f(t), deg).astype(np.float32)
 
 
@@ -169,9 +174,7 @@ def _linear_row(img, y, cur, lut, shadow, blob, alpha, ax, ay, row):
             r2[i] = decode(s2[i], zb, za, dc) * ((base * c2[i] - v2[i]) * f)
         s2, r2, c2, v2, x2 = src[3 * lo:3 * hi], row[3 * lo:], cg3[3 * lo:], vx3[3 * lo:], xs3[3 * lo:]
         for i in range(s2.shape[0]):
-            t = min(max(t0 + x2[i] * ca, np.float32(0.0)), one)
-            g = (base * c2[i] - v2[i]) * (one - fade * (t * t * (np.float32(3.0) - np.float32(2.0) * t)))
-            r2[i] = decode(s2[i], zb, za, dc) * g
+            r2[i] = decode(s2[i], zb, za, dc) * ((base * c2[i] - v2[i]) * _smooth_fade(t0 + x2[i] * ca, fade))
     else:
         for i in range(n3):
             row[i] = decode(src[i], zb, za, dc) * (base * cg3[i] - vx3[i])

@@ -180,7 +180,7 @@ class Light:
                 blob = np.array([amp, at[0] + alpha_at[0], at[1] + alpha_at[1], sig])
         if blur_px is None:
             blur_px = s * rng.uniform(0.0, 15.0) if sensor and rng.random() < 0.5 else 0.0
-        box = box_kernel(blur_px)[0] if blur_px >= 0.5 else np.ones(1, np.float32)
+        box = box_kernel(blur_px)[0] if blur_px >= 0.5 else _NO_TAPS
         taps = defocus_taps(0.2 + s * rng.uniform(0.0, 0.7)) if sensor and rng.random() < 0.5 else _NO_TAPS
         seed = int(rng.integers(1 << 31))
         alpha = _NO_ALPHA if marker_alpha is None else np.ascontiguousarray(marker_alpha, np.float32)
