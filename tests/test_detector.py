@@ -179,8 +179,10 @@ def test_a_silhouettes_yellow_may_take_its_banding_a_few_columns_out(cfg):
     for as far out as half the band, like the colour itself): B is found.  Before, the banding
     was looked for in the first three columns only and B was missed."""
     d = MarkerDetector(cfg).detect(_crop_in_frame("s1_yellow_banded_past_a_blurred_border.png", (200, 120)))
-    # truth 236.3 px; the blur (wider than the edge window) biases the edge by ~3.7 px
-    assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=5.0)
+    # truth 236.3 px.  The blur is wider than the edge window: until the window followed it out
+    # (R's blurred border widened it, test_a_blurred_border_is_followed_out_of_its_window), the
+    # edge came out where the seed put the window, 3.6 px into the blue
+    assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=0.5)
 
 
 def test_the_full_resolution_band_check_looks_past_a_blurred_border(cfg):
@@ -277,7 +279,8 @@ def test_border_step_direction_names_the_edge(monkeypatch):
 
     assert spine(300).u == pytest.approx(299.5, abs=0.01)
     assert spine(306) is None
-    monkeypatch.setattr(junctions, "BORDER_SIGN", {k: 0 for k in junctions.BORDER_SIGN})
+    # (the compiled planner's table of BORDER_SIGN, one row per pair)
+    monkeypatch.setattr(junctions, "_BORDER_SIGN", np.zeros_like(junctions._BORDER_SIGN))
     assert spine(306).u == pytest.approx(305.5, abs=0.01)  # the far edge
 
 
@@ -413,3 +416,33 @@ def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds
     f = MarkerDetector(cfg).detect(_crop_in_frame("pair_green_hidden_from_the_reds_glared_black_band.png",
                                                   (20, 130))).features
     assert f.u_B == pytest.approx(109.01, abs=0.5) and f.u_L == pytest.approx(73.96, abs=0.5)
+
+
+def _blurred_pair(edge_u: float, blur_px: float) -> np.ndarray:
+    """A red|blue border at ``edge_u`` (black band rows 20-39, colour 40-79, white 80-99),
+    area-sampled at 1/8 px and blurred horizontally by a ``blur_px`` box."""
+    from vdock.sim.nuisance import box_kernel
+    H, W, ss = 120, 200, 8
+    img = np.full((H, W, 3), 128, np.uint8)
+    left = (np.arange(W * ss) + 0.5) / ss - 0.5 < edge_u  # subsamples left of the edge
+    for y0, y1, a, b in ((20, 40, (30, 30, 30), (30, 30, 30)), (40, 80, (40, 40, 200), (200, 60, 40)),
+                         (80, 100, (235, 235, 235), (235, 235, 235))):
+        row = np.where(left[:, None], np.array(a, float), np.array(b, float))
+        img[y0:y1] = np.rint(row.reshape(W, ss, 3).mean(axis=1)).astype(np.uint8)
+    return cv2.filter2D(img, -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE) if blur_px else img
+
+
+@pytest.mark.parametrize("blur_px", [0.0, 8.0, 14.0])
+@pytest.mark.parametrize("seed_off_px", [-3, 0, 3])
+def test_a_blurred_border_is_followed_out_of_its_window(blur_px, seed_off_px):
+    """A horizontal motion blur wider than the border's edge window (11 px) fills it with the
+    ramp: its end samples are no plateaus, and the area method returns the window's centre,
+    i.e. wherever the coarse seed put it.  The window is widened while the ramp still slopes at
+    an end, up to 12 px each side: the border comes out at its place from a seed 3 px off.
+    (Before: -3.4 and +1.7 px off at a 14-px blur.)"""
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    img = _blurred_pair(100.25, blur_px)
+    red = Segment("red", 60, 40, 40 + seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    blue = Segment("blue", 100 + seed_off_px, 40, 40 - seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    f = JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue"))])[0]
+    assert f is not None and f.u == pytest.approx(100.25, abs=0.1) and f.v == pytest.approx(39.5, abs=0.1)

@@ -182,3 +182,30 @@ def test_ctrl_c_inside_a_compiled_function_is_an_interrupt_too():
             compiled_call_interrupted()
     with pytest.raises(SystemError), noted(lambda: "x"):
         raise SystemError("something else")
+
+
+def test_ctrl_c_two_compiled_calls_deep_is_an_interrupt_too():
+    """A compiled function that calls another (numba's dispatcher runs Python to box a returned
+    array) wraps the inner SystemError in its own: the sim test above met a Ctrl-C that came out
+    so (a traceback, exit 1).  The cause chain is followed; a SystemError with no Ctrl-C in its
+    chain still goes on."""
+    from vdock.errors import Interrupted, is_ctrl_c, noted
+
+    def nested():
+        try:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as ki:
+                raise SystemError("CPUDispatcher(<function plan_profiles>) returned a result with an exception set") \
+                    from ki
+        except SystemError as inner:
+            raise SystemError("CPUDispatcher(<function refine_profiles>) returned a result with an exception set") \
+                from inner
+
+    with pytest.raises(Interrupted, match="interrupted; the log so far is in x"):
+        with noted(lambda: "the log so far is in x"):
+            nested()
+    try:
+        raise SystemError("outer") from ValueError("not a Ctrl-C")
+    except SystemError as exc:
+        assert not is_ctrl_c(exc)

@@ -86,13 +86,17 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
 
     cfg = Config()
     det = MarkerDetector(cfg)
-    names = ("banded_runs", "refine_profiles")
-    before = {k: list(getattr(kernels, k).signatures) for k in names}
+    from vdock.vision import junction_kernels
+    names = [(kernels, k) for k in ("banded_runs", "refine_profiles", "class_beside", "colour_beside", "refs_where",
+                                    "column_band_class")]
+    names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
+    before = {k: list(getattr(m, k).signatures) for m, k in names}
     assert all(before.values())
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0))
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0), window=(200, 100, 440, 300))
     assert det.detect(Renderer(cfg).render(30.0, -150.0, 1.77, 0.0)).features.B_f
-    assert {k: list(getattr(kernels, k).signatures) for k in names} == before
+    assert det.detect(Renderer(cfg).render(150.0, -60.0, 2.76, 0.0)).kind == "S1"
+    assert {k: list(getattr(m, k).signatures) for m, k in names} == before
 
 
 def test_refs_where_gives_numpys_medians_over_the_class_pixels():

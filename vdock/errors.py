@@ -7,7 +7,7 @@ missing device, ...) and is reported without a traceback.
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Optional
 
 
 class VdockError(Exception):
@@ -46,11 +46,17 @@ class Interrupted(VdockError):
     exit_code = 130
 
 
-def is_ctrl_c(exc: BaseException) -> bool:
+def is_ctrl_c(exc: Optional[BaseException]) -> bool:
     """Ctrl-C, also as the SystemError a compiled (numba) function returns when the signal
-    arrives inside it ("returned a result with an exception set", caused by the KeyboardInterrupt)."""
-    return isinstance(exc, KeyboardInterrupt) or (isinstance(exc, SystemError)
-                                                  and isinstance(exc.__cause__, KeyboardInterrupt))
+    arrives inside it ("returned a result with an exception set", caused by the KeyboardInterrupt),
+    however many compiled calls deep (each wraps the one inside it)."""
+    for _ in range(8):
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        if not isinstance(exc, SystemError):
+            return False
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 @contextmanager

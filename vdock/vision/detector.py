@@ -31,7 +31,7 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs, classify_patch, column_band_class, refs_where, warm_up
+from vdock.vision.kernels import banded_runs, class_beside, colour_beside, column_band_class, refs_where, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -267,22 +267,21 @@ class MarkerDetector:
         wide = columns == slice(0, 3)
         if wide:
             columns = slice(0, int(max(5, min(8, (b - t) // 2))))
+        H, W = lab.shape[:2]
         if side == "left":
-            xs = slice(max(0, x0 - columns.stop), max(0, x0 - columns.start))
+            c0, c1 = min(W, max(0, x0 - columns.stop)), min(W, max(0, x0 - columns.start))
         else:
-            xs = slice(min(lab.shape[1], x1 + columns.start), min(lab.shape[1], x1 + columns.stop))
-        patch = lab[max(0, yt):max(0, yb), xs]
-        if patch.ndim == 3:
-            refs = self._refs(seg) if patch.size else None
-            if refs is None:
-                return False
-            patch = classify_patch(np.ascontiguousarray(patch), np.array(refs[0]), np.array(refs[1]), self._lut,
-                                   self._model[_SAT_MIN])
-        if not patch.size:
+            c0, c1 = min(W, x1 + columns.start), min(W, x1 + columns.stop)
+        y0, y1 = min(H, max(0, yt)), min(H, max(0, yb))
+        if y1 <= y0 or c1 <= c0:
             return False
-        hit = patch == cid
-        near = hit[:, :3] if side == "right" else hit[:, -3:]
-        return bool(np.count_nonzero(near) > 0.25 * near.size or (wide and (hit.mean(axis=0) >= 0.5).any()))
+        if lab.ndim == 2:
+            return class_beside(lab, y0, y1, c0, c1, cid, side == "right", wide)
+        refs = self._refs(seg)
+        if refs is None:
+            return False
+        return colour_beside(lab, y0, y1, c0, c1, cid, side == "right", wide, np.array(refs[0], np.float64),
+                             np.array(refs[1], np.float64), self._lut, self._model[_SAT_MIN])
 
     def _assemble(self, img, segs: list[Segment], cls, lab, origin) -> Detection:
         reds = [s for s in segs if s.colour == "red"]

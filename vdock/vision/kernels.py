@@ -9,6 +9,8 @@ once per install); ``NUMBA_DISABLE_JIT=1`` runs them as plain Python.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -230,19 +232,52 @@ def refs_where(kref, wref, lab, y, x, h, w, cid):
 
 
 @njit(cache=True)
-def classify_patch(patch, k, w, lut, sat_min):
-    """Colour classes of a patch's pixels after the two-point normalisation against the black
-    ``k`` and white ``w`` references of the segment it lies beside (same panel, same light)."""
-    H, W = patch.shape[0], patch.shape[1]
-    out = np.zeros((H, W), np.uint8)
-    for i in range(H):
-        for j in range(W):
-            n0 = (patch[i, j, 0] - k[0]) / max(w[0] - k[0], 1.0)
-            n1 = (patch[i, j, 1] - k[1]) / max(w[1] - k[1], 1.0)
-            n2 = (patch[i, j, 2] - k[2]) / max(w[2] - k[2], 1.0)
-            if max(n0, max(n1, n2)) >= 0.15:
-                out[i, j] = hue_class(max(n0, 0.0), max(n1, 0.0), max(n2, 0.0), lut, sat_min)
-    return out
+def _normalised_class(px, k, w, lut, sat_min):
+    """Colour class of one BGR pixel after the two-point normalisation against the black ``k``
+    and white ``w`` references (0 below 0.15 of the white in every channel: black)."""
+    n0 = (px[0] - k[0]) / max(w[0] - k[0], 1.0)
+    n1 = (px[1] - k[1]) / max(w[1] - k[1], 1.0)
+    n2 = (px[2] - k[2]) / max(w[2] - k[2], 1.0)
+    if max(n0, max(n1, n2)) >= 0.15:
+        return hue_class(max(n0, 0.0), max(n1, 0.0), max(n2, 0.0), lut, sat_min)
+    return 0
+
+
+@njit(cache=True)
+def _beside(img, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min, classify):
+    h, n = y1 - y0, x1 - x0
+    if h <= 0 or n <= 0:
+        return False
+    near = min(3, n)
+    hits, column = 0, False
+    for c in range(n):
+        cnt = 0
+        for r in range(y0, y1):
+            cl = _normalised_class(img[r, x0 + c], k, w, lut, sat_min) if classify else img[r, x0 + c, 0]
+            if cl == cid:
+                cnt += 1
+        if (c < near) if right else (c >= n - near):
+            hits += cnt
+        if wide and cnt >= 0.5 * h:
+            column = True
+    return hits > 0.25 * (near * h) or column
+
+
+@njit(cache=True)
+def class_beside(lab, y0, y1, x0, x1, cid, right, wide):
+    """Is class ``cid`` beside a segment in the rows y0:y1 and columns x0:x1 of the class image
+    ``lab`` (2-D)?  Yes when it covers over a quarter of the 3 columns nearest the segment
+    (the right side's first, the left side's last), or, if ``wide``, half of any one column."""
+    lab3 = lab.reshape(lab.shape[0], lab.shape[1], 1)
+    z = np.zeros(3)
+    return _beside(lab3, y0, y1, x0, x1, cid, right, wide, z, z, np.zeros(256, np.uint8), 0.0, False)
+
+
+@njit(cache=True)
+def colour_beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min):
+    """:func:`class_beside` on the BGR image ``small``, its pixels classified against the
+    segment's black ``k`` and white ``w`` references (same panel, same light)."""
+    return _beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min, True)
 
 
 @njit(cache=True)
@@ -370,19 +405,66 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
         for i in range(kn[n]):
             s += min(max((prof[n, i] - lo) / d, 0.0), 1.0)
         e[n] = start[n] + kn[n] - 0.5 - s
+    return prof
+
+
+@njit(cache=True)
+def _ramp_fills(prof, kn, role, sign, first, j, N, g):
+    """Does border group ``j``'s profile still slope at either end of its window, as a step
+    blurred wider than the window does (a horizontal motion blur)?  Then its end samples are
+    no plateaus, and the area method returns the window's centre.  An end slopes when its
+    rise over two samples, averaged over the group's rows, is over a tenth of the step (a ramp
+    across the window rises 2/(K-1) of it) and over three standard errors of that mean
+    (the rows' noise, which a window made wider would only add to)."""
+    K = kn[first[j]]
+    if K < 7:
+        return False
+    sd, sl, sl2, sr, sr2 = 0.0, 0.0, 0.0, 0.0, 0.0
+    c = 0
+    for n in range(first[j], N):
+        if g[n] != j:
+            break
+        if role[n] <= 1:
+            p = prof[n]
+            dl, dr = p[2] - p[0], p[K - 1] - p[K - 3]
+            sd += p[K - 1] + p[K - 2] - p[0] - p[1]
+            sl += dl
+            sl2 += dl * dl
+            sr += dr
+            sr2 += dr * dr
+            c += 1
+    if c < 3:
+        return False
+    sg = sign[first[j]]
+    d = 0.5 * sd / c
+    if sg < 0 or (sg == 0 and d < 0):
+        d, sl, sr = -d, -sl, -sr
+    if d <= 0:
+        return False
+    for s1, s2 in ((sl, sl2), (sr, sr2)):
+        mu = s1 / c
+        se = math.sqrt(max(s2 / c - mu * mu, 0.0) / (c - 1))
+        if mu > 0.1 * d and mu > 3.0 * se:
+            return True
+    return False
 
 
 @njit(cache=True)
 def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign, wts, min_contrast,
-                    role, is_border, border_mid, border_r, mean, ridge, k):
-    """Edges and grouped line fits of one frame's profiles, in up to two passes.
+                    role, is_border, border_mid, border_r, border_rmax, peer, mean, ridge, k, rms_max):
+    """Edges and grouped line fits of one frame's profiles, in up to four passes.
 
     ``role`` per profile: 0 ordinary, 1 a silhouette border's colour-band row, 2 its black
     band row, 3 its white band row.  A silhouette's band rows count only when their median edge is within
     0.5 px of the colour rows'.  After the first pass, windows found off-centre are moved
     (a border group whose line at ``border_mid`` is far from its window's centre for its
     half-width ``border_r``; a band profile whose edge is so near an end that a plateau
-    sample may be mixed) and everything is run once more.  ``start`` is updated in place.
+    sample may be mixed; a border group whose window a blurred step fills, widened towards
+    ``border_rmax``) and everything is run again, up to four passes in all.  ``start``,
+    ``kn``, ``half`` and ``border_r`` are updated in place.  A border group with a ``peer``
+    (>= 0: a silhouette's, whose background is unknown) is widened only to its peer's width.  A widened border whose line
+    then fails (no point, or an rms over ``rms_max``: texture beside a silhouette, not a
+    blur) keeps the line it had before it was widened.
     Returns per group (c0, c1, count, rms) and, (n_groups, 3), a silhouette border's rows with
     an edge in the colour band and, where they agree with it, in the black and white bands.
     """
@@ -396,8 +478,12 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     rows = np.zeros((n_groups, 3), np.int64)  # per group: colour, black and white rows with an edge
     tf = t.astype(np.float64)
     c0 = c1 = cnt = rms = np.zeros(0)
-    for it in range(2):
-        _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, e)
+    widened = np.zeros(n_groups, np.bool_)
+    before = np.zeros((n_groups, 4))  # a widened border's line before it was widened
+    rows_before = np.zeros((n_groups, 3), np.int64)
+    passes = 4
+    for it in range(passes):
+        prof = _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, e)
         for j in range(n_groups):  # silhouettes: band rows must agree with the colour rows
             if not is_border[j] or first[j] < 0:
                 continue
@@ -424,7 +510,7 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                     if role[n] >= 2 and np.isfinite(e[n]):
                         rows[j, role[n] - 1] += 1
         c0, c1, cnt, rms = fit_lines(tf, e, g, n_groups, k, mean, ridge)
-        if it == 1:
+        if it == passes - 1:
             break
         moved = False
         for j in range(n_groups):
@@ -432,6 +518,26 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                 continue
             rj = border_r[j]
             u_new = c0[j] + c1[j] * border_mid[j]
+            if peer[j] >= 0:
+                wide = border_r[peer[j]] > rj and rj < border_rmax[j]
+                r2 = min(border_rmax[j], border_r[peer[j]])
+            else:
+                wide = rj < border_rmax[j] and _ramp_fills(prof, kn, role, sign, first, j, N, g)
+                r2 = min(border_rmax[j], max(rj + 2, (3 * rj + 1) // 2))
+            if wide:
+                cu = int(np.rint(u_new)) - r2
+                if 0 <= cu <= W - (2 * r2 + 1):
+                    if not widened[j]:
+                        widened[j] = True
+                        before[j, 0], before[j, 1], before[j, 2], before[j, 3] = c0[j], c1[j], cnt[j], rms[j]
+                        rows_before[j, :] = rows[j, :]
+                    border_r[j] = r2
+                    for n in range(first[j], N):
+                        if g[n] != j:
+                            break
+                        start[n], kn[n], half[n] = cu, 2 * r2 + 1, r2
+                    moved = True
+                    continue
             cu = int(np.rint(u_new)) - rj
             centre = start[first[j]] + rj
             if abs(u_new - centre) >= max(0.75, rj - 2.5) and 0 <= cu <= W - (2 * rj + 1):
@@ -448,6 +554,10 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                     moved = True
         if not moved:
             break
+    for j in range(n_groups):
+        if widened[j] and (cnt[j] < 1 or rms[j] > rms_max) and before[j, 2] >= 1:
+            c0[j], c1[j], cnt[j], rms[j] = before[j, 0], before[j, 1], before[j, 2], before[j, 3]
+            rows[j, :] = rows_before[j, :]
     return c0, c1, cnt, rms, rows
 
 
@@ -464,7 +574,8 @@ def warm_up() -> None:
     u8 = np.zeros((8, 8, 3), np.uint8)
     lut = np.zeros(256, np.uint8)
     banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
-    classify_patch(u8, np.zeros(3), np.ones(3), lut, 0.3)
+    class_beside(np.ones((8, 8), np.uint8), 0, 2, 0, 2, 1, True, True)
+    colour_beside(u8, 0, 2, 0, 2, 1, True, True, np.zeros(3), np.ones(3), lut, 0.3)
     refs_where(u8, u8, np.ones((8, 8), np.uint8), 0, 0, 2, 2, 1)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
@@ -472,6 +583,16 @@ def warm_up() -> None:
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
                     np.full(2, 2, np.int64), yes, f64, np.zeros((2, 3)), np.ones(2), i64, one, np.zeros(1),
-                    np.zeros(1, np.int64), np.zeros(1), np.zeros(1), 3.0)
+                    np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, -1, np.int64), np.zeros(1), np.zeros(1), 3.0, 1.5)
     fit_lines(f64, f64, i64, 1, 3.0, np.zeros(1), np.zeros(1))
+    # the junction planner and assembly (vision/junction_kernels), through the refiner itself,
+    # so that they load for the very types it passes: a pair, L beside it, and a silhouette
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    img = np.zeros((40, 40, 3), np.uint8)
+    img[10:30, 20:] = 200
+    red = Segment("red", 8, 10, 12, 20, 9.5, 9.5, 29.5, 29.5, 1.0)
+    blue = Segment("blue", 20, 10, 12, 20, 9.5, 9.5, 29.5, 29.5, 1.0)
+    JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue")),
+                                    JunctionJob(None, red, ("green", "red"), need_bottom=False)])
+    JunctionRefiner(5).refine(img, [JunctionJob(None, blue, ("bg", "blue"))])
     _warm = True
