@@ -23,7 +23,7 @@ from vdock.benchmark import Marker
 from vdock.camera_model import VirtualCamera
 from vdock.config import Config
 from vdock.sim.accuracy import _visible
-from vdock.sim.real_light import SiteCamera
+from vdock.sim.real_light import SiteCamera, detector_config
 from vdock.sim.renderer import Renderer
 from vdock.vision.pipeline import VisionPipeline
 from vdock.vision.tracker import camera_rate
@@ -63,7 +63,7 @@ def run(cfg: Config, seeds: list[int], n: int, frames: int, light: float) -> Non
         tot = {"off": [0, 0, 0, 0], "on": [0, 0, 0, 0]}  # visible, found, wrong, frames
         adapted = 0
         for i in range(n):
-            pipes = {"off": VisionPipeline(cfg), "on": VisionPipeline(on)}
+            pipes = {"off": VisionPipeline(detector_config(cfg, light)), "on": VisionPipeline(detector_config(on, light))}
             for img, truth, vis, rate, dt in sequence(cfg, sd * 1000 + i, frames, light):
                 for name, p in pipes.items():
                     _, det = p.process(img, dt, rate)

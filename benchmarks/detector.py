@@ -25,7 +25,7 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.sim.nuisance import Nuisance
-from vdock.sim.real_light import SiteCamera
+from vdock.sim.real_light import SiteCamera, detector_config
 from vdock.sim.renderer import Renderer
 from vdock.vision.detector import MarkerDetector
 
@@ -164,7 +164,7 @@ def main() -> None:
     global LIGHT
     LIGHT = args.light
     cv2.setNumThreads(1)
-    cfg = Config()
+    cfg = detector_config(Config(), LIGHT)  # the simulated camera's response (sim/real_light)
     det = MarkerDetector(cfg)
     rng = np.random.default_rng(1)
     imgs = [paste_tag(f, rng) for f in frames(cfg, args.frames)]

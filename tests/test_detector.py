@@ -181,8 +181,10 @@ def test_a_silhouettes_yellow_may_take_its_banding_a_few_columns_out(cfg):
     d = MarkerDetector(cfg).detect(_crop_in_frame("s1_yellow_banded_past_a_blurred_border.png", (200, 120)))
     # truth 236.3 px.  The blur is wider than the edge window: until the window followed it out
     # (R's blurred border widened it, test_a_blurred_border_is_followed_out_of_its_window), the
-    # edge came out where the seed put the window, 3.6 px into the blue
-    assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=0.5)
+    # edge came out where the seed put the window, 3.6 px into the blue.  Now 2.1 px into it in
+    # linear light (the default sRGB response), 0.07 px with the levels read as light: the navy
+    # blue brightens across the panel, so its side of the ramp has no plateau in the window
+    assert d.kind == "S1" and d.features.u_B == pytest.approx(236.3, abs=2.5)
 
 
 def test_the_full_resolution_band_check_looks_past_a_blurred_border(cfg):
@@ -446,3 +448,49 @@ def test_a_blurred_border_is_followed_out_of_its_window(blur_px, seed_off_px):
     blue = Segment("blue", 100 + seed_off_px, 40, 40 - seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
     f = JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue"))])[0]
     assert f is not None and f.u == pytest.approx(100.25, abs=0.1) and f.v == pytest.approx(39.5, abs=0.1)
+
+
+def _silhouette_blurred_in_light(edge_u: float, blur_px: float) -> np.ndarray:
+    """A dark grey background | bright blue border at ``edge_u`` (black band rows 20-39, colour
+    40-79, white 80-99), area-sampled at 1/8 px, blurred horizontally by a ``blur_px`` box in
+    linear light and written in sRGB levels, as a camera does."""
+    from vdock import srgb
+    from vdock.sim.nuisance import box_kernel
+    H, W, ss = 120, 200, 8
+    img = np.full((H, W, 3), srgb.decode(128 / 255.0))
+    left = (np.arange(W * ss) + 0.5) / ss - 0.5 < edge_u
+    for y0, y1, a, b in ((20, 40, (30, 30, 30), (30, 30, 30)), (40, 80, (40, 40, 40), (230, 90, 30)),
+                         (80, 100, (235, 235, 235), (235, 235, 235))):
+        row = np.where(left[:, None], srgb.decode(np.array(a) / 255.0), srgb.decode(np.array(b) / 255.0))
+        img[y0:y1] = row.reshape(W, ss, 3).mean(axis=1)
+    lin = cv2.filter2D(img.astype(np.float32), -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)
+    return np.clip(np.rint(255.0 * srgb.encode(lin)), 0, 255).astype(np.uint8)
+
+
+def test_a_border_is_located_in_linear_light():
+    """A motion blur mixes light, and a camera writes the mix through its tone curve: a 6-px
+    blurred step from a dark background to a bright blue, left in sRGB levels, is no longer
+    symmetric, and the area method put the silhouette's border 0.86 px towards the dark side.
+    With ``camera.response`` "srgb" (the default) the border rows are decoded to light first:
+    within 0.05 px.  ("linear", for a raw sensor, reads the levels as light.)"""
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    img = _silhouette_blurred_in_light(100.25, 6.0)
+    blue = Segment("blue", 100, 40, 40, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    job = JunctionJob(None, blue, ("bg", "blue"))
+    srgb_u = JunctionRefiner(5, response="srgb").refine(img, [job])[0].u
+    levels_u = JunctionRefiner(5, response="linear").refine(img, [job])[0].u
+    assert srgb_u == pytest.approx(100.25, abs=0.05)
+    assert levels_u < 100.25 - 0.5
+
+
+def test_the_simulated_camera_sets_the_response_the_detector_reads(cfg):
+    """The real-light camera model blurs light and encodes it in sRGB; the ideal renderer mixes
+    and blurs levels.  A detector reading the simulator's frames takes the simulated camera's
+    response, whatever the configured one (sim/real_light.detector_config)."""
+    from vdock.sim.real_light import detector_config
+    assert cfg.camera.response == "srgb"
+    assert detector_config(cfg, 1.0) is cfg and detector_config(cfg, 0.5).camera.response == "srgb"
+    ideal = detector_config(cfg, 0.0)
+    assert ideal.camera.response == "linear" and cfg.camera.response == "srgb"  # a copy
+    assert MarkerDetector(ideal)._refiner.tone[200] == 200.0
+    assert MarkerDetector(cfg)._refiner.tone[200] == pytest.approx(255.0 * ((200 / 255 + 0.055) / 1.055) ** 2.4)

@@ -84,6 +84,9 @@ class CameraConfig:
     gain: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)
     white_balance_k: Optional[float] = _f(None, gt=0, hi=20000)  # manual white balance (auto white balance off)
     lock_auto: bool = _f(False)  # auto exposure and white balance off, keeping the values they settled on
+    # how the camera's levels follow the light: "srgb" (webcams, a tone curve: undone before a
+    # border is located, since a motion blur mixes light, not levels) or "linear" (a raw sensor)
+    response: str = _f("srgb", choices=("srgb", "linear"))
 
     def matrix(self):
         import numpy as np

@@ -59,6 +59,10 @@ def run(args) -> int:
 
     if args.record:
         cfg.runtime.rate_hz = 1.0 / cfg.sim.dt_s
+    if camera == "rendered":  # what the detector reads is the simulated camera's response (sim/real_light),
+        from vdock.sim.real_light import detector_config  # and a recording's config says so for its replay
+
+        cfg = detector_config(cfg, cfg.sim.real_light)
     sink = sinks_from_args(cfg, args, f"vdock sim {sc.name}")  # refuses an existing --record unless --force
     source = None
     with ExitStack() as stack:

@@ -17,7 +17,7 @@ from vdock.benchmark import Marker
 from vdock.config import Config
 from vdock.features import Features
 from vdock.sim.nuisance import Nuisance
-from vdock.sim.real_light import EFFECTS, Light, PrintLook, palette_config
+from vdock.sim.real_light import EFFECTS, Light, PrintLook, detector_config, palette_config
 from vdock.sim.renderer import Renderer
 from vdock.camera_model import VirtualCamera
 
@@ -164,7 +164,7 @@ def evaluate(cfg: Config, n: int = 300, seed: int = 0, detector=None, light: flo
     """The detector's score on ``n`` seeded views (``light``: real-light severity, 0 = ideal colours)."""
     from vdock.vision.detector import MarkerDetector
 
-    det = detector or MarkerDetector(cfg)
+    det = detector or MarkerDetector(detector_config(cfg, light))
     sc = Score()
     for i, v in enumerate(sample_views(cfg, n, seed, light=light, effects=effects)):
         sc.add(i, v, det.detect(v.image).features)

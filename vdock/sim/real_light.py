@@ -32,6 +32,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from vdock.srgb import decode as srgb_decode
 from vdock.sim.light_kernels import curves, expose, noise_bank
 from vdock.sim.nuisance import box_kernel
 
@@ -49,8 +50,7 @@ def blackbody_rgb(kelvin: float) -> np.ndarray:
         r = 255.0 if t <= 66 else 329.698727446 * (t - 60) ** -0.1332047592
         g = 99.4708025861 * math.log(t) - 161.1195681661 if t <= 66 else 288.1221695283 * (t - 60) ** -0.0755148492
         b = 255.0 if t >= 66 else (0.0 if t <= 19 else 138.5177312231 * math.log(t - 10) - 305.0447927307)
-        rgb = np.clip(np.array([r, g, b]) / 255.0, 0.0, 1.0)
-        return np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+        return srgb_decode(np.clip(np.array([r, g, b]) / 255.0, 0.0, 1.0))
 
     return srgb(kelvin) / srgb(6500.0)
 
@@ -264,6 +264,21 @@ def palette_config(cfg, look: PrintLook):
     c2 = copy.deepcopy(cfg)
     for k, v in look.colours.items():
         setattr(c2.benchmark.colours, k, [float(x) for x in v])
+    return c2
+
+
+def detector_config(cfg, severity: float):
+    """``cfg`` as a detector reading this simulator's frames needs it: the real-light camera
+    model blurs light and encodes it with the sRGB curve (``camera.response`` "srgb"); the ideal
+    renderer mixes and blurs levels, a camera whose levels follow the light ("linear").  The
+    simulated camera is the one whose response counts, whatever the configured (real) one's."""
+    import copy
+
+    response = "srgb" if severity > 0 else "linear"
+    if cfg.camera.response == response:
+        return cfg
+    c2 = copy.deepcopy(cfg)
+    c2.camera.response = response
     return c2
 
 

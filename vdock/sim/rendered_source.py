@@ -14,7 +14,7 @@ from vdock.errors import InputError
 from vdock.features import Features
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.pose_refresher import RobotState
-from vdock.sim.real_light import SiteCamera
+from vdock.sim.real_light import SiteCamera, detector_config
 from vdock.sim.renderer import Renderer
 from vdock.vision.annotate import annotate
 from vdock.vision.pipeline import VisionPipeline
@@ -61,7 +61,7 @@ class RenderedSource:
         self.cfg = cfg
         self.site = SiteCamera.of(cfg, seed)
         self.renderer = Renderer(self.site.cfg, seed=seed, clutter=clutter)
-        self.pipeline = VisionPipeline(cfg)
+        self.pipeline = VisionPipeline(detector_config(cfg, self.site.light.severity))
         self.rng = np.random.default_rng(seed + 1)
         self.nuisance_strength = nuisance
         self.base = Nuisance.random(np.random.default_rng(seed + 2), nuisance)  # fixed lighting for the run

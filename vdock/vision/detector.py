@@ -104,7 +104,8 @@ class MarkerDetector:
         warm_up()  # load the compiled kernels now, not in the first frame
         keep_freed_memory()  # a frame's few 230 KB arrays: no page faults for each new frame
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
-                                        vertical_slope=self._vertical_slope if self._undistort else None)
+                                        vertical_slope=self._vertical_slope if self._undistort else None,
+                                        response=cfg.camera.response)
 
     def _vertical_slope(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """du/dv at raw pixels (u, v) of the distorted image of a vertical line (lens model)."""

@@ -19,6 +19,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from vdock.srgb import light_of_levels
 from vdock.vision.junction_kernels import assemble_fits, plan_profiles
 from vdock.vision.kernels import refine_profiles
 
@@ -153,9 +154,12 @@ class JunctionRefiner:
     RAMP_MAX_PX = 12  # the widest border window's half-width: a 15-px motion blur and its plateaus
 
     def __init__(self, edge_halfwidth_px: int, max_rms_px: float = 1.5, border_slope_sd: float = 0.01,
-                 vertical_slope: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None):
+                 vertical_slope: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
+                 response: str = "srgb"):
         """``vertical_slope(u, v)``: du/dv of the image of a vertical line through raw pixel (u, v),
-        the border's prior slope (None: 0, an undistorted camera)."""
+        the border's prior slope (None: 0, an undistorted camera).  ``response``: how the camera's
+        levels follow the light (:mod:`vdock.srgb`); borders are located in linear light."""
+        self.tone = light_of_levels(response)
         self.r_cfg = int(edge_halfwidth_px)
         self.max_rms_px = float(max_rms_px)
         self.ridge = (EDGE_NOISE_PX / float(border_slope_sd)) ** 2
@@ -201,7 +205,7 @@ class JunctionRefiner:
         # borders need contrast too: a window on one colour (a seed that missed) has no edge
         fa, fb, cnt, rms, nrows = refine_profiles(
             np.ascontiguousarray(img), start, ti, g, len(gjob), vertical, kn, half, pooled, sg, wts, min_contrast,
-            role, is_border, mid, rad, rmax, peer, mean, ridge, 3.0, self.max_rms_px)
+            role, is_border, mid, rad, rmax, peer, mean, ridge, 3.0, self.max_rms_px, self.tone)
         res = assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_bottom, jmid, jh,
                             self.max_rms_px).tolist()
         return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res]

@@ -362,43 +362,64 @@ def fit_lines(t, e, g, n_groups, k, mean, ridge):
 
 
 @njit(cache=True)
-def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, e):
-    """The area-method edge of every profile, in pixels along it, into ``e`` (NaN: no edge).
+def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, tone, e):
+    """The area-method edge of every profile, in pixels along it, into ``e`` (NaN: no edge);
+    returns the profiles (N x max kn).
 
     Profile n samples ``kn[n]`` pixels from ``start[n]`` down column ``t[n]`` (``vertical``)
-    or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``.  The levels either side
+    or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``; a row's (a border's)
+    after ``tone``, the linear light of each level: a motion blur mixes light, not the levels
+    of a camera's tone curve, and the area method is exact only for a mix (a step blurred by
+    15 px, left in sRGB levels, comes out up to ~3 px towards its darker side).  The levels either side
     are the means of its first and last two samples (the end samples alone in a window of 5
     or fewer, which a blurred edge fills), pooled over the profiles of its group
     unless ``pooled`` is False for it.  A profile whose levels differ by less than
-    ``min_contrast`` in the direction ``sign`` (+1 rising, -1 falling, 0 either) has no edge."""
+    ``min_contrast`` camera levels in the direction ``sign`` (+1 rising, -1 falling, 0 either)
+    has no edge."""
     H, W = img.shape[0], img.shape[1]
     N = start.shape[0]
     kmax = kn.max()
     prof = np.zeros((N, kmax))
-    a, b = np.empty(N), np.empty(N)
-    ga, gb, gn = np.zeros(n_groups), np.zeros(n_groups), np.zeros(n_groups)
+    a, b, ae, be = np.empty(N), np.empty(N), np.zeros(N), np.zeros(N)
+    ga, gb, gae, gbe, gn = (np.zeros(n_groups), np.zeros(n_groups), np.zeros(n_groups), np.zeros(n_groups),
+                            np.zeros(n_groups))
     for n in range(N):
-        for i in range(kn[n]):
+        w0, w1, w2 = wts[n, 0], wts[n, 1], wts[n, 2]
+        k = kn[n]
+        ends = 1 if k <= 5 else 2  # a window squeezed by a strip: the end samples are the nearest to a plateau
+        for i in range(k):
             if vertical[n]:
                 rr, cc = min(max(start[n] + i, 0), H - 1), t[n]
             else:
                 rr, cc = t[n], min(max(start[n] + i, 0), W - 1)
-            prof[n, i] = img[rr, cc, 0] * wts[n, 0] + img[rr, cc, 1] * wts[n, 1] + img[rr, cc, 2] * wts[n, 2]
-        if kn[n] <= 5:  # a window squeezed by a strip: the end samples are the nearest to a plateau
-            a[n] = 2.0 * prof[n, 0]
-            b[n] = 2.0 * prof[n, kn[n] - 1]
+            p0, p1, p2 = img[rr, cc, 0], img[rr, cc, 1], img[rr, cc, 2]
+            v = p0 * w0 + p1 * w1 + p2 * w2
+            prof[n, i] = v if vertical[n] else tone[p0] * w0 + tone[p1] * w1 + tone[p2] * w2
+            if i < ends:
+                ae[n] += v
+            elif i >= k - ends:
+                be[n] += v
+        if k <= 5:
+            a[n], b[n] = 2.0 * prof[n, 0], 2.0 * prof[n, k - 1]
+            ae[n], be[n] = 2.0 * ae[n], 2.0 * be[n]
         else:
             a[n] = prof[n, 0] + prof[n, 1]
-            b[n] = prof[n, kn[n] - 2] + prof[n, kn[n] - 1]
-        ga[g[n]] += a[n]
-        gb[g[n]] += b[n]
-        gn[g[n]] += 1.0
+            b[n] = prof[n, k - 2] + prof[n, k - 1]
+        gi = g[n]
+        ga[gi] += a[n]
+        gb[gi] += b[n]
+        gae[gi] += ae[n]
+        gbe[gi] += be[n]
+        gn[gi] += 1.0
     for n in range(N):
         if pooled[n]:
-            a[n], b[n] = ga[g[n]] / gn[g[n]], gb[g[n]] / gn[g[n]]
+            gi = g[n]
+            a[n], b[n] = ga[gi] / gn[gi], gb[gi] / gn[gi]
+            ae[n], be[n] = gae[gi] / gn[gi], gbe[gi] / gn[gi]
+        de = 0.5 * (be[n] - ae[n])  # the contrast, in the camera's levels
         lo, hi = 0.5 * a[n], 0.5 * b[n]
         d = hi - lo
-        if (abs(d) if sign[n] == 0 else d * sign[n]) < min_contrast[n]:
+        if (abs(de) if sign[n] == 0 else de * sign[n]) < min_contrast[n] or d * de <= 0.0:
             e[n] = np.nan
             continue
         s = 0.0
@@ -451,7 +472,7 @@ def _ramp_fills(prof, kn, role, sign, first, j, N, g):
 
 @njit(cache=True)
 def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign, wts, min_contrast,
-                    role, is_border, border_mid, border_r, border_rmax, peer, mean, ridge, k, rms_max):
+                    role, is_border, border_mid, border_r, border_rmax, peer, mean, ridge, k, rms_max, tone):
     """Edges and grouped line fits of one frame's profiles, in up to four passes.
 
     ``role`` per profile: 0 ordinary, 1 a silhouette border's colour-band row, 2 its black
@@ -464,7 +485,8 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     ``kn``, ``half`` and ``border_r`` are updated in place.  A border group with a ``peer``
     (>= 0: a silhouette's, whose background is unknown) is widened only to its peer's width.  A widened border whose line
     then fails (no point, or an rms over ``rms_max``: texture beside a silhouette, not a
-    blur) keeps the line it had before it was widened.
+    blur) keeps the line it had before it was widened.  ``tone``: the linear light of each
+    level, for the border rows (:func:`_edges`).
     Returns per group (c0, c1, count, rms) and, (n_groups, 3), a silhouette border's rows with
     an edge in the colour band and, where they agree with it, in the black and white bands.
     """
@@ -483,7 +505,7 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     rows_before = np.zeros((n_groups, 3), np.int64)
     passes = 4
     for it in range(passes):
-        prof = _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, e)
+        prof = _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, tone, e)
         for j in range(n_groups):  # silhouettes: band rows must agree with the colour rows
             if not is_border[j] or first[j] < 0:
                 continue
@@ -583,7 +605,8 @@ def warm_up() -> None:
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
                     np.full(2, 2, np.int64), yes, f64, np.zeros((2, 3)), np.ones(2), i64, one, np.zeros(1),
-                    np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, -1, np.int64), np.zeros(1), np.zeros(1), 3.0, 1.5)
+                    np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, -1, np.int64), np.zeros(1), np.zeros(1), 3.0, 1.5,
+                    np.arange(256, dtype=np.float64))
     fit_lines(f64, f64, i64, 1, 3.0, np.zeros(1), np.zeros(1))
     # the junction planner and assembly (vision/junction_kernels), through the refiner itself,
     # so that they load for the very types it passes: a pair, L beside it, and a silhouette
