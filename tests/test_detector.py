@@ -494,3 +494,14 @@ def test_the_simulated_camera_sets_the_response_the_detector_reads(cfg):
     assert ideal.camera.response == "linear" and cfg.camera.response == "srgb"  # a copy
     assert MarkerDetector(ideal)._refiner.tone[200] == 200.0
     assert MarkerDetector(cfg)._refiner.tone[200] == pytest.approx(255.0 * ((200 / 255 + 0.055) / 1.055) ** 2.4)
+
+
+def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg):
+    """Rendered real-light frame (seed 0 run 42 of `vdock eval --camera rendered --light 1`, 40 cm
+    from the dock, facing it; crop put back): glare leaves the blue panel its banding in a
+    10-px strip at R only, so there is no pair, and both the strip (an S1 with yellow beside it)
+    and the whole red (an S2 with green beside it) score alike.  The strip went first and put B
+    67 px right, on the strip's edge, three gates running, and the run failed.  Now the larger
+    segment goes first: B at its truth (309.5 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s1_strip_of_a_glared_blue_beside_a_whole_red.png", (190, 80)))
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(309.5, abs=1.0)

@@ -307,7 +307,8 @@ class MarkerDetector:
             if id(r) not in paired_r:
                 bonus = 1.0 if self._neighbour(lab, r, "left", 3, origin) else 0.0
                 cands.append((r.score + bonus, "S2", r, None))
-        cands.sort(key=lambda c: -c[0])
+        # equal standing: the larger segment first (a pair by its two)
+        cands.sort(key=lambda c: (-c[0], -sum(s.w * s.h for s in c[2:] if s is not None)))
         for _, kind, r, b in cands[:4]:
             det = self._refine_all(img, kind, r, b, cls, lab, origin)
             if det is not None:
