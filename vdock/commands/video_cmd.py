@@ -15,9 +15,6 @@ from vdock.control.decision import DecisionMaker
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output, check_outputs_differ
 from vdock.runlog import CsvLog
-from vdock.vision.annotate import annotate
-from vdock.vision.pipeline import VisionPipeline
-from vdock.vision.tracker import camera_rate
 
 VIDEO_FIELDS = ("frame", "t_s", "B_f", "L_found", "R_found", "u_L", "u_B", "u_R", "dl", "state", "v_cmd_cm_s",
                 "w_cmd_rad_s", "servo_cmd_deg")
@@ -67,6 +64,11 @@ def run(args) -> int:
 
 
 def _run(args, cfg, path: Path, video_tmp, csv_tmp) -> int:
+    # (here, not at the top: the parser imports every command, and these take a second)
+    from vdock.vision.annotate import annotate
+    from vdock.vision.pipeline import VisionPipeline
+    from vdock.vision.tracker import camera_rate
+
     cap = open_video(path)
     total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
     fps = cap.get(cv2.CAP_PROP_FPS) or cfg.camera.fps
