@@ -420,18 +420,24 @@ def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds
     assert f.u_B == pytest.approx(109.01, abs=0.5) and f.u_L == pytest.approx(73.96, abs=0.5)
 
 
-def _blurred_pair(edge_u: float, blur_px: float) -> np.ndarray:
-    """A red|blue border at ``edge_u`` (black band rows 20-39, colour 40-79, white 80-99),
-    area-sampled at 1/8 px and blurred horizontally by a ``blur_px`` box."""
+def _banded_border(edge_u: float, blur_px: float, left_bgr: tuple, right_bgr: tuple, in_light: bool = False):
+    """A border at ``edge_u`` between two colours (black band rows 20-39, colour 40-79, white
+    80-99), area-sampled at 1/8 px and blurred horizontally by a ``blur_px`` box: mixed and
+    blurred in the levels, or, ``in_light``, in linear light and written in sRGB levels, as a
+    camera does."""
+    from vdock import srgb
     from vdock.sim.nuisance import box_kernel
+    to, back = (srgb.decode, srgb.encode) if in_light else ((lambda x: x), (lambda x: x))
     H, W, ss = 120, 200, 8
-    img = np.full((H, W, 3), 128, np.uint8)
+    img = np.full((H, W, 3), to(128 / 255.0), np.float32)
     left = (np.arange(W * ss) + 0.5) / ss - 0.5 < edge_u  # subsamples left of the edge
-    for y0, y1, a, b in ((20, 40, (30, 30, 30), (30, 30, 30)), (40, 80, (40, 40, 200), (200, 60, 40)),
+    for y0, y1, a, b in ((20, 40, (30, 30, 30), (30, 30, 30)), (40, 80, left_bgr, right_bgr),
                          (80, 100, (235, 235, 235), (235, 235, 235))):
-        row = np.where(left[:, None], np.array(a, float), np.array(b, float))
-        img[y0:y1] = np.rint(row.reshape(W, ss, 3).mean(axis=1)).astype(np.uint8)
-    return cv2.filter2D(img, -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE) if blur_px else img
+        row = np.where(left[:, None], to(np.array(a) / 255.0), to(np.array(b) / 255.0))
+        img[y0:y1] = row.reshape(W, ss, 3).mean(axis=1)
+    if blur_px:
+        img = cv2.filter2D(img, -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)
+    return np.clip(np.rint(255.0 * back(img)), 0, 255).astype(np.uint8)
 
 
 @pytest.mark.parametrize("blur_px", [0.0, 8.0, 14.0])
@@ -443,28 +449,11 @@ def test_a_blurred_border_is_followed_out_of_its_window(blur_px, seed_off_px):
     an end, up to 12 px each side: the border comes out at its place from a seed 3 px off.
     (Before: -3.4 and +1.7 px off at a 14-px blur.)"""
     from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
-    img = _blurred_pair(100.25, blur_px)
+    img = _banded_border(100.25, blur_px, (40, 40, 200), (200, 60, 40))
     red = Segment("red", 60, 40, 40 + seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
     blue = Segment("blue", 100 + seed_off_px, 40, 40 - seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
     f = JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue"))])[0]
     assert f is not None and f.u == pytest.approx(100.25, abs=0.1) and f.v == pytest.approx(39.5, abs=0.1)
-
-
-def _silhouette_blurred_in_light(edge_u: float, blur_px: float) -> np.ndarray:
-    """A dark grey background | bright blue border at ``edge_u`` (black band rows 20-39, colour
-    40-79, white 80-99), area-sampled at 1/8 px, blurred horizontally by a ``blur_px`` box in
-    linear light and written in sRGB levels, as a camera does."""
-    from vdock import srgb
-    from vdock.sim.nuisance import box_kernel
-    H, W, ss = 120, 200, 8
-    img = np.full((H, W, 3), srgb.decode(128 / 255.0))
-    left = (np.arange(W * ss) + 0.5) / ss - 0.5 < edge_u
-    for y0, y1, a, b in ((20, 40, (30, 30, 30), (30, 30, 30)), (40, 80, (40, 40, 40), (230, 90, 30)),
-                         (80, 100, (235, 235, 235), (235, 235, 235))):
-        row = np.where(left[:, None], srgb.decode(np.array(a) / 255.0), srgb.decode(np.array(b) / 255.0))
-        img[y0:y1] = row.reshape(W, ss, 3).mean(axis=1)
-    lin = cv2.filter2D(img.astype(np.float32), -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)
-    return np.clip(np.rint(255.0 * srgb.encode(lin)), 0, 255).astype(np.uint8)
 
 
 def test_a_border_is_located_in_linear_light():
@@ -474,7 +463,7 @@ def test_a_border_is_located_in_linear_light():
     With ``camera.response`` "srgb" (the default) the border rows are decoded to light first:
     within 0.05 px.  ("linear", for a raw sensor, reads the levels as light.)"""
     from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
-    img = _silhouette_blurred_in_light(100.25, 6.0)
+    img = _banded_border(100.25, 6.0, (40, 40, 40), (230, 90, 30), in_light=True)  # dark grey | bright blue
     blue = Segment("blue", 100, 40, 40, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
     job = JunctionJob(None, blue, ("bg", "blue"))
     srgb_u = JunctionRefiner(5, response="srgb").refine(img, [job])[0].u

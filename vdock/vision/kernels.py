@@ -369,8 +369,8 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
     Profile n samples ``kn[n]`` pixels from ``start[n]`` down column ``t[n]`` (``vertical``)
     or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``; a row's (a border's)
     after ``tone``, the linear light of each level: a motion blur mixes light, not the levels
-    of a camera's tone curve, and the area method is exact only for a mix (a step blurred by
-    15 px, left in sRGB levels, comes out up to ~3 px towards its darker side).  The levels either side
+    of a camera's tone curve, and the area method is exact only for a mix (a dark-to-bright step
+    blurred by 14 px in light, read as sRGB levels, came out 2.2 px towards its dark side).  The levels either side
     are the means of its first and last two samples (the end samples alone in a window of 5
     or fewer, which a blurred edge fills), pooled over the profiles of its group
     unless ``pooled`` is False for it.  A profile whose levels differ by less than
