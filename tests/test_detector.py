@@ -377,8 +377,9 @@ def test_a_lone_colour_box_whose_bands_go_on_past_its_edge_is_no_silhouette(cfg)
     floor, a pink blob under it.  The floor above it passes for a black band and the blob for a
     white one, with the marker's heights (the blob leaves the frame), but the floor goes on past
     the box's left edge: no B.  With the heights alone this was a false S1 at 297.9 px."""
-    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_lone_blue_box_on_a_floor.png",
-                                                         (230, 200))).features.B_f
+    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_lone_blue_box_on_a_floor.png", (230, 200)), explain=True)
+    assert not d.features.B_f
+    assert any("colour and white band do not all end at its border" in w for w in d.explain)  # --explain says so
 
 
 def test_spurs_are_cut_from_a_segments_box():
@@ -403,11 +404,11 @@ def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(
     passes for a blue band between the black and the white, with the marker's heights, and both
     discs end at the candidate's border (79 and 89 levels across it).  The floor goes on past
     it (2 levels across): no B.  With the black and white checked alone this was an S1 at
-    333.4 px, dl 73 px, that the robot chased for 225 s, 12 m away from the dock."""
-    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_floor_between_a_dark_and_a_light_disc.png", (280, 180)),
-                                   explain=True)
-    assert not d.features.B_f
-    assert any("colour and white band do not all end at its border" in w for w in d.explain)  # --explain says so
+    333.4 px, dl 73 px, that the robot chased for 225 s, 12 m away from the dock.  (Since the
+    floor's two banded pieces are grown into one, the border refinement already rejects it;
+    the lone blue box on a floor pins the check that the bands end at the border.)"""
+    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_floor_between_a_dark_and_a_light_disc.png",
+                                                         (280, 180))).features.B_f
 
 
 def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds(cfg):
@@ -418,6 +419,26 @@ def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds
     f = MarkerDetector(cfg).detect(_crop_in_frame("pair_green_hidden_from_the_reds_glared_black_band.png",
                                                   (20, 130))).features
     assert f.u_B == pytest.approx(109.01, abs=0.5) and f.u_L == pytest.approx(73.96, abs=0.5)
+
+
+@pytest.mark.parametrize("name, offset, kind, u_b", [
+    # seed 0 view 82: a highlight on the red's top left cuts the colour's runs short of the
+    # black band in ten columns; the piece left of them (green beside it) went first, B 56 px left
+    ("s2_red_cut_by_a_highlight.png", (117, 30), "S2", 287.0),
+    # seed 2 view 21: a wide highlight over the blue leaves a 2-px strip at its yellow; the
+    # strip passed for an edge-on S1, B 87 px right
+    ("s1_blue_cut_by_a_highlight.png", (316, 45), "S1", 475.08),
+    # seed 5 view 247: a highlight at L leaves a 2-px strip of red beside the green, which went
+    # first (green beside it), B 62 px left, on L
+    ("s2_red_strip_split_off_by_a_highlight.png", (94, 118), "S2", 193.95),
+])
+def test_a_panel_cut_in_pieces_by_a_highlight_is_one_segment(cfg, name, offset, kind, u_b):
+    """Real-light views (a glossy print's highlight) whose panel the banded search found in
+    pieces, and the piece whose edge beside the highlight is no border gave B.  Each piece grows
+    through the columns of its own ink with the white band below, and the overlapping pieces are
+    one segment: B at its truth."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset))
+    assert d.kind == kind and d.features.u_B == pytest.approx(u_b, abs=0.5)
 
 
 def _banded_border(edge_u: float, blur_px: float, left_bgr: tuple, right_bgr: tuple, in_light: bool = False):
@@ -491,6 +512,14 @@ def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg
     10-px strip at R only, so there is no pair, and both the strip (an S1 with yellow beside it)
     and the whole red (an S2 with green beside it) score alike.  The strip went first and put B
     67 px right, on the strip's edge, three gates running, and the run failed.  Now the larger
-    segment goes first: B at its truth (309.5 px)."""
-    d = MarkerDetector(cfg).detect(_crop_in_frame("s1_strip_of_a_glared_blue_beside_a_whole_red.png", (190, 80)))
+    segment goes first: B at its truth (309.5 px).  (Since a panel's pieces grow through the
+    highlight, the strip is the whole blue and the view a pair, L and R found too; the rule
+    is checked on the pieces as the banded search gives them.)"""
+    img = _crop_in_frame("s1_strip_of_a_glared_blue_beside_a_whole_red.png", (190, 80))
+    d = MarkerDetector(cfg).detect(img)
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(309.5, abs=1.0)
+    assert d.features.u_L is not None and d.features.u_R is not None
+    pieces = MarkerDetector(cfg)
+    pieces._whole_panels = lambda segs, *args: segs  # the banded search's pieces, not grown
+    d = pieces.detect(img)
     assert d.kind == "S2" and d.features.u_B == pytest.approx(309.5, abs=1.0)

@@ -114,3 +114,45 @@ def test_refs_where_gives_numpys_medians_over_the_class_pixels():
         want = np.r_[np.median(kref[y:y + h, x:x + w][sel], axis=0), np.median(wref[y:y + h, x:x + w][sel], axis=0)]
         assert np.array_equal(got, want)
     assert len(refs_where(kref, wref, lab, 0, 0, 12, 15, 4)) == 0
+
+
+def test_refs_where_on_a_large_box_takes_a_grid_of_its_pixels():
+    """Over a few hundred class pixels the medians come from a grid of about 200 of them: within
+    a level or two of np.median over all, on a smooth light's noise."""
+    from vdock.vision.kernels import refs_where
+
+    rng = np.random.default_rng(4)
+    kref = np.clip(rng.normal(40, 5, (60, 60, 3)), 0, 255).astype(np.uint8)
+    wref = np.clip(rng.normal(200, 5, (60, 60, 3)), 0, 255).astype(np.uint8)
+    lab = (rng.random((60, 60)) < 0.7).astype(np.uint8)
+    got = refs_where(kref, wref, lab, 0, 0, 60, 60, 1)
+    sel = lab == 1
+    want = np.r_[np.median(kref[sel], axis=0), np.median(wref[sel], axis=0)]
+    assert np.abs(got - want).max() <= 2.0
+
+
+def _panel_with_a_highlight_and_a_wall():
+    """Coarse columns of one blue panel (black band rows 0-5, blue 6-13, white 14-18) whose
+    columns 4-7 have a highlight over the black band's lower four rows, and a wall of the same blue
+    (top to bottom) from column 12 on."""
+    col = lambda above: np.vstack([_column((6, 14), 4, above=above, below=WHITE, H=19), [[(90, 90, 90)]]])  # noqa: E731
+    img = np.hstack([col(BLACK)] * 4 + [col(BLACK)] * 4 + [col(BLACK)] * 4 + [np.full((20, 1, 3), COLOUR[4], np.uint8)] * 4)
+    img[2:6, 4:8] = (200, 200, 200)  # the highlight: the colour's runs there start under a light grey
+    return np.ascontiguousarray(img, dtype=np.uint8)
+
+
+def test_a_panel_cut_by_a_highlight_grows_back_whole_but_not_into_a_wall_of_its_colour():
+    """The banded search gives the panel as two pieces (columns 0-3 and 8-11); each grows
+    through the highlight's columns (its ink, the white band below) to the other, and stops at
+    the wall, under which there is no white band."""
+    from vdock.vision.kernels import banded_runs, grow_piece
+
+    img = _panel_with_a_highlight_and_a_wall()
+    lab, kref, wref = banded_runs(img, _lut(), 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.25, 0.5)
+    cols = np.flatnonzero((lab == 4).any(axis=0)).tolist()
+    assert cols == [0, 1, 2, 3, 8, 9, 10, 11]  # the pieces as the banded search gives them
+    for x in (0, 8):
+        out = grow_piece(img, lab, kref, wref, x, 6, 4, 8, 4, _lut(), 0.3)
+        assert out[:2].tolist() == [0, 12]
+        grown_end = 4 if x == 0 else 2  # the rows of the blue at the grown end
+        assert out[grown_end:grown_end + 2].tolist() == [6, 13]

@@ -19,7 +19,7 @@ Two stages:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import cv2
@@ -31,7 +31,8 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs, class_beside, colour_beside, column_band_class, refs_where, warm_up
+from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, grow_piece, refs_where,
+                                  warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -207,7 +208,65 @@ class MarkerDetector:
                     seg.coarse = (x, y, bw, bh, cid)
                     segs.append(seg)
         self._refs_of_frame = (lab, kref, wref)
-        return segs, small, lab
+        return self._whole_panels(segs, small, lab, ox, oy), small, lab
+
+    def _whole_panels(self, segs: list[Segment], small: np.ndarray, lab: np.ndarray, ox: int, oy: int) -> list[Segment]:
+        """The segments grown sideways through the columns of their panel that lost the banding
+        (:func:`vdock.vision.kernels.grow_piece`: a glossy print's highlight), and the pieces
+        of one panel that then overlap joined into one.  A piece's edge beside a highlight is
+        no border: taken for B, it put B inside the panel, 10-120 px off (13 of the 19 real-light
+        views of seeds 0-5 whose B was over 10 px off).  Each segment's black and white
+        references are taken here too."""
+        ds = self.d.downsample
+        grown = []
+        _, kref, wref = self._refs_of_frame
+        for seg in segs:
+            x, y, bw, bh, cid = seg.coarse
+            x0, x1, *rows = grow_piece(small, lab, kref, wref, x, y, bw, bh, cid, self._lut,
+                                       self._model[_SAT_MIN]).tolist()
+            if x0 < 0:
+                grown.append(seg)
+                continue
+            seg.kref, seg.wref = tuple(rows[4:7]), tuple(rows[7:])  # (what _refs would find)
+            x0, x1, rows = int(x0), int(x1), [int(r) for r in rows[:4]]
+            if x0 == x and x1 == x + bw:
+                grown.append(seg)
+                continue
+            g = replace(seg)
+            for end, (t, b) in zip("lr", (rows[:2], rows[2:])):
+                if t < 0:
+                    continue
+                # the band's rows at the new end, where they agree with the piece's end (else the
+                # piece's: the highlight lies there too)
+                top, bot = oy + t * ds - 0.5, oy + b * ds + ds - 0.5
+                tol = max(ds, 0.2 * bh * ds)
+                if abs(top - getattr(seg, "top_" + end)) <= tol and abs(bot - getattr(seg, "bot_" + end)) <= tol:
+                    setattr(g, "top_" + end, top)
+                    setattr(g, "bot_" + end, bot)
+            g.x, g.w = ox + x0 * ds, (x1 - x0) * ds
+            grown.append(g)
+        if len(grown) < 2:
+            return grown
+        out: list[Segment] = []
+        for seg in sorted(grown, key=lambda s: (s.colour, s.x)):
+            last = out[-1] if out else None
+            if (last is not None and last.colour == seg.colour and seg.x <= last.x + last.w
+                    and min(last.y + last.h, seg.y + seg.h) - max(last.y, seg.y) > 0.5 * min(last.h, seg.h)):
+                out[-1] = self._joined(last, seg)
+            else:
+                out.append(seg)
+        return out
+
+    def _joined(self, a: Segment, b: Segment) -> Segment:
+        """One segment of two overlapping pieces of a panel (``a`` starts left of ``b``)."""
+        ds = self.d.downsample
+        right = b if b.x + b.w > a.x + a.w else a
+        y = min(a.y, b.y)
+        j = replace(a if a.w * a.h >= b.w * b.h else b, x=a.x, y=y, w=right.x + right.w - a.x,
+                    h=max(a.y + a.h, b.y + b.h) - y, top_l=a.top_l, bot_l=a.bot_l, top_r=right.top_r,
+                    bot_r=right.bot_r)
+        j.score = min(1.0, (j.w / ds) * (j.h / ds) / 50.0)
+        return j
 
     def _refs(self, seg: Segment) -> Optional[tuple]:
         """``seg``'s black and white references (BGR): the medians of those its coarse pixels
@@ -380,7 +439,7 @@ class MarkerDetector:
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
-        if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None):
+        if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
@@ -566,24 +625,44 @@ class MarkerDetector:
         return c
 
     def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None,
-                  seg: Optional[Segment] = None) -> bool:
+                  seg: Optional[Segment] = None, red: Optional[Segment] = None) -> bool:
         """Full-resolution check of B's banding: a black band at least ~half as tall as the
         border line above it and a white one below, with the colour model's relations
-        (vision/kernels.band_class) to the colour band between them."""
+        (vision/kernels.band_class) to the colour band between them.
+
+        In the column next to B (:meth:`_band_column`) or, where a glossy print's highlight lies
+        over it, in the middle of B's segment (of either segment of a pair), with the band rows
+        moved along the segment's slope: a highlight makes the black band a grey there."""
+        if self._bands_ok_at(img, f, self._band_column(f, kind, blue, seg), 0.0, 0):
+            return True
+        for s in (blue, red) if kind == "pair" else (seg,):
+            if s is None or s.w < 4 * self.d.downsample:
+                continue
+            c = int(round(s.x + 0.5 * s.w - 0.5))
+            # the band's rows there, relative to B's: the coarse top and bottom lines' slopes
+            at = (c - f.u) / max(s.w, 1.0)
+            dt, db = at * (s.top_r - s.top_l), at * (s.bot_r - s.bot_l)
+            if self._bands_ok_at(img, f, c, dt, db, margin=2):
+                return True
+        return False
+
+    def _bands_ok_at(self, img: np.ndarray, f: VertexFit, c: int, dt: float, db: float, margin: int = 0) -> bool:
+        """:meth:`_bands_ok` in column ``c``, whose band top lies ``dt`` and bottom ``db`` rows
+        below B's, its rows ``margin`` rows further from the band edges."""
         H, W = img.shape[:2]
+        v, v_bottom = f.v + dt, f.v_bottom + db
         dl = f.v_bottom - f.v
         m = max(1, int(round(0.55 * dl)))
-        c = self._band_column(f, kind, blue, seg)
-        t1 = math.floor(f.v) - 1
-        b0 = math.ceil(f.v_bottom) + 2
+        t1 = math.floor(v) - 1 - margin
+        b0 = math.ceil(v_bottom) + 2 + margin
         t0, b1 = t1 - m, b0 + m
         # near the dock the black band leaves the top of the frame: check what is left of it
         t0, b1 = max(0, t0), min(H, b1)
         if not (0 <= c < W) or t1 - t0 < min(3, m) or b1 - b0 < min(3, m):
             return False
-        v0, v1 = math.ceil(f.v) + 1, math.floor(f.v_bottom)
+        v0, v1 = math.ceil(v) + 1 + margin, math.floor(v_bottom) - margin
         if v1 <= v0:
-            v0, v1 = int(round(0.5 * (f.v + f.v_bottom))), int(round(0.5 * (f.v + f.v_bottom))) + 1
+            v0, v1 = int(round(0.5 * (v + v_bottom))), int(round(0.5 * (v + v_bottom))) + 1
         # (no grey test of the black: see the kernel)
         return column_band_class(img, c, t0, t1, v0, v1, b0, b1, self._lut, *self._model[2:]) > 0
 

@@ -205,10 +205,42 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
 
 
 @njit(cache=True)
-def refs_where(kref, wref, lab, y, x, h, w, cid):
-    """The per-channel medians of ``kref`` and of ``wref`` over the pixels of the box (x, y, w, h)
-    whose class in ``lab`` is ``cid`` (6 values, black then white; empty when there are none):
-    what np.median gives, without its overhead, which was most of a segment's cost."""
+def _box_stride(lab, y, x, h, w, cid, most):
+    """The pixels of class ``cid`` in the box (x, y, w, h), and the row and column stride that
+    leaves at most about ``most`` of them (a median of a few hundred is as good a reference)."""
+    n = 0
+    for i in range(y, y + h):
+        for j in range(x, x + w):
+            if lab[i, j] == cid:
+                n += 1
+    step = 1
+    while n > most * step * step:
+        step += 1
+    return n, step
+
+
+@njit(cache=True)
+def _gather(images, lab, y, x, h, w, cid, step, vals):
+    """The channels of each of ``images`` (BGR, a tuple) at the class-``cid`` pixels of the box
+    on a grid of ``step`` into ``vals`` (channel-major, image by image); returns how many."""
+    m = 0
+    for i in range(y, y + h, step):
+        for j in range(x, x + w, step):
+            if lab[i, j] == cid:
+                q = 0
+                for img in images:
+                    for ch in range(3):
+                        vals[q, m] = img[i, j, ch]
+                        q += 1
+                m += 1
+    return m
+
+
+@njit(cache=True)
+def _box_medians(images, lab, y, x, h, w, cid):
+    """Per-channel medians of each of ``images`` (a tuple of BGR images) over the class-``cid``
+    pixels of the box (x, y, w, h), one pass for all, on a grid that leaves about 200 of them (a
+    median of a few hundred is as good a reference); empty when there are none."""
     n = 0
     for i in range(y, y + h):
         for j in range(x, x + w):
@@ -216,19 +248,26 @@ def refs_where(kref, wref, lab, y, x, h, w, cid):
                 n += 1
     if n == 0:
         return np.zeros(0)
-    vals = np.empty((6, n))
-    m = 0
-    for i in range(y, y + h):
-        for j in range(x, x + w):
-            if lab[i, j] == cid:
-                for ch in range(3):
-                    vals[ch, m] = kref[i, j, ch]
-                    vals[3 + ch, m] = wref[i, j, ch]
-                m += 1
-    out = np.empty(6)
-    for ch in range(6):
-        out[ch] = np.median(vals[ch])
+    step = 1
+    while n > 200 * step * step:
+        step += 1
+    nch = 3 * len(images)
+    vals = np.empty((nch, n))
+    m = _gather(images, lab, y, x, h, w, cid, step, vals)
+    if m == 0:  # (the grid missed them all)
+        m = _gather(images, lab, y, x, h, w, cid, 1, vals)
+    out = np.empty(nch)
+    for ch in range(nch):
+        out[ch] = np.median(vals[ch, :m])
     return out
+
+
+@njit(cache=True)
+def refs_where(kref, wref, lab, y, x, h, w, cid):
+    """The per-channel medians of ``kref`` and of ``wref`` over the pixels of the box (x, y, w, h)
+    whose class in ``lab`` is ``cid`` (6 values, black then white; empty when there are none):
+    what np.median gives, without its overhead, which was most of a segment's cost."""
+    return _box_medians((kref, wref), lab, y, x, h, w, cid)
 
 
 @njit(cache=True)
@@ -278,6 +317,124 @@ def colour_beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min):
     """:func:`class_beside` on the BGR image ``small``, its pixels classified against the
     segment's black ``k`` and white ``w`` references (same panel, same light)."""
     return _beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min, True)
+
+
+@njit(cache=True)
+def _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
+    """Does coarse column ``c`` continue a segment of class ``cid`` and normalised colour ``pc``:
+    its mid-band rows yt:yb mostly of that class and of that colour up to a grey added (a
+    highlight: the channels' differences from ``pc`` within 0.25 of each other) or taken
+    away (0.35 darker at most), and its rows wy0:wy1 (the white band below) mostly white, all against the segment's black
+    ``k`` and white ``w`` references?"""
+    n_c, n_w = 0, 0
+    for r in range(yt, yb):
+        px = small[r, c]
+        if _normalised_class(px, k, w, lut, sat_min) == cid:
+            lo, hi = 1e9, -1e9
+            for ch in range(3):
+                d = (px[ch] - k[ch]) / max(w[ch] - k[ch], 1.0) - pc[ch]
+                lo, hi = min(lo, d), max(hi, d)
+            if hi - lo <= 0.25 and lo >= -0.35:
+                n_c += 1
+    for r in range(wy0, wy1):
+        lo, hi = 1e9, -1e9
+        for ch in range(3):
+            v = (small[r, c, ch] - k[ch]) / max(w[ch] - k[ch], 1.0)
+            lo, hi = min(lo, v), max(hi, v)
+        if lo >= 0.7 and hi <= 1.4:
+            n_w += 1
+    return 2 * n_c >= yb - yt and 2 * n_w >= wy1 - wy0
+
+
+@njit(cache=True)
+def grow_segment(small, x0, x1, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min, width_max, step):
+    """The last column of a segment (coarse columns x0:x1) grown sideways (``step`` -1: left,
+    +1: right) through the columns that continue its panel (:func:`_panel_column`; one odd
+    column is skipped), up to ``width_max`` columns wide in all.
+
+    A glossy print's highlight on the black band, or across the colour, cuts the colour's
+    vertical runs short of the black band, so those columns lose the banding and a panel
+    comes out of the banded search in pieces, or as a piece: its edge beside the highlight is
+    no border.  Against a wall of the panel's own colour growth stops, since the white band
+    does not go on there."""
+    H, W = small.shape[0], small.shape[1]
+    yt, yb, wy0, wy1 = max(0, yt), min(H, yb), max(0, wy0), min(H, wy1)
+    edge = x0 if step < 0 else x1 - 1
+    if yb <= yt or wy1 <= wy0:
+        return edge
+    c, miss = edge + step, 0
+    while 0 <= c < W and ((x1 - c) if step < 0 else (c - x0 + 1)) <= width_max:
+        if _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
+            edge, miss = c, 0
+        else:
+            miss += 1
+            if miss > 1:
+                break
+        c += step
+    return edge
+
+
+@njit(cache=True)
+def _run_end(small, c, r, stop, step, cid, k, w, lut, sat_min):
+    """The last row of the run of class ``cid`` from row ``r`` of coarse column ``c`` going
+    ``step`` (-1 up, +1 down), not reaching ``stop``; one odd pixel is bridged."""
+    end, miss, i = r, 0, r + step
+    while i != stop:
+        if _normalised_class(small[i, c], k, w, lut, sat_min) == cid:
+            end, miss = i, 0
+        else:
+            miss += 1
+            if miss > 1:
+                break
+        i += step
+    return end
+
+
+@njit(cache=True)
+def colour_rows(small, c, r, r_lo, r_hi, cid, k, w, lut, sat_min):
+    """The first and last row of the run of class ``cid`` through row ``r`` of coarse column
+    ``c`` (one odd pixel is bridged), within rows r_lo:r_hi."""
+    r_lo, r_hi = max(0, r_lo), min(small.shape[0], r_hi)
+    return (_run_end(small, c, r, r_lo - 1, -1, cid, k, w, lut, sat_min),
+            _run_end(small, c, r, r_hi, 1, cid, k, w, lut, sat_min))
+
+
+@njit(cache=True)
+def grow_piece(small, lab, kref, wref, x, y, bw, bh, cid, lut, sat_min):
+    """A segment (coarse box x, y, bw, bh of class ``cid`` in ``lab``) grown to its panel, in one
+    call: its black and white references (:func:`refs_where`) and its ink's median colour,
+    normalised against them, from the pixels of the box in that class; then
+    :func:`grow_segment` to each side (a growth of one column is the mixed column at a border,
+    which the box already places, and is not taken), and at each grown end the rows of the
+    colour there (:func:`colour_rows`, one column in).  Returns [x0, x1, top_l, bot_l, top_r,
+    bot_r, black (3), white (3)], coarse pixels, the rows -1 where that end did not grow; all
+    -1 when the box holds no pixel of the class."""
+    out = np.full(12, -1.0)
+    med = _box_medians((kref, wref, small), lab, y, x, bh, bw, cid)
+    if len(med) == 0:
+        return out
+    k, w = med[:3], med[3:6]
+    out[6:] = med[:6]
+    out[0], out[1] = x, x + bw
+    if bw < 2:  # a one-column strip (a panel seen edge-on, a mixed column): no ink to go on
+        return out
+    pc = np.empty(3)
+    for ch in range(3):
+        pc[ch] = (med[6 + ch] - k[ch]) / max(w[ch] - k[ch], 1.0)
+    yt, yb = y + bh // 4, y + bh - bh // 4
+    wy0 = y + bh + (1 if bh >= 4 else 0)
+    wy1 = wy0 + max(1, int(0.3 * bh))
+    width_max = int(1.5 * bh) + 2
+    x0 = grow_segment(small, x, x + bw, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min, width_max, -1)
+    x1 = grow_segment(small, x, x + bw, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min, width_max, 1) + 1
+    mid = y + bh // 2
+    if x0 <= x - 2:
+        out[0] = x0
+        out[2], out[3] = colour_rows(small, x0 + 1, mid, y - bh // 2, y + bh + bh // 2, cid, k, w, lut, sat_min)
+    if x1 >= x + bw + 2:
+        out[1] = x1
+        out[4], out[5] = colour_rows(small, x1 - 2, mid, y - bh // 2, y + bh + bh // 2, cid, k, w, lut, sat_min)
+    return out
 
 
 @njit(cache=True)
@@ -599,6 +756,7 @@ def warm_up() -> None:
     class_beside(np.ones((8, 8), np.uint8), 0, 2, 0, 2, 1, True, True)
     colour_beside(u8, 0, 2, 0, 2, 1, True, True, np.zeros(3), np.ones(3), lut, 0.3)
     refs_where(u8, u8, np.ones((8, 8), np.uint8), 0, 0, 2, 2, 1)
+    grow_piece(u8, np.ones((8, 8), np.uint8), u8, u8, 2, 1, 2, 3, 1, lut, 0.3)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
