@@ -437,8 +437,9 @@ def test_a_panel_cut_in_pieces_by_a_highlight_is_one_segment(cfg, name, offset, 
     pieces, and the piece whose edge beside the highlight is no border gave B.  Each piece grows
     through the columns of its own ink with the white band below, and the overlapping pieces are
     one segment: B at its truth."""
-    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset))
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset), explain=True)
     assert d.kind == kind and d.features.u_B == pytest.approx(u_b, abs=0.5)
+    assert any(" grown to x=" in w for w in d.explain)  # --explain says so
 
 
 def _banded_border(edge_u: float, blur_px: float, left_bgr: tuple, right_bgr: tuple, in_light: bool = False):

@@ -244,6 +244,10 @@ class MarkerDetector:
                     setattr(g, "top_" + end, top)
                     setattr(g, "bot_" + end, bot)
             g.x, g.w = ox + x0 * ds, (x1 - x0) * ds
+            if self._why is not None:
+                self._why.append(f"{seg.colour} segment at x={seg.x:.0f}..{seg.x + seg.w:.0f} grown to "
+                                 f"x={g.x:.0f}..{g.x + g.w:.0f} through columns of its ink without the banding "
+                                 "(a highlight on the print?)")
             grown.append(g)
         if len(grown) < 2:
             return grown
