@@ -442,6 +442,31 @@ def test_a_panel_cut_in_pieces_by_a_highlight_is_one_segment(cfg, name, offset, 
     assert any(" grown to x=" in w for w in d.explain)  # --explain says so
 
 
+def test_a_silhouette_at_the_frames_edge_shows_its_border_in_its_black_or_white_band(cfg):
+    """A silhouette whose other colour would lie out of the frame is taken only when its border
+    goes on through its black or white band, as a panel's edge does.  Rendered real-light
+    frames: seed 5 view 49, an S2 red whose green is left of the frame (found, B at its truth,
+    121.80 px), and the empty scene of seed 1 view 130, a light-blue line across a dark wall at
+    the frame's right edge (an S1 at 629.3 px before, with the edge in neither band)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_at_the_frames_edge.png", (0, 52)))
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(121.80, abs=0.5)
+    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_line_at_the_frames_edge.png", (520, 220)), explain=True)
+    assert not d.features.B_f
+    assert any("would lie out of the frame" in w for w in d.explain)  # --explain says so
+
+
+def test_a_silhouettes_other_colour_counts_only_with_its_border_found(cfg):
+    """Rendered real-light empty scene (seed 2 view 65; crop put back): a navy triangle under a
+    black disc, over a lavender floor, grows until it touches a yellow box.  The yellow beside it
+    made it an S1, but the two have no border the refinement finds (R), as a panel's two colours
+    have in 957 of 960 true silhouettes; judged without it, the triangle's bands go on past its
+    edge: no B.  (An S1 at 497.6 px before.)"""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_navy_triangle_beside_a_yellow_box.png", (440, 290)),
+                                   explain=True)
+    assert not d.features.B_f
+    assert any("its yellow has no subpixel border with it (R)" in w for w in d.explain)  # --explain says so
+
+
 def _banded_border(edge_u: float, blur_px: float, left_bgr: tuple, right_bgr: tuple, in_light: bool = False):
     """A border at ``edge_u`` between two colours (black band rows 20-39, colour 40-79, white
     80-99), area-sampled at 1/8 px and blurred horizontally by a ``blur_px`` box: mixed and

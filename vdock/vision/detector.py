@@ -420,12 +420,17 @@ class MarkerDetector:
             # have the marker's heights (_refine_candidate)
             lone = not self._silhouette_plausible(img, kind, seg, other or hidden)
             edge_on = not other and self._one_column(seg)
+            # plausible only because its other colour would lie out of the frame
+            at_frame_edge = not (lone or other or hidden or self._one_column(seg))
+            # with its other colour beside it, their border must be found (L or R)
+            partner_beside = want and not edge_on
         else:
-            edge_on = lone = False
-        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone)
+            edge_on = lone = at_frame_edge = partner_beside = False
+        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone, at_frame_edge, partner_beside)
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
-                          want_r: bool, edge_on: bool, lone: bool = False) -> Optional[Detection]:
+                          want_r: bool, edge_on: bool, lone: bool = False,
+                          at_frame_edge: bool = False, partner_beside: bool = False) -> Optional[Detection]:
         b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
         jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
         names = ["B"]
@@ -445,6 +450,22 @@ class MarkerDetector:
             return None
         if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
+            return None
+        partner = {"S1": "R", "S2": "L"}.get(kind)
+        if partner_beside and res[names.index(partner)] is None:
+            # the other colour beside a silhouette is its panel's when their border is found (in
+            # 957 of 960 true silhouettes with it under real light); without it, the silhouette is
+            # judged as one without its other colour: a clutter box of that colour beside a blob
+            # has no such border with it, and made a navy triangle under a black disc a false B
+            lone = True
+            self._reject(kind, r, b, "its " + ("green" if kind == "S2" else "yellow") + " has no subpixel border with it ("
+                         + partner + "): judged as a silhouette without it")
+        if at_frame_edge and fb.black_rows < 2 and fb.white_rows < 2:
+            # the panel's edge is B's: its black and white bands end there too, and the edge shows
+            # in them against most backgrounds.  A blue line across a dark wall at the frame's edge
+            # shows it in neither (a false B on an empty scene), nor did a blob 455 px from the marker
+            self._reject(kind, r, b, "silhouette whose other colour would lie out of the frame, and whose border does "
+                                     "not go on through its black or white band")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
             self._reject(kind, r, b, "edge-on strip whose spine edge is not seen")
