@@ -8,7 +8,9 @@ Two stages:
    segment's vertical edge names the vertex, so L and R are never swapped:
    red|blue is B (S3), green|red is L, blue|yellow is R; a blue segment with
    no red to its left is B's silhouette (S1), a red one with no blue to its
-   right is B's silhouette (S2).
+   right is B's silhouette (S2).  A segment that a glossy print's highlight
+   cut into pieces (those columns lose the banding) grows back through the
+   columns of its own ink.
 2. Fine, at full resolution around each vertex: the vertical border line and
    the top and bottom band edges on each side are located to subpixel
    precision by the area method (:mod:`vdock.vision.edges`) and fitted with
