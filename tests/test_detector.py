@@ -442,17 +442,24 @@ def test_a_panel_cut_in_pieces_by_a_highlight_is_one_segment(cfg, name, offset, 
     assert any(" grown to x=" in w for w in d.explain)  # --explain says so
 
 
-def test_a_silhouette_at_the_frames_edge_shows_its_border_in_its_black_or_white_band(cfg):
+def test_a_silhouette_at_the_frames_edge_shows_its_border_in_its_colour_and_in_a_band(cfg):
     """A silhouette whose other colour would lie out of the frame is taken only when its border
-    goes on through its black or white band, as a panel's edge does.  Rendered real-light
+    shows in its colour band and goes on through its black or white band, as a panel's edge does.  Rendered real-light
     frames: seed 5 view 49, an S2 red whose green is left of the frame (found, B at its truth,
     121.80 px), and the empty scene of seed 1 view 130, a light-blue line across a dark wall at
-    the frame's right edge (an S1 at 629.3 px before, with the edge in neither band)."""
+    the frame's right edge (an S1 at 629.3 px before, with the edge in neither band).  The border
+    must show in the colour band too."""
     d = MarkerDetector(cfg).detect(_crop_in_frame("s2_at_the_frames_edge.png", (0, 52)))
     assert d.kind == "S2" and d.features.u_B == pytest.approx(121.80, abs=0.5)
     d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_line_at_the_frames_edge.png", (520, 220)), explain=True)
     assert not d.features.B_f
     assert any("would lie out of the frame" in w for w in d.explain)  # --explain says so
+    # seed 0 view 71 with the sensor's effects alone (empty): a purple wall between a green line
+    # and a light disc at the left edge, the "border" the disc's curved edge, in no colour row
+    d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_disc_under_a_purple_wall_at_the_frames_edge.png",
+                                                  (0, 230)), explain=True)
+    assert not d.features.B_f
+    assert any("would lie out of the frame" in w for w in d.explain)
 
 
 def test_a_silhouettes_other_colour_counts_only_with_its_border_found(cfg):

@@ -462,12 +462,14 @@ class MarkerDetector:
             lone = True
             self._reject(kind, r, b, "its " + ("green" if kind == "S2" else "yellow") + " has no subpixel border with it ("
                          + partner + "): judged as a silhouette without it")
-        if at_frame_edge and fb.black_rows < 2 and fb.white_rows < 2:
-            # the panel's edge is B's: its black and white bands end there too, and the edge shows
-            # in them against most backgrounds.  A blue line across a dark wall at the frame's edge
-            # shows it in neither (a false B on an empty scene), nor did a blob 455 px from the marker
-            self._reject(kind, r, b, "silhouette whose other colour would lie out of the frame, and whose border does "
-                                     "not go on through its black or white band")
+        if at_frame_edge and (fb.colour_rows < 2 or (fb.black_rows < 2 and fb.white_rows < 2)):
+            # the panel's edge is B's: it shows in the colour band, and its black and white bands end
+            # there too, so the edge shows in them against most backgrounds.  A blue line across a
+            # dark wall at the frame's edge shows it in neither band (a false B on an empty scene),
+            # nor did a blob 455 px from the marker; the curved edge of a light disc under a purple
+            # wall, in the colour band in no row (a false B with the sensor's effects alone)
+            self._reject(kind, r, b, "silhouette whose other colour would lie out of the frame, and whose border is "
+                                     "not seen in its colour band and in its black or white band")
             return None
         if edge_on and not self._edge_on_spine_seen(fb):
             self._reject(kind, r, b, "edge-on strip whose spine edge is not seen")
