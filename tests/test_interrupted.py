@@ -143,10 +143,14 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
         done = {q.stem for q in (out / "points").glob("*.json")}
         return [q for q in (out / "points").glob("*.csv.partial") if q.name.partition(".")[0] not in done]
 
-    while not (len(list((out / "points").glob("*.json"))) == 3 and second_point()):
+    pending: list = []  # (one listing, used as it was seen: a second one can miss a file just renamed)
+    while not pending:
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        time.sleep(0.05)
-    partial = second_point()[0]
+        if len(list((out / "points").glob("*.json"))) == 3:
+            pending = second_point()
+        if not pending:
+            time.sleep(0.05)
+    partial = pending[0]
     _wait_for_rows(partial, 2, p)
     _, err = _ctrl_c(p, group=True)
     _one_line(p, err, 130, "vdock sweep: interrupted; ")
