@@ -474,6 +474,18 @@ def test_a_silhouettes_other_colour_counts_only_with_its_border_found(cfg):
     assert any("its yellow has no subpixel border with it (R)" in w for w in d.explain)  # --explain says so
 
 
+def test_a_pair_shows_its_green_or_its_yellow_unless_out_of_the_frame(cfg):
+    """Rendered real-light frame (seed 5 view 232; crop put back): a one-column red strip at the
+    edge of a large blue box, 388 px from the marker, made a pair that scored first and was
+    accepted with neither L nor R.  A pair shows its green or its yellow with their border (all
+    864 true pair detections of 3600 views did) unless that side is out of the frame: rejected,
+    and the marker's S2 is found, B at its truth (467.29 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("pair_of_a_red_strip_and_a_blue_box_beside_a_far_s2.png", (40, 160)),
+                                   explain=True)
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(467.29, abs=1.0)
+    assert any("pair with neither its green (L) nor its yellow (R) found" in w for w in d.explain)
+
+
 def _banded_border(edge_u: float, blur_px: float, left_bgr: tuple, right_bgr: tuple, in_light: bool = False):
     """A border at ``edge_u`` between two colours (black band rows 20-39, colour 40-79, white
     80-99), area-sampled at 1/8 px and blurred horizontally by a ``blur_px`` box: mixed and

@@ -453,6 +453,13 @@ class MarkerDetector:
         if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
+        if kind == "pair" and not any(f is not None for f in res[1:]) and r.x > self.d.downsample \
+                and b.x + b.w < img.shape[1] - self.d.downsample:
+            # a pair shows its green or its yellow, with their border, unless that side is out of the
+            # frame (near the dock): all 864 true pair detections of 3600 views did; a red strip at the
+            # edge of a large blue box, 388 px from the marker, showed neither
+            self._reject(kind, r, b, "pair with neither its green (L) nor its yellow (R) found, both sides in the frame")
+            return None
         partner = {"S1": "R", "S2": "L"}.get(kind)
         if partner_beside and res[names.index(partner)] is None:
             # the other colour beside a silhouette is its panel's when their border is found (in
