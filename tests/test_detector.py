@@ -551,7 +551,7 @@ def test_the_simulated_camera_sets_the_response_the_detector_reads(cfg):
     assert MarkerDetector(cfg)._refiner.tone[200] == pytest.approx(255.0 * ((200 / 255 + 0.055) / 1.055) ** 2.4)
 
 
-def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg):
+def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg, monkeypatch):
     """Rendered real-light frame (seed 0 run 42 of `vdock eval --camera rendered --light 1`, 40 cm
     from the dock, facing it; crop put back): glare leaves the blue panel its banding in a
     10-px strip at R only, so there is no pair, and both the strip (an S1 with yellow beside it)
@@ -564,7 +564,16 @@ def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg
     d = MarkerDetector(cfg).detect(img)
     assert d.kind == "pair" and d.features.u_B == pytest.approx(309.5, abs=1.0)
     assert d.features.u_L is not None and d.features.u_R is not None
-    pieces = MarkerDetector(cfg)
-    pieces._whole_panels = lambda segs, *args: segs  # the banded search's pieces, not grown
-    d = pieces.detect(img)
+    from vdock.vision import detector as detector_module
+
+    grow = detector_module.grow_piece
+
+    def not_grown(small, lab, kref, wref, x, y, bw, bh, *args):  # the banded search's pieces, with their references
+        out = grow(small, lab, kref, wref, x, y, bw, bh, *args)
+        if out[0] >= 0:
+            out[:6] = (x, x + bw, -1, -1, -1, -1)
+        return out
+
+    monkeypatch.setattr(detector_module, "grow_piece", not_grown)
+    d = MarkerDetector(cfg).detect(img)
     assert d.kind == "S2" and d.features.u_B == pytest.approx(309.5, abs=1.0)

@@ -87,7 +87,7 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     cfg = Config()
     det = MarkerDetector(cfg)
     from vdock.vision import junction_kernels
-    names = [(kernels, k) for k in ("banded_runs", "refine_profiles", "class_beside", "colour_beside", "refs_where",
+    names = [(kernels, k) for k in ("banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "column_band_class")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     before = {k: list(getattr(m, k).signatures) for m, k in names}
@@ -99,33 +99,37 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     assert {k: list(getattr(m, k).signatures) for m, k in names} == before
 
 
-def test_refs_where_gives_numpys_medians_over_the_class_pixels():
+def _refs(kref, wref, lab, y, x, h, w, cid):
+    """A segment's black and white references as the coarse stage takes them (grow_piece)."""
+    from vdock.vision.kernels import grow_piece
+
+    out = grow_piece(kref, lab, kref, wref, x, y, w, h, cid, _lut(), 0.3)
+    return out[6:] if out[0] >= 0 else np.zeros(0)
+
+
+def test_a_segments_references_are_numpys_medians_over_the_class_pixels():
     """A segment's black and white references: the per-channel medians over its class's pixels
     in its box, as np.median gives them (odd and even counts), and nothing for an absent class."""
-    from vdock.vision.kernels import refs_where
-
     rng = np.random.default_rng(3)
     kref = rng.integers(0, 256, (12, 15, 3), dtype=np.uint8)
     wref = rng.integers(0, 256, (12, 15, 3), dtype=np.uint8)
     lab = rng.integers(0, 3, (12, 15), dtype=np.uint8)
     for (y, x, h, w) in ((2, 3, 7, 9), (0, 0, 12, 15), (5, 5, 2, 3)):
         sel = lab[y:y + h, x:x + w] == 1
-        got = refs_where(kref, wref, lab, y, x, h, w, 1)
+        got = _refs(kref, wref, lab, y, x, h, w, 1)
         want = np.r_[np.median(kref[y:y + h, x:x + w][sel], axis=0), np.median(wref[y:y + h, x:x + w][sel], axis=0)]
         assert np.array_equal(got, want)
-    assert len(refs_where(kref, wref, lab, 0, 0, 12, 15, 4)) == 0
+    assert len(_refs(kref, wref, lab, 0, 0, 12, 15, 4)) == 0
 
 
-def test_refs_where_on_a_large_box_takes_a_grid_of_its_pixels():
+def test_a_large_segments_references_come_from_a_grid_of_its_pixels():
     """Over a few hundred class pixels the medians come from a grid of about 200 of them: within
     a level or two of np.median over all, on a smooth light's noise."""
-    from vdock.vision.kernels import refs_where
-
     rng = np.random.default_rng(4)
     kref = np.clip(rng.normal(40, 5, (60, 60, 3)), 0, 255).astype(np.uint8)
     wref = np.clip(rng.normal(200, 5, (60, 60, 3)), 0, 255).astype(np.uint8)
     lab = (rng.random((60, 60)) < 0.7).astype(np.uint8)
-    got = refs_where(kref, wref, lab, 0, 0, 60, 60, 1)
+    got = _refs(kref, wref, lab, 0, 0, 60, 60, 1)
     sel = lab == 1
     want = np.r_[np.median(kref[sel], axis=0), np.median(wref[sel], axis=0)]
     assert np.abs(got - want).max() <= 2.0

@@ -25,6 +25,7 @@ generator the caller passes, so a seed gives the same frames.
 from __future__ import annotations
 
 import colorsys
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Optional
@@ -272,8 +273,6 @@ def detector_config(cfg, severity: float):
     model blurs light and encodes it with the sRGB curve (``camera.response`` "srgb"); the ideal
     renderer mixes and blurs levels, a camera whose levels follow the light ("linear").  The
     simulated camera is the one whose response counts, whatever the configured (real) one's."""
-    import copy
-
     response = "srgb" if severity > 0 else "linear"
     if cfg.camera.response == response:
         return cfg

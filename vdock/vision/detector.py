@@ -33,8 +33,7 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, grow_piece, refs_where,
-                                  warm_up)
+from vdock.vision.kernels import banded_runs, class_beside, colour_beside, column_band_class, grow_piece, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -95,7 +94,6 @@ class MarkerDetector:
         self._why: Optional[list] = None
         self._close = np.ones((1, 3), np.uint8)
         self.last_masks = None
-        self._refs_of_frame = None  # (lab, kref, wref) of the last coarse search
         d = self.d
         # the colour model's parameters, in the kernels' order (chroma_min and run_jump first)
         self._model = (float(d.chroma_min), float(d.run_jump), float(d.black_ratio), float(d.black_white_ratio),
@@ -209,19 +207,18 @@ class MarkerDetector:
                 if seg is not None:
                     seg.coarse = (x, y, bw, bh, cid)
                     segs.append(seg)
-        self._refs_of_frame = (lab, kref, wref)
-        return self._whole_panels(segs, small, lab, ox, oy), small, lab
+        return self._whole_panels(segs, small, lab, kref, wref, ox, oy), small, lab
 
-    def _whole_panels(self, segs: list[Segment], small: np.ndarray, lab: np.ndarray, ox: int, oy: int) -> list[Segment]:
+    def _whole_panels(self, segs: list[Segment], small: np.ndarray, lab: np.ndarray, kref: np.ndarray,
+                      wref: np.ndarray, ox: int, oy: int) -> list[Segment]:
         """The segments grown sideways through the columns of their panel that lost the banding
         (:func:`vdock.vision.kernels.grow_piece`: a glossy print's highlight), and the pieces
         of one panel that then overlap joined into one.  A piece's edge beside a highlight is
         no border: taken for B, it put B inside the panel, 10-120 px off (13 of the 19 real-light
         views of seeds 0-5 whose B was over 10 px off).  Each segment's black and white
-        references are taken here too."""
+        references (the medians of ``kref`` and ``wref`` over its pixels) are taken here too."""
         ds = self.d.downsample
         grown = []
-        _, kref, wref = self._refs_of_frame
         for seg in segs:
             x, y, bw, bh, cid = seg.coarse
             x0, x1, *rows = grow_piece(small, lab, kref, wref, x, y, bw, bh, cid, self._lut,
@@ -274,16 +271,11 @@ class MarkerDetector:
         j.score = min(1.0, (j.w / ds) * (j.h / ds) / 50.0)
         return j
 
-    def _refs(self, seg: Segment) -> Optional[tuple]:
+    @staticmethod
+    def _refs(seg: Segment) -> Optional[tuple]:
         """``seg``'s black and white references (BGR): the medians of those its coarse pixels
-        were judged against, taken from this frame's coarse search when first needed."""
-        if seg.kref is None and seg.coarse is not None and self._refs_of_frame is not None:
-            lab, kref, wref = self._refs_of_frame
-            x, y, bw, bh, cid = seg.coarse
-            # (not the pixels the closing added: they have none)
-            m = refs_where(kref, wref, lab, y, x, bh, bw, cid)
-            if len(m):
-                seg.kref, seg.wref = tuple(m[:3].tolist()), tuple(m[3:].tolist())
+        were judged against (:meth:`_whole_panels`); None for a segment without them (moved
+        seeds of a tracked detection)."""
         return None if seg.kref is None else (seg.kref, seg.wref)
 
     @staticmethod

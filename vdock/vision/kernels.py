@@ -240,17 +240,11 @@ def _gather(images, lab, y, x, h, w, cid, step, vals):
 def _box_medians(images, lab, y, x, h, w, cid):
     """Per-channel medians of each of ``images`` (a tuple of BGR images) over the class-``cid``
     pixels of the box (x, y, w, h), one pass for all, on a grid that leaves about 200 of them (a
-    median of a few hundred is as good a reference); empty when there are none."""
-    n = 0
-    for i in range(y, y + h):
-        for j in range(x, x + w):
-            if lab[i, j] == cid:
-                n += 1
+    median of a few hundred is as good a reference); empty when there are none.  What np.median
+    gives, without its overhead, which was most of a segment's cost."""
+    n, step = _box_stride(lab, y, x, h, w, cid, 200)
     if n == 0:
         return np.zeros(0)
-    step = 1
-    while n > 200 * step * step:
-        step += 1
     nch = 3 * len(images)
     vals = np.empty((nch, n))
     m = _gather(images, lab, y, x, h, w, cid, step, vals)
@@ -260,14 +254,6 @@ def _box_medians(images, lab, y, x, h, w, cid):
     for ch in range(nch):
         out[ch] = np.median(vals[ch, :m])
     return out
-
-
-@njit(cache=True)
-def refs_where(kref, wref, lab, y, x, h, w, cid):
-    """The per-channel medians of ``kref`` and of ``wref`` over the pixels of the box (x, y, w, h)
-    whose class in ``lab`` is ``cid`` (6 values, black then white; empty when there are none):
-    what np.median gives, without its overhead, which was most of a segment's cost."""
-    return _box_medians((kref, wref), lab, y, x, h, w, cid)
 
 
 @njit(cache=True)
@@ -323,9 +309,9 @@ def colour_beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min):
 def _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
     """Does coarse column ``c`` continue a segment of class ``cid`` and normalised colour ``pc``:
     its mid-band rows yt:yb mostly of that class and of that colour up to a grey added (a
-    highlight: the channels' differences from ``pc`` within 0.25 of each other) or taken
-    away (0.35 darker at most), and its rows wy0:wy1 (the white band below) mostly white, all against the segment's black
-    ``k`` and white ``w`` references?"""
+    highlight: the channels' differences from ``pc`` within 0.25 of each other) or taken away
+    (0.35 darker at most), and its rows wy0:wy1 (the white band below) mostly white, all
+    against the segment's black ``k`` and white ``w`` references?"""
     n_c, n_w = 0, 0
     for r in range(yt, yb):
         px = small[r, c]
@@ -402,7 +388,8 @@ def colour_rows(small, c, r, r_lo, r_hi, cid, k, w, lut, sat_min):
 @njit(cache=True)
 def grow_piece(small, lab, kref, wref, x, y, bw, bh, cid, lut, sat_min):
     """A segment (coarse box x, y, bw, bh of class ``cid`` in ``lab``) grown to its panel, in one
-    call: its black and white references (:func:`refs_where`) and its ink's median colour,
+    call: its black and white references (the medians of ``kref`` and ``wref``, what the banded
+    search judged its pixels against) and its ink's median colour,
     normalised against them, from the pixels of the box in that class; then
     :func:`grow_segment` to each side (a growth of one column is the mixed column at a border,
     which the box already places, and is not taken), and at each grown end the rows of the
@@ -755,7 +742,6 @@ def warm_up() -> None:
     banded_runs(u8, lut, 8.0, 1.35, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     class_beside(np.ones((8, 8), np.uint8), 0, 2, 0, 2, 1, True, True)
     colour_beside(u8, 0, 2, 0, 2, 1, True, True, np.zeros(3), np.ones(3), lut, 0.3)
-    refs_where(u8, u8, np.ones((8, 8), np.uint8), 0, 0, 2, 2, 1)
     grow_piece(u8, np.ones((8, 8), np.uint8), u8, u8, 2, 1, 2, 3, 1, lut, 0.3)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
