@@ -3,8 +3,10 @@
 The sim backend (rendered camera, real detector and tracker), real clock, a
 docking in progress from Simulation I's start.  First ``--seconds`` with no
 client, then the same with ``--clients`` clients each streaming the status
-(Server-Sent Events) and the annotated camera (MJPEG) over loopback.  The
-clients run in another process, as they would on other machines.  Besides the
+(Server-Sent Events) and the annotated camera (MJPEG) over loopback, then the same with a flood of requests
+(bursts of 1000 status, snapshot, refused dock and unknown-path requests: the
+unit test's flood, kept up).  The clients run in another process, as they would
+on other machines.  Besides the
 latency (which on a shared machine also measures its load), the CPU time of
 the loop's thread and of the rest of the process (server, JPEG encoding) per
 cycle, which does not depend on the load.
@@ -25,7 +27,7 @@ import numpy as np
 
 from vdock.commands.serve_cmd import SWITCH_INTERVAL_S
 from vdock.config import Config
-from vdock.runtime import RealClock
+from vdock.runtime import RealClock, settle_heap
 from vdock.serve.app import ServerThread, make_app
 from vdock.serve.service import DockingService
 from vdock.sim.scenario import builtin
@@ -53,6 +55,30 @@ def _clients(url: str, n: int, seconds: float, out) -> None:
                 t.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
         return status, frames
+
+    out.put(asyncio.run(main()))
+
+
+FLOOD = [("GET", "/api/status"), ("GET", "/api/camera.jpg"), ("POST", "/api/dock"), ("GET", "/api/openapi.json"),
+         ("POST", "/api/nope")]  # no cancel: the docking goes on
+
+
+def _flood(url: str, seconds: float, out) -> None:
+    """Bursts of 1000 requests (50 connections) one after another for ``seconds``; puts the count."""
+    import aiohttp
+
+    async def main() -> int:
+        done = 0
+        t_end = time.monotonic() + seconds
+        async with aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=50)) as http:
+            async def one(k: int) -> None:
+                method, path = FLOOD[k % len(FLOOD)]
+                async with http.request(method, url + path) as r:
+                    await r.read()
+            while time.monotonic() < t_end:
+                await asyncio.gather(*(one(k) for k in range(1000)))
+                done += 1000
+        return done
 
     out.put(asyncio.run(main()))
 
@@ -91,6 +117,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--clients", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--no-settle", action="store_true", help="leave the startup heap to the collector")
     a = ap.parse_args()
     cfg = Config()
     cfg.runtime.rate_hz = 30.0
@@ -100,6 +127,8 @@ def main() -> None:
     server = ServerThread(make_app(service, None), "127.0.0.1", 0)
     url = f"http://127.0.0.1:{server.start()}"
     sys.setswitchinterval(SWITCH_INTERVAL_S)  # as `vdock serve` does
+    if not a.no_settle:
+        settle_heap()  # as `vdock serve` does
     service.start()
     time.sleep(3.0)  # compile and warm up
     service.dock("benchmark")
@@ -112,6 +141,12 @@ def main() -> None:
     with_clients = _phase(service, a.seconds)
     status, frames = q.get(timeout=60)
     proc.join()
+    proc = mp.get_context("spawn").Process(target=_flood, args=(url, a.seconds + 1.0, q))
+    proc.start()
+    time.sleep(1.0)  # started
+    flooded = _phase(service, a.seconds)
+    requests = q.get(timeout=120)
+    proc.join()
     state = service.status()["state"]
     server.stop()
     service.close()
@@ -120,6 +155,8 @@ def main() -> None:
     span = a.seconds + 2.0
     print(f"each client got status {min(status) / span:.1f}-{max(status) / span:.1f}/s and camera "
           f"{min(frames) / span:.1f}-{max(frames) / span:.1f} frames/s; state at the end: {state}")
+    print(_line("flood", *flooded, a.seconds))
+    print(f"flood: {requests} requests in bursts of 1000 ({requests / (a.seconds + 1.0):.0f}/s)")
     print("target at 30 Hz: latency p99 <= 5 ms, no deadline misses, with and without clients")
 
 

@@ -303,3 +303,30 @@ def test_hardware_backend_with_missing_devices_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "run", "--config", str(conf), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 3 and r.stderr.count("\n") == 1 and "/dev/nonexistent" in r.stderr
+
+
+def test_settle_heap_takes_the_startup_heap_out_of_the_collectors_walks():
+    """What is alive when the loop starts is never walked again by a collection (the 72-92 ms
+    pauses of the oldest generation in benchmarks/serve_clients.py); garbage made later is
+    still collected."""
+    import gc
+    import weakref
+
+    from vdock.runtime import settle_heap
+
+    class Node:
+        pass
+
+    alive = [Node() for _ in range(100)]
+    try:
+        settle_heap()
+        assert gc.get_freeze_count() >= len(alive)
+        assert not any(o is alive for o in gc.get_objects(2)) and not any(o is alive for o in gc.get_objects(0))
+        later = Node()
+        later.me = later  # a cycle: only the collector frees it
+        gone = weakref.ref(later)
+        del later
+        gc.collect()
+        assert gone() is None
+    finally:
+        gc.unfreeze()

@@ -18,6 +18,7 @@ flight can undo it.
 
 from __future__ import annotations
 
+import gc
 import signal
 import threading
 import time
@@ -39,6 +40,17 @@ from vdock.vision.tracker import camera_rate
 RUN_FIELDS = ("t_s", "state", "fault", "warning", "frame_seq", "frame_age_ms", "servo_deg", "B_f", "u_L", "u_B", "u_R", "dl",
               "v_cmd_cm_s", "w_cmd_rad_s", "servo_cmd_deg", "fb_v_cm_s", "fb_w_rad_s", "contact", "latency_ms",
               "deadline_miss")
+
+
+def settle_heap() -> None:
+    """Collect once and move what is alive (modules, compiled kernels, config) out of the
+    collector's reach, before a real-time loop starts.
+
+    The cyclic collector's oldest generation otherwise walks that whole startup heap now and
+    then, with the interpreter held: 72 ms at once under `benchmarks/serve_clients.py`'s
+    flood, two cycles' budget at 30 Hz.  What is allocated later is still collected."""
+    gc.collect()
+    gc.freeze()
 
 
 def _feedback(fb) -> dict:

@@ -129,7 +129,7 @@ def run(args) -> int:
     if args.command == "hw":
         from vdock.commands.hw_check import run_check
         return run_check(args)
-    from vdock.runtime import RealClock, RuntimeLoop, SteppedClock
+    from vdock.runtime import RealClock, RuntimeLoop, SteppedClock, settle_heap
 
     cfg = config.load(args.config)
     inputs = (args.config, args.scenario)
@@ -161,6 +161,8 @@ def run(args) -> int:
     loop = RuntimeLoop(cfg, camera, servo, base, clock, out.partial("log.csv"), world.advance if world else None,
                        odometry_contact=odo, sink=sink)
     loop.install_signal_handlers()
+    if isinstance(clock, RealClock):
+        settle_heap()  # no collector pause of the startup heap in a real-time cycle
     print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
           f"camera {camera.describe()}", file=sys.stderr)
     try:

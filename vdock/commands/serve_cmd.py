@@ -26,7 +26,7 @@ def add_parser(sub, add_config, triple) -> None:
 
 def run(args) -> int:
     from vdock.commands.run_cmd import odometry_contact, open_backend
-    from vdock.runtime import RealClock, ScaledClock
+    from vdock.runtime import RealClock, ScaledClock, settle_heap
     from vdock.serve.app import ServerThread, make_app
     from vdock.serve.security import parse_bind, resolve_token
     from vdock.serve.service import DockingService
@@ -50,6 +50,7 @@ def run(args) -> int:
         raise InputError(f"bind {bind.host}:{bind.port}: {exc.strerror or exc}") from None
     # the server's thread hands the interpreter back to the loop's within 0.5 ms, not the default 5 ms
     sys.setswitchinterval(SWITCH_INTERVAL_S)
+    settle_heap()
     service.start()
     done = threading.Event()
 
