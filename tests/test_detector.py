@@ -421,6 +421,22 @@ def test_a_pairs_green_counts_by_its_own_bands_when_glare_hides_it_from_the_reds
     assert f.u_B == pytest.approx(109.01, abs=0.5) and f.u_L == pytest.approx(73.96, abs=0.5)
 
 
+@pytest.mark.parametrize("name, offset, u_l, u_b", [
+    # seed 4 view 119: dl 32.4 px, a faded green under a warm light
+    ("pair_green_without_a_coarse_pixel.png", (140, 150), 220.88, 234.18),
+    # seed 3 view 239: dl 20.8 px
+    ("pair_far_green_without_a_coarse_pixel.png", (220, 180), 268.02, 274.73),
+])
+def test_l_is_refined_at_the_reds_outer_end_where_no_coarse_pixel_is_green(cfg, name, offset, u_l, u_b):
+    """Rendered real-light views of a pair (crops put back) whose green has no pixel of its
+    colour class at half resolution, so L was not looked for.  A panel's red always ends at its
+    green: L is refined at the red's outer end, and found at its truth."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset), explain=True)
+    assert "green 0," in d.explain[0]  # the coarse classes took no green
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(u_b, abs=0.6)
+    assert d.features.u_L == pytest.approx(u_l, abs=0.3)
+
+
 @pytest.mark.parametrize("name, offset, kind, u_b", [
     # seed 0 view 82: a highlight on the red's top left cuts the colour's runs short of the
     # black band in ten columns; the piece left of them (green beside it) went first, B 56 px left

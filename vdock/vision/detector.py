@@ -420,21 +420,32 @@ class MarkerDetector:
             partner_beside = want and not edge_on
         else:
             edge_on = lone = at_frame_edge = partner_beside = False
-        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone, at_frame_edge, partner_beside)
+        # a panel's red (blue) always ends at its green (yellow): L (R) is refined at the segment's
+        # outer end whenever that is in the frame, whether or not the coarse classes took the
+        # other colour there (a far, desaturated green often has no coarse pixel of its class)
+        ds, W = self.d.downsample, img.shape[1]
+        try_l = want_l or (r is not None and r.x > ds)
+        try_r = want_r or (b is not None and b.x + b.w < W - ds)
+        return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone, at_frame_edge, partner_beside,
+                                      try_l, try_r)
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
-                          want_r: bool, edge_on: bool, lone: bool = False,
-                          at_frame_edge: bool = False, partner_beside: bool = False) -> Optional[Detection]:
+                          want_r: bool, edge_on: bool, lone: bool = False, at_frame_edge: bool = False,
+                          partner_beside: bool = False, try_l: Optional[bool] = None,
+                          try_r: Optional[bool] = None) -> Optional[Detection]:
+        """``want_l`` / ``want_r``: the other colour was seen beside the segment (the evidence
+        the rules below judge); ``try_l`` / ``try_r`` (default: the same): refine L / R."""
         b_pair = {"pair": ("red", "blue"), "S1": ("bg", "blue"), "S2": ("red", "bg")}[kind]
         jobs = [JunctionJob(r if kind != "S1" else None, b if kind != "S2" else None, b_pair)]
         names = ["B"]
-        if want_l:
+        if want_l if try_l is None else try_l:
             jobs.append(JunctionJob(None, r, ("green", "red"), need_bottom=False))
             names.append("L")
-        if want_r:
+        if want_r if try_r is None else try_r:
             jobs.append(JunctionJob(b, None, ("blue", "yellow"), need_bottom=False))
             names.append("R")
         res = self._refiner.refine(img, jobs)
+        seen = {"L": want_l, "R": want_r}  # a vertex found where its colour was seen counts for the rules
         fb = res[0]
         if fb is None:
             self._reject(kind, r, b, "no subpixel border and band edges (junction refinement)")
@@ -445,7 +456,8 @@ class MarkerDetector:
         if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
-        if kind == "pair" and not any(f is not None for f in res[1:]) and r.x > self.d.downsample \
+        if kind == "pair" and not any(f is not None for n, f in zip(names[1:], res[1:]) if seen[n]) \
+                and r.x > self.d.downsample \
                 and b.x + b.w < img.shape[1] - self.d.downsample:
             # a pair shows its green or its yellow, with their border, unless that side is out of the
             # frame (near the dock): all 864 true pair detections of 3600 views did; a red strip at the
