@@ -554,6 +554,21 @@ def test_a_border_is_located_in_linear_light():
     assert levels_u < 100.25 - 0.5
 
 
+@pytest.mark.parametrize("name, offset, kind, u_b", [
+    ("pair_far_sharp_border_through_a_jpegs_chroma.png", (140, 180), "pair", 194.315),  # seed 0 view 296
+    ("s1_far_sharp_border_through_a_jpegs_chroma.png", (60, 190), "S1", 117.904),  # seed 0 view 30
+])
+def test_a_sharp_border_is_located_in_levels_where_a_jpeg_mixed_its_chroma(cfg, name, offset, kind, u_b):
+    """Rendered real-light views (no motion blur, JPEG; far, dl 10.6-10.7 px; crops put back).
+    A JPEG codes the chroma of 2x2 pixels as one sample and mixes it back as levels, and a
+    red|blue border's R - B is nearly all chroma: read in light, as a blur would have mixed it,
+    B came out 0.69 and 0.63 px off.  A ramp as narrow as these (spread under
+    kernels.SHARP_RAMP_PX) is read in levels: within 0.3 px.  (test_a_border_is_located_in_linear_light
+    pins the blurred side.)"""
+    f = MarkerDetector(cfg).detect(_crop_in_frame(name, offset))
+    assert f.kind == kind and f.features.u_B == pytest.approx(u_b, abs=0.3)
+
+
 def test_the_simulated_camera_sets_the_response_the_detector_reads(cfg):
     """The real-light camera model blurs light and encodes it in sRGB; the ideal renderer mixes
     and blurs levels.  A detector reading the simulator's frames takes the simulated camera's

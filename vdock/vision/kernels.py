@@ -505,16 +505,29 @@ def fit_lines(t, e, g, n_groups, k, mean, ridge):
     return c0, c1, n, rms
 
 
+# a border row's ramp (the standard deviation of its steps in light, pixels): up to the first,
+# mixed as levels (a sharp edge, which a JPEG's chroma spreads); from the second on, mixed as
+# light (a motion blur: a 6-px box has 1.73 px).  Chosen on real-light seeds 0-2 (u_B median
+# 0.202 -> 0.190 px), checked on 3-5 (0.197 -> 0.177 px)
+SHARP_RAMP_PX = 1.1
+BLURRED_RAMP_PX = 1.7
+
+
 @njit(cache=True)
 def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_contrast, tone, e):
     """The area-method edge of every profile, in pixels along it, into ``e`` (NaN: no edge);
     returns the profiles (N x max kn).
 
     Profile n samples ``kn[n]`` pixels from ``start[n]`` down column ``t[n]`` (``vertical``)
-    or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``; a row's (a border's)
-    after ``tone``, the linear light of each level: a motion blur mixes light, not the levels
-    of a camera's tone curve, and the area method is exact only for a mix (a dark-to-bright step
-    blurred by 14 px in light, read as sRGB levels, came out 2.2 px towards its dark side).  The levels either side
+    or along row ``t[n]``, each the pixel's BGR weighted by ``wts[n]``.  The area method is
+    exact only where the pixels are a mix of the two sides, and a row (a border) is mixed two
+    ways: a motion blur mixes light, not the levels of a camera's tone curve (a dark-to-bright
+    step blurred by 14 px in light, read as sRGB levels, came out 2.2 px towards its dark side);
+    a JPEG's chroma subsampling mixes levels, over 2 px (the R - B of a red|blue border is all
+    chroma).  So a row's edge is found both after ``tone`` (the linear light of each level)
+    and in levels, and the two are blended by the width of the group's ramp (the spread of its
+    steps, in light): levels up to ``SHARP_RAMP_PX``, light from ``BLURRED_RAMP_PX`` on.  Under
+    real light that took the u_B median of unblurred views from 0.16 to 0.13 px.  The levels either side
     are the means of its first and last two samples (the end samples alone in a window of 5
     or fewer, which a blurred edge fills), pooled over the profiles of its group
     unless ``pooled`` is False for it.  A profile whose levels differ by less than
@@ -524,6 +537,7 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
     N = start.shape[0]
     kmax = kn.max()
     prof = np.zeros((N, kmax))
+    lev = np.zeros((N, kmax))  # a row's samples in camera levels (prof: in light)
     a, b, ae, be = np.empty(N), np.empty(N), np.zeros(N), np.zeros(N)
     ga, gb, gae, gbe, gn = (np.zeros(n_groups), np.zeros(n_groups), np.zeros(n_groups), np.zeros(n_groups),
                             np.zeros(n_groups))
@@ -538,6 +552,7 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
                 rr, cc = t[n], min(max(start[n] + i, 0), W - 1)
             p0, p1, p2 = img[rr, cc, 0], img[rr, cc, 1], img[rr, cc, 2]
             v = p0 * w0 + p1 * w1 + p2 * w2
+            lev[n, i] = v
             prof[n, i] = v if vertical[n] else tone[p0] * w0 + tone[p1] * w1 + tone[p2] * w2
             if i < ends:
                 ae[n] += v
@@ -555,6 +570,8 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
         gae[gi] += ae[n]
         gbe[gi] += be[n]
         gn[gi] += 1.0
+    e_lev = np.zeros(N)
+    m0, m2 = np.zeros(n_groups), np.zeros(n_groups)  # per group: its rows' steps, and their spread
     for n in range(N):
         if pooled[n]:
             gi = g[n]
@@ -570,6 +587,24 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
         for i in range(kn[n]):
             s += min(max((prof[n, i] - lo) / d, 0.0), 1.0)
         e[n] = start[n] + kn[n] - 0.5 - s
+        if vertical[n]:
+            continue
+        s, f0 = 0.0, 0.0
+        for i in range(kn[n]):
+            s += min(max((lev[n, i] - 0.5 * ae[n]) / de, 0.0), 1.0)
+            f = min(max((prof[n, i] - lo) / d, 0.0), 1.0)
+            step, x = max(f - f0, 0.0), start[n] + i - 0.5 - e[n]  # a step between samples i-1, i
+            m0[g[n]] += step
+            m2[g[n]] += step * x * x
+            f0 = f
+        e_lev[n] = start[n] + kn[n] - 0.5 - s
+    for n in range(N):
+        if vertical[n] or not np.isfinite(e[n]):
+            continue
+        j = g[n]
+        spread = np.sqrt(m2[j] / m0[j]) if m0[j] > 0.0 and m2[j] > 0.0 else 0.0
+        w = min(max((spread - SHARP_RAMP_PX) / (BLURRED_RAMP_PX - SHARP_RAMP_PX), 0.0), 1.0)
+        e[n] = w * e[n] + (1.0 - w) * e_lev[n]
     return prof
 
 
