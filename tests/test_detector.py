@@ -471,11 +471,13 @@ def test_a_silhouette_at_the_frames_edge_shows_its_border_in_its_colour_and_in_a
     assert not d.features.B_f
     assert any("would lie out of the frame" in w for w in d.explain)  # --explain says so
     # seed 0 view 71 with the sensor's effects alone (empty): a purple wall between a green line
-    # and a light disc at the left edge, the "border" the disc's curved edge, in no colour row
+    # and a light disc at the left edge, the "border" the disc's curved edge, in no colour row.
+    # (Since band edges leave their plateaus' noise out, 1c6354c's child, its band edges fail the
+    # full-resolution bands first; the rule still stands behind it)
     d = MarkerDetector(cfg).detect(_crop_in_frame("false_b_disc_under_a_purple_wall_at_the_frames_edge.png",
                                                   (0, 230)), explain=True)
     assert not d.features.B_f
-    assert any("would lie out of the frame" in w for w in d.explain)
+    assert any("would lie out of the frame" in w or "full-resolution bands" in w for w in d.explain)
 
 
 def test_a_silhouettes_other_colour_counts_only_with_its_border_found(cfg):
@@ -536,6 +538,26 @@ def test_a_blurred_border_is_followed_out_of_its_window(blur_px, seed_off_px):
     blue = Segment("blue", 100 + seed_off_px, 40, 40 - seed_off_px, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
     f = JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue"))])[0]
     assert f is not None and f.u == pytest.approx(100.25, abs=0.1) and f.v == pytest.approx(39.5, abs=0.1)
+
+
+def test_band_edges_under_sensor_noise_leave_their_plateaus_noise_out():
+    """dl is the distance between two band edges, each the line through a dozen columns'
+    area-method edges.  Under noise of 10 levels (a dim webcam), the samples beyond 1 px of a
+    band edge are its plateaus exactly (no motion blur crosses it) and 12 columns a side average
+    the rest: over 40 noisy frames of a sharp pair, dl rms 0.034 px and unbiased (6 columns and
+    every sample: 0.081 px)."""
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    rng = np.random.default_rng(1)
+    clean = _banded_border(100.25, 0.0, (40, 40, 200), (200, 60, 40))
+    red = Segment("red", 60, 40, 40, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    blue = Segment("blue", 100, 40, 40, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    refiner = JunctionRefiner(5)
+    dl_err = []
+    for _ in range(40):
+        img = np.clip(clean + rng.normal(0, 10, clean.shape), 0, 255).astype(np.uint8)
+        f = refiner.refine(img, [JunctionJob(red, blue, ("red", "blue"))])[0]
+        dl_err.append(f.v_bottom - f.v - 40.0)
+    assert np.sqrt(np.mean(np.square(dl_err))) < 0.05 and abs(np.mean(dl_err)) < 0.02
 
 
 def test_a_border_is_located_in_linear_light():

@@ -18,7 +18,10 @@ import math
 import numpy as np
 from numba import njit
 
-MAX_PROFILES_PER_JOB = 48  # 12 colour rows + 2 x 6 band rows (border), 2 sides x 2 edges x 6 columns
+MAX_PROFILES_PER_JOB = 72  # 12 colour rows + 2 x 6 band rows (border), 2 sides x 2 edges x 12 columns
+# band-edge columns per side and edge at most: their noise averages out in the edge's line (the
+# real-light dl median, seeds 0-2: 6 columns 1.09 %, 12 0.93 %, 24 0.97 %)
+BAND_COLUMNS = 12
 MAX_GROUPS_PER_JOB = 5  # the border, and the top and bottom edge on each side
 
 
@@ -124,7 +127,7 @@ def _plan(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, border_si
                 continue
             S = segs[j, side]
             span = S[2]
-            ncol = int(max(1.0, min(6.0, span - 3.0)))
+            ncol = int(max(1.0, min(float(BAND_COLUMNS), span - 3.0)))
             stp = max(1.0, (span - 3.0) / ncol)
             sgn = -1.0 if side == 0 else 1.0
             s_left, den = S[1], max(1.0, S[2] - 1.0)

@@ -511,6 +511,10 @@ def fit_lines(t, e, g, n_groups, k, mean, ridge):
 # 0.202 -> 0.190 px), checked on 3-5 (0.197 -> 0.177 px)
 SHARP_RAMP_PX = 1.1
 BLURRED_RAMP_PX = 1.7
+# a band edge's ramp is the optics' and the chroma's (a motion blur is horizontal): within this
+# of the edge (pixels); a symmetric ramp wider than that is cut evenly, so it stays unbiased.
+# Real-light dl median, 12 band columns: 1.17 % with all samples, 0.93 % (seeds 0-2; 0.87 % on 3-5)
+BAND_EDGE_REACH_PX = 1.0
 
 
 @njit(cache=True)
@@ -588,6 +592,15 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
             s += min(max((prof[n, i] - lo) / d, 0.0), 1.0)
         e[n] = start[n] + kn[n] - 0.5 - s
         if vertical[n]:
+            # a band edge (no motion blur across it): the samples beyond BAND_EDGE_REACH_PX of
+            # it are its plateaus exactly, so their noise is left out (twice, from the last edge)
+            for _ in range(2):
+                s = 0.0
+                for i in range(kn[n]):
+                    x = start[n] + i - e[n]
+                    s += 0.0 if x < -BAND_EDGE_REACH_PX else (
+                        1.0 if x > BAND_EDGE_REACH_PX else min(max((prof[n, i] - lo) / d, 0.0), 1.0))
+                e[n] = start[n] + kn[n] - 0.5 - s
             continue
         s, f0 = 0.0, 0.0
         for i in range(kn[n]):
