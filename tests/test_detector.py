@@ -576,6 +576,24 @@ def test_a_border_is_located_in_linear_light():
     assert levels_u < 100.25 - 0.5
 
 
+@pytest.mark.parametrize("name, offset, u_b, u_r", [
+    # seed 0 view 98 (dl 11.3 px): an 8-px blue strip with no segment at half resolution; was an
+    # S2 without R
+    ("pair_with_an_edge_on_blue_strip_unsegmented.png", (290, 180), 343.42, 354.02),
+    # seed 3 view 53 (dl 11.2 px): a 3-px strip; the S2's B was its blue|yellow edge, 4.4 px off
+    ("s2_read_at_r_beside_an_edge_on_blue_strip.png", (60, 180), 122.24, 125.01),
+])
+def test_an_s2_beside_an_edge_on_blue_strip_and_its_yellow_is_a_pair(cfg, name, offset, u_b, u_r):
+    """Rendered real-light views of a pair whose blue panel is nearly edge-on (crops put back):
+    the red alone was segmented.  The columns beside B, judged against the red's bands at full
+    resolution, show the blue strip and the yellow: the view is refined as a pair, B and R at
+    their truth, and --explain says so."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset), explain=True)
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(u_b, abs=0.3)
+    assert d.features.u_R == pytest.approx(u_r, abs=0.3)
+    assert any("nearly edge-on): a pair" in w for w in d.explain)
+
+
 @pytest.mark.parametrize("name, offset, kind, u_b", [
     ("pair_far_sharp_border_through_a_jpegs_chroma.png", (140, 180), "pair", 194.315),  # seed 0 view 296
     ("s1_far_sharp_border_through_a_jpegs_chroma.png", (60, 190), "S1", 117.904),  # seed 0 view 30
@@ -629,4 +647,5 @@ def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg
 
     monkeypatch.setattr(detector_module, "grow_piece", not_grown)
     d = MarkerDetector(cfg).detect(img)
-    assert d.kind == "S2" and d.features.u_B == pytest.approx(309.5, abs=1.0)
+    # the S2 (which the blue strip beside it then makes a pair) before the strip's S1
+    assert d.kind in ("S2", "pair") and d.features.u_B == pytest.approx(309.5, abs=1.0)

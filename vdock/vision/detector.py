@@ -33,7 +33,7 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import banded_runs, class_beside, colour_beside, column_band_class, grow_piece, warm_up
+from vdock.vision.kernels import band_class, banded_runs, class_beside, colour_beside, column_band_class, grow_piece, warm_up
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -369,7 +369,7 @@ class MarkerDetector:
         for _, kind, r, b in cands[:4]:
             det = self._refine_all(img, kind, r, b, cls, lab, origin)
             if det is not None:
-                return det
+                return self._edge_on_blue(img, det, r) if kind == "S2" else det
         # a segment "paired" with a clutter blob of the other colour beside it (a red disc
         # touching an S1 blue) is still a silhouette candidate once its pairs have failed
         late = [(b.score, "S1", None, b) for b in blues if id(b) in paired_b]
@@ -378,7 +378,7 @@ class MarkerDetector:
         for _, kind, r, b in late[:2]:
             det = self._refine_all(img, kind, r, b, cls, lab, origin)
             if det is not None:
-                return det
+                return self._edge_on_blue(img, det, r) if kind == "S2" else det
         return Detection(Features.none())
 
     def _refine_all(self, img, kind, r: Optional[Segment], b: Optional[Segment], cls, lab,
@@ -428,6 +428,74 @@ class MarkerDetector:
         try_r = want_r or (b is not None and b.x + b.w < W - ds)
         return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone, at_frame_edge, partner_beside,
                                       try_l, try_r)
+
+    def _columns_class(self, img: np.ndarray, seg: Segment, rows: tuple[int, int], c0: int, c1: int) -> np.ndarray:
+        """The class (0-4) of each column c0..c1-1's median colour over ``rows`` of the colour
+        band, against ``seg``'s black and white references (the same bands run on)."""
+        k, w = np.array(seg.kref, np.float64), np.array(seg.wref, np.float64)
+        y0, y1 = rows
+        return np.array([band_class(k, np.median(img[y0:y1, c].astype(np.float64), axis=0), w, self._lut,
+                                    *self._model[2:]) for c in range(c0, c1)], np.int64)
+
+    def _edge_on_blue(self, img: np.ndarray, det: Detection, r: Segment) -> Detection:
+        """An S2 whose blue panel is seen nearly edge-on: a strip of blue a few pixels wide
+        beside the red, then the yellow, which the half-resolution search does not segment
+        (35 of the 43 real-light views with B found and a visible R missed, seeds 0-5).
+
+        Judged column by column at full resolution in the red's colour band, against the red's
+        bands: blue columns right of B and then yellow make the view a pair, refined with that
+        strip as its blue; yellow right of B with the blue strip left of it means B was taken at
+        R (the blue|yellow edge, 2-4 px off), and the pair's R must then be where that B was.
+        The pair replaces the S2 only with R found."""
+        fb = det.raw.get("B")
+        if fb is None or r.kref is None:
+            return det
+        h = fb.v_bottom - fb.v
+        rows = (int(round(fb.v + 0.3 * h)), int(round(fb.v + 0.7 * h)) + 1)
+        W = img.shape[1]
+        reach = int(max(6.0, 1.2 * h))
+        if rows[1] - rows[0] < 2 or not reach <= fb.u <= W - 1 - reach:
+            return det
+        c0 = int(math.floor(fb.u)) - 1
+        after = self._columns_class(img, r, rows, c0, c0 + reach + 2)
+        if after[1] == 2 and after[2] == 2:  # yellow from B on: B was at R
+            c1 = int(math.floor(fb.u))
+            before = self._columns_class(img, r, rows, c1 - reach, c1 + 1)
+            j = len(before) - 1
+            while j >= len(before) - 3 and before[j] != 4:
+                j -= 1
+            if before[j] != 4:
+                return det
+            i = j
+            while i >= 0 and before[i] == 4:
+                i -= 1
+            if i < 1 or not (before[i] == 1 or (before[i] == 0 and before[i - 1] == 1)):
+                return det  # red, or one mixed column and red, left of the strip
+            bx = c1 - reach + i + 1
+            if bx - r.x < 3:
+                return det
+            red, bw, at_r = replace(r, w=float(bx - r.x)), float(max(2, j - i)), fb.u
+        else:  # blue from within two columns of B, then yellow (one mixed column between)
+            i = next((n for n in range(4) if after[n] == 4), None)
+            if i is None:
+                return det
+            j = i
+            while j < len(after) and after[j] == 4:
+                j += 1
+            m = j + 1 if j < len(after) and after[j] not in (2, 4) else j
+            if m >= len(after) or after[m] != 2 or (m + 1 < len(after) and after[m + 1] == 4):
+                return det
+            red, bx, bw, at_r = r, c0 + i, float(max(2, j - i)), None
+        blue = Segment("blue", float(bx), r.y, bw, r.h, r.top_r, r.top_r, r.bot_r, r.bot_r, 0.0, r.kref, r.wref)
+        pair = self._refine_candidate(img, "pair", red, blue, True, True, False)
+        if pair is None or "R" not in pair.raw:
+            return det
+        if at_r is not None and abs(pair.raw["R"].u - at_r) > max(2.0, 0.25 * h):
+            return det
+        if self._why is not None:
+            self._why.append(f"S2 at x={r.x:.0f}..{r.x + r.w:.0f}: a blue strip at x={bx:.0f}..{bx + bw:.0f} and "
+                             "yellow beside it (its blue panel nearly edge-on): a pair")
+        return pair
 
     def _refine_candidate(self, img, kind: str, r: Optional[Segment], b: Optional[Segment], want_l: bool,
                           want_r: bool, edge_on: bool, lone: bool = False, at_frame_edge: bool = False,
