@@ -451,8 +451,8 @@ class MarkerDetector:
         if fb is None or r.kref is None:
             return det
         h = fb.v_bottom - fb.v
-        rows = (int(round(fb.v + 0.3 * h)), int(round(fb.v + 0.7 * h)) + 1)
-        W = img.shape[1]
+        H, W = img.shape[:2]
+        rows = (max(0, int(round(fb.v + 0.3 * h))), min(H, int(round(fb.v + 0.7 * h)) + 1))
         reach = int(max(6.0, 1.2 * h))
         if rows[1] - rows[0] < 2 or not reach <= fb.u <= W - 1 - reach:
             return det
