@@ -87,8 +87,8 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     cfg = Config()
     det = MarkerDetector(cfg)
     from vdock.vision import junction_kernels
-    names = [(kernels, k) for k in ("banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
-                                    "column_band_class")]
+    names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
+                                    "column_band_class", "columns_class")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     before = {k: list(getattr(m, k).signatures) for m, k in names}
     assert all(before.values())

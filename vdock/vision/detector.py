@@ -33,7 +33,8 @@ from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import band_class, banded_runs, class_beside, colour_beside, column_band_class, grow_piece, warm_up
+from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, columns_class, grow_piece,
+                                  warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -432,10 +433,8 @@ class MarkerDetector:
     def _columns_class(self, img: np.ndarray, seg: Segment, rows: tuple[int, int], c0: int, c1: int) -> np.ndarray:
         """The class (0-4) of each column c0..c1-1's median colour over ``rows`` of the colour
         band, against ``seg``'s black and white references (the same bands run on)."""
-        k, w = np.array(seg.kref, np.float64), np.array(seg.wref, np.float64)
-        y0, y1 = rows
-        return np.array([band_class(k, np.median(img[y0:y1, c].astype(np.float64), axis=0), w, self._lut,
-                                    *self._model[2:]) for c in range(c0, c1)], np.int64)
+        return columns_class(img, rows[0], rows[1], c0, c1, np.array(seg.kref, np.float64),
+                             np.array(seg.wref, np.float64), self._lut, *self._model[2:])
 
     def _edge_on_blue(self, img: np.ndarray, det: Detection, r: Segment) -> Detection:
         """An S2 whose blue panel is seen nearly edge-on: a strip of blue a few pixels wide

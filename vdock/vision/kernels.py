@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from numba import njit
 
@@ -103,9 +104,21 @@ def _differs(smx, smn, n, mx, mn, jump, slack):
             or n * ch > jump * sch + slack * n or sch > n * (jump * ch + slack))
 
 
-@njit(cache=True)
 def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
                 white_cast_sat_max):
+    """:func:`_banded_runs` of ``bgr`` (uint8 BGR), with each pixel's brightest and darkest
+    channel taken first by OpenCV, column by column as the walk goes (a tenth of the walk's time,
+    which is bound by the run test's arithmetic, not by memory)."""
+    b, g, r = cv2.split(bgr)
+    mx = cv2.transpose(cv2.max(b, cv2.max(g, r)))
+    mn = cv2.transpose(cv2.min(b, cv2.min(g, r)))
+    return _banded_runs(bgr, mx, mn, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                        white_cast_sat_max)
+
+
+@njit(cache=True)
+def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                 white_cast_sat_max):
     """The colour classes (1-4) of the pixels whose vertical run has the marker's banding, 0
     elsewhere; with, at those pixels, the black (``kref``) and white (``wref``) references the
     run was judged against.
@@ -126,18 +139,16 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
     for col in range(W):
         r = 0
         while r < H:
-            b0, g0, r0 = float(bgr[r, col, 0]), float(bgr[r, col, 1]), float(bgr[r, col, 2])
-            mx0 = max(b0, max(g0, r0))
-            mn0 = min(b0, min(g0, r0))
+            mx0 = float(mx_t[col, r])  # the pixel's brightest and darkest channel (transposed)
+            mn0 = float(mn_t[col, r])
             if mx0 - mn0 < chroma_min:
                 r += 1
                 continue
             s = r
             r += 1
             while r < H:
-                b1, g1, r1 = float(bgr[r, col, 0]), float(bgr[r, col, 1]), float(bgr[r, col, 2])
-                mx1 = max(b1, max(g1, r1))
-                mn1 = min(b1, min(g1, r1))
+                mx1 = float(mx_t[col, r])
+                mn1 = float(mn_t[col, r])
                 # the reference is the run's mean (mx0, mn0 are its sums over r - s pixels)
                 if mx1 - mn1 < chroma_min or _differs(mx0, mn0, float(r - s), mx1, mn1, jump, slack):
                     break
@@ -202,6 +213,21 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
         w[ch] = np.median(img[b0:b1, c, ch].astype(np.float64))
     return band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
                       9.0)
+
+
+@njit(cache=True)
+def columns_class(img, y0, y1, c0, c1, k, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                  white_cast_sat_max):
+    """:func:`band_class` of each column c0..c1-1's median colour over rows y0..y1 of ``img``
+    (BGR uint8), between the black ``k`` and white ``w`` references of a segment's bands."""
+    out = np.zeros(c1 - c0, np.int64)
+    col = np.empty(3)
+    for c in range(c0, c1):
+        for ch in range(3):
+            col[ch] = np.median(img[y0:y1, c, ch].astype(np.float64))
+        out[c - c0] = band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                                 white_cast_sat_max, 0.6)
+    return out
 
 
 @njit(cache=True)
@@ -793,6 +819,7 @@ def warm_up() -> None:
     grow_piece(u8, np.ones((8, 8), np.uint8), u8, u8, 2, 1, 2, 3, 1, lut, 0.3)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
+    columns_class(u8, 1, 4, 0, 3, np.zeros(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
