@@ -591,7 +591,7 @@ def test_an_s2_beside_an_edge_on_blue_strip_and_its_yellow_is_a_pair(cfg, name, 
     d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset), explain=True)
     assert d.kind == "pair" and d.features.u_B == pytest.approx(u_b, abs=0.3)
     assert d.features.u_R == pytest.approx(u_r, abs=0.3)
-    assert any("nearly edge-on): a pair" in w for w in d.explain)
+    assert any("nearly edge-on?): tried as a pair" in w for w in d.explain) and d.explain[-1].startswith("pair")
 
 
 @pytest.mark.parametrize("name, offset, kind, u_b", [
