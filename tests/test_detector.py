@@ -594,6 +594,23 @@ def test_an_s2_beside_an_edge_on_blue_strip_and_its_yellow_is_a_pair(cfg, name, 
     assert any("nearly edge-on?): tried as a pair" in w for w in d.explain) and d.explain[-1].startswith("pair")
 
 
+def test_the_edge_on_blue_strip_holds_wherever_the_marker_falls_within_a_pixel(cfg):
+    """The two edge-on strip views above, moved right by 0 to 2 px in eighths (the chroma of a
+    JPEG spans 2 px, so which columns read mixed depends on it): B within 0.5 px of its truth
+    at every shift, never the blue|yellow edge 2.8 px away, and R found at every shift of the
+    3-px strip.  (Before: its B 4.6 px off at 3 of the 17 shifts.)"""
+    det = MarkerDetector(cfg)
+    for name, offset, u_b, want_r in (("pair_with_an_edge_on_blue_strip_unsegmented.png", (290, 180), 343.42, False),
+                                      ("s2_read_at_r_beside_an_edge_on_blue_strip.png", (60, 180), 122.24, True)):
+        img = _crop_in_frame(name, offset)
+        for k in range(17):
+            moved = cv2.warpAffine(img, np.float32([[1, 0, k / 8], [0, 1, 0]]), (640, 480), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            f = det.detect(moved).features
+            assert f.u_B == pytest.approx(u_b + k / 8, abs=0.5), (name, k)
+            assert f.u_R is not None or not want_r, (name, k)
+
+
 @pytest.mark.parametrize("name, offset, kind, u_b", [
     ("pair_far_sharp_border_through_a_jpegs_chroma.png", (140, 180), "pair", 194.315),  # seed 0 view 296
     ("s1_far_sharp_border_through_a_jpegs_chroma.png", (60, 190), "S1", 117.904),  # seed 0 view 30

@@ -457,7 +457,8 @@ class MarkerDetector:
             return det
         c0 = int(math.floor(fb.u)) - 1
         after = self._columns_class(img, r, rows, c0, c0 + reach + 2)
-        if after[1] == 2 and after[2] == 2:  # yellow from B on: B was at R
+        # (B's column and one beside it: where B falls within its pixel decides which)
+        if after[1] == 2 and (after[0] == 2 or after[2] == 2):  # yellow from B on: B was at R
             c1 = int(math.floor(fb.u))
             before = self._columns_class(img, r, rows, c1 - reach, c1 + 1)
             j = len(before) - 1
@@ -474,14 +475,16 @@ class MarkerDetector:
             if bx - r.x < 3:
                 return det
             red, bw, at_r = replace(r, w=float(bx - r.x)), float(max(2, j - i)), fb.u
-        else:  # blue from within two columns of B, then yellow (one mixed column between)
+        else:  # blue from within two columns of B, then yellow (up to two mixed columns between: a JPEG's chroma)
             i = next((n for n in range(4) if after[n] == 4), None)
             if i is None:
                 return det
             j = i
             while j < len(after) and after[j] == 4:
                 j += 1
-            m = j + 1 if j < len(after) and after[j] not in (2, 4) else j
+            m = j
+            while m < min(len(after), j + 2) and after[m] not in (2, 4):
+                m += 1
             if m >= len(after) or after[m] != 2 or (m + 1 < len(after) and after[m + 1] == 4):
                 return det
             red, bx, bw, at_r = r, c0 + i, float(max(2, j - i)), None

@@ -109,9 +109,12 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
     """:func:`_banded_runs` of ``bgr`` (uint8 BGR), with each pixel's brightest and darkest
     channel taken first by OpenCV, column by column as the walk goes (a tenth of the walk's time,
     which is bound by the run test's arithmetic, not by memory)."""
-    b, g, r = cv2.split(bgr)
-    mx = cv2.transpose(cv2.max(b, cv2.max(g, r)))
-    mn = cv2.transpose(cv2.min(b, cv2.min(g, r)))
+    if bgr.shape[0] == 0 or bgr.shape[1] == 0:  # nothing to walk (OpenCV has no planes of it)
+        mx = mn = np.zeros((bgr.shape[1], bgr.shape[0]), np.uint8)
+    else:
+        b, g, r = cv2.split(bgr)
+        mx = cv2.transpose(cv2.max(b, cv2.max(g, r)))
+        mn = cv2.transpose(cv2.min(b, cv2.min(g, r)))
     return _banded_runs(bgr, mx, mn, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
                         white_cast_sat_max)
 
@@ -632,9 +635,10 @@ def _edges(img, start, t, g, n_groups, vertical, kn, pooled, sign, wts, min_cont
         for i in range(kn[n]):
             s += min(max((lev[n, i] - 0.5 * ae[n]) / de, 0.0), 1.0)
             f = min(max((prof[n, i] - lo) / d, 0.0), 1.0)
-            step, x = max(f - f0, 0.0), start[n] + i - 0.5 - e[n]  # a step between samples i-1, i
-            m0[g[n]] += step
-            m2[g[n]] += step * x * x
+            if i > 0:  # the signed step between samples i-1 and i: a plateau's noise cancels out
+                x = start[n] + i - 0.5 - e[n]
+                m0[g[n]] += f - f0
+                m2[g[n]] += (f - f0) * x * x
             f0 = f
         e_lev[n] = start[n] + kn[n] - 0.5 - s
     for n in range(N):
