@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 import multiprocessing as mp
 import os
 import sys
@@ -119,6 +120,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--no-settle", action="store_true", help="leave the startup heap to the collector")
     a = ap.parse_args()
+    if not (math.isfinite(a.seconds) and 0 < a.seconds <= 3600) or not 1 <= a.clients <= 500:
+        ap.error(f"--seconds {a.seconds:g} (0-3600) and --clients {a.clients} (1-500)")
     cfg = Config()
     cfg.runtime.rate_hz = 30.0
     cfg.serve.max_stream_clients = 2 * a.clients + 2

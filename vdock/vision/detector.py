@@ -488,19 +488,19 @@ class MarkerDetector:
             if m >= len(after) or after[m] != 2 or (m + 1 < len(after) and after[m + 1] == 4):
                 return det
             red, bx, bw, at_r = r, c0 + i, float(max(2, j - i)), None
+        def note(line: str) -> None:
+            if self._why is not None:
+                self._why.append(line)
+
         blue = Segment("blue", float(bx), r.y, bw, r.h, r.top_r, r.top_r, r.bot_r, r.bot_r, 0.0, r.kref, r.wref)
-        if self._why is not None:
-            self._why.append(f"S2 at x={r.x:.0f}..{r.x + r.w:.0f}: a blue strip at x={bx:.0f}..{bx + bw:.0f} and "
-                             "yellow beside it (its blue panel nearly edge-on?): tried as a pair")
+        note(f"S2 at x={r.x:.0f}..{r.x + r.w:.0f}: a blue strip at x={bx:.0f}..{bx + bw:.0f} and yellow beside it "
+             "(its blue panel nearly edge-on?): tried as a pair")
         pair = self._refine_candidate(img, "pair", red, blue, True, True, False)
-        keep = "the S2 kept" if self._why is not None else ""
         if pair is None or "R" not in pair.raw:
-            if keep:
-                self._why.append(f"{keep}: " + ("the pair is refined without R" if pair is not None else "no pair"))
+            note("the S2 kept: " + ("the pair is refined without R" if pair is not None else "no pair"))
             return det
         if at_r is not None and abs(pair.raw["R"].u - at_r) > max(2.0, 0.25 * h):
-            if keep:
-                self._why.append(f"{keep}: the pair's R is {abs(pair.raw['R'].u - at_r):.1f} px from the S2's B")
+            note(f"the S2 kept: the pair's R is {abs(pair.raw['R'].u - at_r):.1f} px from the S2's B")
             return det
         return pair
 

@@ -205,15 +205,21 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
 
 
 @njit(cache=True)
+def _column_median(img, c, r0, r1, out):
+    """Per-channel medians of column ``c`` of ``img`` over rows r0..r1, into ``out``."""
+    for ch in range(3):
+        out[ch] = np.median(img[r0:r1, c, ch].astype(np.float64))
+
+
+@njit(cache=True)
 def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_k, white_k, sat_min,
                       white_sat_max, white_cast_sat_max):
     """:func:`band_class` of column ``c``'s medians over rows t0..t1 (black), v0..v1 (colour) and
     b0..b1 (white) of ``img`` (BGR uint8), without the black's grey test."""
     k, col, w = np.empty(3), np.empty(3), np.empty(3)
-    for ch in range(3):
-        k[ch] = np.median(img[t0:t1, c, ch].astype(np.float64))
-        col[ch] = np.median(img[v0:v1, c, ch].astype(np.float64))
-        w[ch] = np.median(img[b0:b1, c, ch].astype(np.float64))
+    _column_median(img, c, t0, t1, k)
+    _column_median(img, c, v0, v1, col)
+    _column_median(img, c, b0, b1, w)
     return band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
                       9.0)
 
@@ -226,8 +232,7 @@ def columns_class(img, y0, y1, c0, c1, k, w, lut, black_k, black_white_k, white_
     out = np.zeros(c1 - c0, np.int64)
     col = np.empty(3)
     for c in range(c0, c1):
-        for ch in range(3):
-            col[ch] = np.median(img[y0:y1, c, ch].astype(np.float64))
+        _column_median(img, c, y0, y1, col)
         out[c - c0] = band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
                                  white_cast_sat_max, 0.6)
     return out
