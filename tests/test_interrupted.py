@@ -146,7 +146,8 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     pending: list = []  # (one listing, used as it was seen: a second one can miss a file just renamed)
     while not pending:
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        if len(list((out / "points").glob("*.json"))) == 3:
+        if len([q for q in (out / "points").glob("*.json") if not q.name.startswith(".")]) == 3:  # (not a
+            # JSON being written: its temporary name ends in .json too, and a Ctrl-C then lands between points)
             pending = second_point()
         if not pending:
             time.sleep(0.05)
@@ -155,6 +156,7 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     _, err = _ctrl_c(p, group=True)
     _one_line(p, err, 130, "vdock sweep: interrupted; ")
     assert "finished runs kept in" in err and str(partial) in err, err
+    assert f"; 1 of 2 points done in {out} (the same command resumes)" in err, err
     now = snapshot(out)
     assert {k: v for k, v in now.items() if k in before and k != "sweep.json"} == \
         {k: v for k, v in before.items() if k != "sweep.json"}  # the earlier results, plot and points
@@ -167,6 +169,49 @@ def test_sweep_force_interrupted_mid_point_keeps_the_earlier_sweep_then_resumes(
     assert {q.name for q in (out / "points").iterdir()} == {f"{q['id']}.{x}" for q in record["points"]
                                                             for x in ("json", "csv")}
     assert "replaces" not in record
+
+
+def test_sweep_ctrl_c_between_a_points_runs_and_its_json_says_the_points_done(tmp_path, monkeypatch):
+    """Ctrl-C while a finished point's JSON is written (CI met it once: outside the point's own note,
+    it said only "vdock: interrupted"): the one line says how many points are done and that the
+    same command resumes; the resume then computes that point again."""
+    import vdock.commands.sweep_cmd as sweep_cmd
+
+    out = tmp_path / "sw"
+    written = []
+
+    def write_json_then_ctrl_c(path, obj):
+        written.append(path)
+        if path.parent.name == "points":
+            raise KeyboardInterrupt
+        return real_write_json(path, obj)
+
+    real_write_json = sweep_cmd.write_json
+    args = ["sweep", "--set", "failure.max_retries=1,3", "--runs", "1", "--out", out]
+    monkeypatch.setattr(sweep_cmd, "write_json", write_json_then_ctrl_c)
+    r = cli_here(*args)
+    assert r.returncode == 130, r.stderr
+    assert r.stderr == f"vdock sweep: interrupted; 0 of 2 points done in {out} (the same command resumes)\n"
+    monkeypatch.setattr(sweep_cmd, "write_json", real_write_json)
+    again = cli_here(*args)
+    assert again.returncode == 0 and "2 computed, 0 reused" in again.stdout, again.stderr
+
+
+def test_ctrl_c_inside_a_compiled_function_ends_an_eval_not_only_its_run(monkeypatch):
+    """A run that raises is recorded as a failed run, but a Ctrl-C that comes out of a compiled
+    function as a SystemError is still Ctrl-C: it ends the eval instead of failing one run."""
+    from vdock.sim import evaluation
+
+    def interrupted(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("CPUDispatcher(<function banded_runs>) returned a result with an exception set") from ki
+
+    monkeypatch.setattr(evaluation, "run_one", interrupted)
+    with pytest.raises(SystemError) as caught:
+        evaluation.run_one_recorded((0, 0, {}, {}))
+    assert isinstance(caught.value.__cause__, KeyboardInterrupt)
 
 
 def test_ctrl_c_inside_a_compiled_function_is_an_interrupt_too():

@@ -21,7 +21,7 @@ from vdock import config
 from vdock.argtypes import integer
 from vdock.commands.eval_cmd import (add_eval_arguments, count_of, eval_settings, open_runner, progress_bar,
                                      report_errors, say, streamed_runs, terminate_as_interrupt, write_runs)
-from vdock.errors import InputError
+from vdock.errors import InputError, noted
 from vdock.fileio import PARTIAL, add_force, check_run_dir, partial_name
 from vdock.runlog import write_json, write_rows
 from vdock.sweep import (MAX_POINTS, POINTS_DIR, RESULT_FILES, SWEEP_FILE, assign_ids, build_points,
@@ -126,7 +126,10 @@ def run(args) -> int:
               "plots": plot_names}
     done, reused = [], 0
     t0 = time.perf_counter()
-    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where):
+    def points_done() -> str:  # a Ctrl-C between a point's last run and its JSON is said too
+        return f"{len(done)} of {count_of(len(points), 'point')} done in {out} (the same command resumes)"
+
+    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where), noted(points_done):
         _prepare(out, prev, record)
         bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
         for k, p in enumerate(points):

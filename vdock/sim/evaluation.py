@@ -13,6 +13,7 @@ from typing import Callable, Iterable, Optional
 import numpy as np
 
 from vdock.config import Config, from_dict, to_dict
+from vdock.errors import is_ctrl_c
 from vdock.geometry import wrap_deg
 from vdock.sim.disturbance import Disturbance
 from vdock.sim.scenario import Event, Scenario
@@ -120,10 +121,13 @@ def failed_run(i: int, seed: int, set_d: dict, reason: str) -> RunResult:
 
 
 def run_one_recorded(args: tuple[int, int, dict, dict]) -> RunResult:
-    """:func:`run_one`, an exception recorded as a failed run (one bad run does not end the eval)."""
+    """:func:`run_one`, an exception recorded as a failed run (one bad run does not end the eval);
+    Ctrl-C that lands inside a compiled function (a SystemError caused by it) still ends the eval."""
     try:
         return run_one(args)
     except Exception as exc:  # noqa: BLE001 - any error in a run is that run's failure
+        if is_ctrl_c(exc):
+            raise
         i, seed, _, set_d = args
         return failed_run(i, seed, set_d, error_reason(exc))
 
