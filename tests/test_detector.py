@@ -139,6 +139,32 @@ def test_a_panel_seen_edge_on_is_a_silhouette(cfg, kind, wall):
     assert d.features.dl == pytest.approx(40.0, abs=0.1)
 
 
+@pytest.mark.parametrize("kind, shift_px", [("S1", 1.0), ("S2", 1.0), ("S1", 0.375), ("S1", 0.5)])
+def test_a_panel_seen_edge_on_holds_where_it_falls_within_a_pixel(cfg, kind, shift_px):
+    """The strip above moved sideways (levels mixed, as the ideal renderer mixes them).  Moved
+    by 1 px it falls on two coarse columns, half covered each: it is still a strip, not a lone
+    silhouette (whose bands must end at its border 2-4 px in, beyond a 2-px strip), and its
+    border window is not moved onto it (its far edge then came into the window).  Before: not
+    found at these shifts."""
+    colour = (200, 60, 30) if kind == "S1" else (30, 30, 220)
+    img = cv2.warpAffine(_edge_on_strip(colour, (128, 128, 128)), np.float32([[1, 0, shift_px], [0, 1, 0]]),
+                         (640, 480), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    d = MarkerDetector(cfg).detect(img)
+    assert d.kind == kind
+    assert d.features.u_B == pytest.approx((299.5 if kind == "S1" else 301.5) + shift_px, abs=0.1)
+    assert d.features.dl == pytest.approx(40.0, abs=0.2)
+
+
+def test_an_edge_on_strips_bands_are_checked_on_the_strip(cfg):
+    """Real light, seed 2 view 118 (crop put back): a red strip 1.5 px wide, its spine early in
+    its pixel, against a green wall beside the grey back of the other panel.  The bands were
+    checked 2 px in from B, in the grey beside the strip: not found.  The column stays on the
+    strip: the S2 within 0.5 px of its truth (393.04)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_edge_on_strip_whose_band_column_was_beside_it.png", (340, 180)))
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(393.04, abs=0.5)
+    assert d.features.dl == pytest.approx(12.69, abs=0.3)
+
+
 @pytest.mark.parametrize("kind", ["S1", "S2"])
 @pytest.mark.parametrize("black_rows, white_rows", [(60, 32), (32, 60), (12, 32)])
 def test_an_edge_on_strip_needs_the_markers_band_heights(cfg, kind, black_rows, white_rows):

@@ -414,9 +414,9 @@ class MarkerDetector:
             # the black band is not classified), a silhouette's bands must end at its border and
             # have the marker's heights (_refine_candidate)
             lone = not self._silhouette_plausible(img, kind, seg, other or hidden)
-            edge_on = not other and self._one_column(seg)
+            edge_on = not other and self._strip(seg)
             # plausible only because its other colour would lie out of the frame
-            at_frame_edge = not (lone or other or hidden or self._one_column(seg))
+            at_frame_edge = not (lone or other or hidden or self._strip(seg))
             # with its other colour beside it, their border must be found (L or R)
             partner_beside = want and not edge_on
         else:
@@ -623,22 +623,24 @@ class MarkerDetector:
     def _silhouette_plausible(self, img: np.ndarray, kind: str, seg: Segment, other_colour: bool) -> bool:
         """A silhouette's panel shows its other colour beside it (yellow right of an S1 blue,
         green left of an S2 red), unless that side is out of the frame or the panel is seen so
-        near edge-on (one coarse column) that the other colour is a sub-pixel sliver.  A lone
+        near edge-on (a strip) that the other colour is a sub-pixel sliver.  A lone
         red or blue blob under something dark, above something light, is clutter."""
         ds = self.d.downsample
-        if other_colour or self._one_column(seg):
+        if other_colour or self._strip(seg):
             return True
         W = img.shape[1]
         return seg.x + seg.w >= W - ds if kind == "S1" else seg.x <= ds
 
-    def _one_column(self, seg: Segment) -> bool:
-        """Is ``seg`` one coarse column wide (a panel seen near edge-on)?  Refined seeds are
-        fractional, hence the half pixel."""
-        return seg.w <= self.d.downsample + 0.5
+    def _strip(self, seg: Segment) -> bool:
+        """Is ``seg`` a strip (a panel seen near edge-on), two coarse columns wide at most?  A strip
+        of 2-3 px falls on one coarse column or two, as it lands within a pixel (a 2-px strip
+        moved by 3/8 to 13/8 px took two, and was judged as a lone silhouette: not found).
+        Refined seeds are fractional, hence the half pixel."""
+        return seg.w <= 2 * self.d.downsample + 0.5
 
     @staticmethod
     def _edge_on_spine_seen(fb: VertexFit) -> bool:
-        """A silhouette let through as a panel seen edge-on (one coarse column, no other colour
+        """A silhouette let through as a panel seen edge-on (a strip, no other colour
         beside it) shows the spine's edge in its colour band (2 rows or more), or, against a wall
         of its own colour, in both the black and the white band (2 rows or more each).  A patch
         of background under the corner of a dark blob, above a light one, shows neither: such
@@ -720,7 +722,9 @@ class MarkerDetector:
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
         """The column inside the segment where B's bands are checked (right of B in S3 and S1,
         left in S2); a border on a pixel boundary rounds towards the segment, so that a 2-px
-        strip (a panel seen edge-on) holds it."""
+        strip (a panel seen edge-on) holds it.  A silhouette's column stays within its segment
+        and is no nearer B than B's first whole pixel: 2 px in from a border early in its pixel
+        was beside a 1.5-px strip, not on it (real light, seed 2 view 118: not found)."""
         dl = f.v_bottom - f.v
         if kind == "pair":
             # inside the blue segment: a blurred spine is a purple of neither colour next to B
@@ -733,10 +737,13 @@ class MarkerDetector:
             c = math.ceil(f.u - 0.5) + 2
             if seg is not None:
                 c = max(c, int(math.floor(f.u + min(0.5 * dl, 0.5 * (seg.x + seg.w - f.u)))))
+                # but within the segment, and at least the first whole column inside B (a strip)
+                c = max(min(c, int(math.ceil(seg.x + seg.w)) - 1), math.ceil(f.u + 0.5))
         else:
             c = math.floor(f.u + 0.5) - 2
             if seg is not None:
                 c = min(c, int(math.ceil(f.u - min(0.5 * dl, 0.5 * (f.u - seg.x)))))
+                c = min(max(c, int(math.floor(seg.x))), math.floor(f.u - 0.5))
         return c
 
     def _bands_ok(self, img: np.ndarray, f: VertexFit, kind: str, blue: Optional[Segment] = None,

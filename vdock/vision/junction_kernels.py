@@ -249,7 +249,8 @@ def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, b
     segment width, is a border, mid-row, half-width, widest half-width, peer (a silhouette's
     border widens only as far as a border of two marker colours in the frame does: the frame's
     motion blur is one, and its background may hold an edge of its own just past the border,
-    which with it looks like one wide ramp), slope prior's ridge.  Per job: found a window,
+    which with it looks like one wide ramp), slope prior's ridge, and the side of a silhouette's
+    strip (``toward``, see :func:`vdock.vision.kernels.refine_profiles`).  Per job: found a window,
     the coarse border's u, mid-row, band height."""
     (start, t, g, role, gjob, gkind, gvb, gsw, gtab, ok, ju, jmid, jh, jr, jrmax) = _plan(
         segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, border_sign, side_w, side_bg)
@@ -271,6 +272,16 @@ def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, b
             sg[n] = row[4]
             wts[n, 0], wts[n, 1], wts[n, 2] = row[5], row[6], row[7]
     is_border = gkind < 0
+    # a silhouette's strip (a panel seen edge-on, up to 4 px wide) right of its border (+1, S1) or
+    # left of it (-1, S2)
+    toward = np.zeros(ng, np.int64)
+    for k in range(ng):
+        j = gjob[k]
+        if is_border[k]:
+            if side_bg[code[j], 0] and segs[j, 1, 0] > 0 and segs[j, 1, 2] <= 4.5:
+                toward[k] = 1
+            elif side_bg[code[j], 1] and segs[j, 0, 0] > 0 and segs[j, 0, 2] <= 4.5:
+                toward[k] = -1
     mid, ridges = np.zeros(ng), np.zeros(ng)
     rad, rmax = np.zeros(ng, np.int64), np.zeros(ng, np.int64)
     peer = np.full(ng, -1, np.int64)
@@ -286,4 +297,4 @@ def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, b
             if side_bg[code[j], 0] or side_bg[code[j], 1]:
                 peer[k] = marker
     return (start, t, g, role, vertical, kn, half, pooled, sg, wts, min_contrast,
-            gjob, gkind, gvb, gsw, is_border, mid, rad, rmax, peer, ridges, ok, ju, jmid, jh)
+            gjob, gkind, gvb, gsw, is_border, mid, rad, rmax, peer, ridges, ok, ju, jmid, jh, toward)

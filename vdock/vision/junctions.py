@@ -192,7 +192,7 @@ class JunctionRefiner:
         code = np.array([PAIRS.index(job.pair) for job in jobs], np.int64)
         need_bottom = np.array([job.need_bottom for job in jobs], np.bool_)
         (start, ti, g, role, vertical, kn, half, pooled, sg, wts, min_contrast, gjob, gkind, gvb, gsw, is_border, mid,
-         rad, rmax, peer, ridge, ok, ju, jmid, jh) = plan_profiles(
+         rad, rmax, peer, ridge, ok, ju, jmid, jh, toward) = plan_profiles(
             segs, code, need_bottom, H, W, self.r_cfg, self.RAMP_MAX_PX, _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG,
             self.ridge)
         if not len(gjob):
@@ -205,7 +205,7 @@ class JunctionRefiner:
         # borders need contrast too: a window on one colour (a seed that missed) has no edge
         fa, fb, cnt, rms, nrows = refine_profiles(
             np.ascontiguousarray(img), start, ti, g, len(gjob), vertical, kn, half, pooled, sg, wts, min_contrast,
-            role, is_border, mid, rad, rmax, peer, mean, ridge, 3.0, self.max_rms_px, self.tone)
+            role, is_border, mid, rad, rmax, peer, mean, ridge, 3.0, self.max_rms_px, self.tone, toward)
         res = assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_bottom, jmid, jh,
                             self.max_rms_px).tolist()
         return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res]

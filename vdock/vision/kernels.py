@@ -699,7 +699,7 @@ def _ramp_fills(prof, kn, role, sign, first, j, N, g):
 
 @njit(cache=True)
 def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign, wts, min_contrast,
-                    role, is_border, border_mid, border_r, border_rmax, peer, mean, ridge, k, rms_max, tone):
+                    role, is_border, border_mid, border_r, border_rmax, peer, mean, ridge, k, rms_max, tone, toward):
     """Edges and grouped line fits of one frame's profiles, in up to four passes.
 
     ``role`` per profile: 0 ordinary, 1 a silhouette border's colour-band row, 2 its black
@@ -713,7 +713,10 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     (>= 0: a silhouette's, whose background is unknown) is widened only to its peer's width.  A widened border whose line
     then fails (no point, or an rms over ``rms_max``: texture beside a silhouette, not a
     blur) keeps the line it had before it was widened.  ``tone``: the linear light of each
-    level, for the border rows (:func:`_edges`).
+    level, for the border rows (:func:`_edges`).  ``toward`` per group: +1 (-1) a silhouette's
+    border with a strip right (left) of it, up to 4 px wide (a panel seen edge-on): its window is
+    not moved towards the strip, which would bring the strip's far edge into it (a 2-px strip
+    moved by 1 px: its border not found; by 1/2 px: B 0.5 px off).
     Returns per group (c0, c1, count, rms) and, (n_groups, 3), a silhouette border's rows with
     an edge in the colour band and, where they agree with it, in the black and white bands.
     """
@@ -789,6 +792,8 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
                     continue
             cu = int(np.rint(u_new)) - rj
             centre = start[first[j]] + rj
+            if toward[j] * (cu - start[first[j]]) > 0:
+                continue  # not onto a silhouette's strip
             if abs(u_new - centre) >= max(0.75, rj - 2.5) and 0 <= cu <= W - (2 * rj + 1):
                 for n in range(first[j], N):
                     if g[n] != j:
@@ -834,7 +839,7 @@ def warm_up() -> None:
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
                     np.full(2, 2, np.int64), yes, f64, np.zeros((2, 3)), np.ones(2), i64, one, np.zeros(1),
                     np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, -1, np.int64), np.zeros(1), np.zeros(1), 3.0, 1.5,
-                    np.arange(256, dtype=np.float64))
+                    np.arange(256, dtype=np.float64), np.zeros(1, np.int64))
     fit_lines(f64, f64, i64, 1, 3.0, np.zeros(1), np.zeros(1))
     # the junction planner and assembly (vision/junction_kernels), through the refiner itself,
     # so that they load for the very types it passes: a pair, L beside it, and a silhouette
