@@ -74,6 +74,10 @@ CAUSE = {"servo": "servo", "serial": "servo", "base feedback": "feedback silent"
 @pytest.mark.parametrize("name", list(FAULTS))
 def test_fault_stops_the_base_within_200ms(cfg, tmp_path, name):
     cfg.runtime.on_fault = "exit"
+    if not name.startswith(("servo", "serial")):
+        # the emulated servo answers from a thread of this process: under load it missed 3 x 30 ms
+        # (3 of 143 loaded runs), a servo fault that ended the run before this one was injected
+        cfg.servo.timeout_s = 0.1
     rig = Rig(cfg, tmp_path)
     inject, seen, ready, over = {}, {"rows": 0, "Adistance": False}, threading.Event(), threading.Event()
 
@@ -98,7 +102,7 @@ def test_fault_stops_the_base_within_200ms(cfg, tmp_path, name):
         ready.set()
         timer.join()
         rig.close()
-    assert "t" in inject, f"no fault injected: {seen}"
+    assert "t" in inject, f"no fault injected: {seen}, {rep.faults}"
     moving = [v for t, v, w in rig.agx.commands if t < inject["t"] and abs(v) > 0.01]
     assert moving, "the robot was not moving before the fault"
     dt = _zero_after(rig.agx, inject["t"])
@@ -189,6 +193,7 @@ def test_hil_docking_goes_on_with_a_low_battery_warning(cfg, tmp_path):
     from vdock.runtime import SteppedClock
 
     cfg.servo.protocol, cfg.base.protocol, cfg.camera.source = "dynamixel2", "agilex", "sim"
+    cfg.servo.timeout_s = 0.5  # stepped time: a servo emulator starved by a loaded machine is no fault here
     world = World(cfg, Scenario("near", (0.0, -120.0, 90.0)))
     emus = start_emulators(cfg, world)
     agx = next(e for e in emus if isinstance(e, AgileXEmulator))

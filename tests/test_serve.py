@@ -111,6 +111,39 @@ def test_cancel_and_stop_mid_approach_zero_the_base_within_200ms(served):
     assert served.call("POST", "/api/stop")[0] == 200  # idle: still accepted
 
 
+def test_a_stop_that_lands_mid_cycle_is_what_that_cycle_reports(served):
+    """A stop asked while a cycle runs (after it took its requests, before it sent to the base):
+    the base gets zero, and the cycle logs and reports the zero it sent, not the command it had
+    planned.  (A helper session's probe found the race: 1 in 184 stops under load, the status
+    said 30 cm/s until the next cycle.)  Here the stop is asked from the servo command, which
+    each cycle sends just before the base's."""
+    assert served.call("POST", "/api/dock")[0] == 202
+    served.wait_for(lambda st: st["state"] == "Adistance" and st["command"]["v_cm_s"] > 5, 30)
+    seen = {}
+    set_angle, on_cycle = served.servo.set_angle_deg, served.service.loop.on_cycle
+
+    def stop_mid_cycle(deg):
+        if "asked" not in seen:
+            seen["asked"] = True
+            served.service.stop("test")
+        return set_angle(deg)
+
+    def record(row, frame, det):
+        on_cycle(row, frame, det)
+        if seen.get("asked") and "status" not in seen:
+            seen["row"], seen["status"], seen["base"] = dict(row), served.service.status(), served.world.cmd_v
+
+    served.service.loop.on_cycle = record
+    served.servo.set_angle_deg = stop_mid_cycle
+    t_end = time.monotonic() + 10
+    while "status" not in seen and time.monotonic() < t_end:
+        time.sleep(0.005)
+    assert seen["base"] == 0.0 and (seen["row"]["v_cmd_cm_s"], seen["row"]["w_cmd_rad_s"]) == (0.0, 0.0)
+    assert (seen["status"]["command"]["v_cm_s"], seen["status"]["command"]["w_rad_s"]) == (0.0, 0.0)
+    st = served.wait_for(lambda st: not st["active"], 5)
+    assert st["state"] == "Stopped" and st["result"]["detail"] == "stopped by test"
+
+
 def test_503_while_a_device_is_faulted(served):
     served.base.silent = True  # base feedback stops
     st = served.wait_for(lambda st: st["fault"], 5)

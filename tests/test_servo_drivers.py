@@ -117,6 +117,35 @@ def test_dynamixel_in_alarm_at_start_is_rebooted_only_when_allowed(dxl, allowed)
     s.close()
 
 
+def test_dynamixel_write_that_returns_late_is_no_fault(dxl, monkeypatch):
+    """pyserial raises "Write timeout" when the write timeout has passed by the time a write
+    returns, every byte written or not.  A write that returns 40 ms late (the process waiting for
+    the interpreter on a loaded machine) ended HIL runs with "serial port failed: Write
+    timeout" at the 30-ms servo timeout; writes have at least 0.5 s now."""
+    import os
+    import serial.serialposix as sp
+
+    class LateWrites:
+        def __getattr__(self, name):
+            return getattr(os, name)
+
+        @staticmethod
+        def write(fd, data):
+            n = os.write(fd, data)
+            time.sleep(0.04)
+            return n
+
+    emu, cfg = dxl
+    cfg.servo.timeout_s = 0.03
+    s = Dynamixel2Servo(cfg.servo)
+    monkeypatch.setattr(sp, "os", LateWrites())
+    s.set_angle_deg(20.0)  # (a DeviceError before)
+    assert emu.writes[-1][0] == GOAL_POSITION and s.port.write_timeout == 0.5
+    monkeypatch.undo()
+    _settle(s, 20.0)
+    s.close()
+
+
 def test_dynamixel_reads_do_not_reconfigure_the_port(dxl):
     """pyserial's timeout setter is a tcsetattr: once per read was the old behaviour."""
     emu, cfg = dxl

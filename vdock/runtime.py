@@ -213,11 +213,14 @@ class RuntimeLoop:
         kind = "docked" if out.docked else ("undocked" if out.undocked else "failed")
         return MissionResult(self.mission, kind, out.reason.value if out.reason else None, out.detail)
 
-    def _send(self, v_cm_s: float, w_rad_s: float) -> None:
+    def _send(self, v_cm_s: float, w_rad_s: float) -> tuple[float, float]:
+        """Send the command to the base, or zero when a stop or cancel was asked while this cycle
+        ran; returns what was sent (what the cycle logs and reports)."""
         with self._cmd_lock:
             if any(k in ("stop", "cancel") for k, _ in self._requests):
                 v_cm_s = w_rad_s = 0.0  # an end was asked while this cycle ran
             self.base.send(v_cm_s, w_rad_s)
+        return v_cm_s, w_rad_s
 
     # ------------------------------------------------------------------ health
     def _health(self, frame, last_seq: int, last_fresh: float, fb, last_fb_seq: int, last_fb: float,
@@ -349,10 +352,11 @@ class RuntimeLoop:
                             self._parking_cm += max(0.0, fb.v_cm_s) * period
                             contact = contact or self._parking_cm >= self.cfg.decision.r_g_cm
                         cmd = self.sup.step(feats, servo_deg, period, contact)
+                    sent_v, sent_w = 0.0, 0.0  # (a device fault stops the base)
                     try:
                         if self.sup is not None:
                             self.servo.set_angle_deg(cmd.servo_deg)
-                        self._send(cmd.v_cm_s, cmd.w_rad_s)
+                        sent_v, sent_w = self._send(cmd.v_cm_s, cmd.w_rad_s)
                     except DeviceError as exc:
                         self._safe_stop()
                         fault, fault_since = str(exc), now
@@ -362,11 +366,11 @@ class RuntimeLoop:
                     rep.latency_ms.append(lat)
                     rep.deadline_misses += int(miss)
                     row.update(self._feature_cols(feats))
-                    row.update({"state": self.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
-                                "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
+                    row.update({"state": self.label, "fault": "", "v_cmd_cm_s": sent_v,
+                                "w_cmd_rad_s": sent_w, "servo_cmd_deg": cmd.servo_deg,
                                 "latency_ms": round(lat, 3), "deadline_miss": int(miss)})
                     if self.sink is not None:
-                        self.sink.cycle(Cycle(k, now - t0, period, v_cmd_cm_s=cmd.v_cm_s, w_cmd_rad_s=cmd.w_rad_s,
+                        self.sink.cycle(Cycle(k, now - t0, period, v_cmd_cm_s=sent_v, w_cmd_rad_s=sent_w,
                                               servo_cmd_deg=cmd.servo_deg, frame=frame.image, detection=det,
                                               features=feats, servo_deg=servo_deg, cam_rate_rad_s=rate,
                                               contact=contact, latency_ms=lat, deadline_miss=miss,

@@ -9,12 +9,21 @@ import serial
 from vdock.drivers.interfaces import DeviceError, PanServo
 
 
+# pyserial (3.5, POSIX) raises "Write timeout" when the timeout has passed by the time a write
+# returns, even with every byte written: a process that waited 30 ms for the interpreter after
+# its write (a loaded machine) took a servo for failed.  A write that really hangs (a stuck
+# adapter) still ends; the base's own deadline stops it meanwhile.
+WRITE_TIMEOUT_MIN_S = 0.5
+
+
 def open_port(device: str, port: str, baudrate: int, timeout_s: float,
               read_timeout_s: Optional[float] = None) -> serial.Serial:
-    """``timeout_s`` for writes (and reads, unless ``read_timeout_s`` is given)."""
+    """``timeout_s`` for reads (unless ``read_timeout_s`` is given) and for writes, at least
+    ``WRITE_TIMEOUT_MIN_S``."""
     read_timeout = timeout_s if read_timeout_s is None else read_timeout_s
     try:
-        return serial.serial_for_url(port, baudrate=baudrate, timeout=read_timeout, write_timeout=timeout_s)
+        return serial.serial_for_url(port, baudrate=baudrate, timeout=read_timeout,
+                                     write_timeout=max(WRITE_TIMEOUT_MIN_S, timeout_s))
     except (serial.SerialException, ValueError, OSError) as exc:
         raise DeviceError(device, f"cannot open {port}: {exc}") from None
 
