@@ -178,10 +178,8 @@ def test_sweep_ctrl_c_between_a_points_runs_and_its_json_says_the_points_done(tm
     import vdock.commands.sweep_cmd as sweep_cmd
 
     out = tmp_path / "sw"
-    written = []
 
     def write_json_then_ctrl_c(path, obj):
-        written.append(path)
         if path.parent.name == "points":
             raise KeyboardInterrupt
         return real_write_json(path, obj)

@@ -113,10 +113,10 @@ def test_cancel_and_stop_mid_approach_zero_the_base_within_200ms(served):
 
 def test_a_stop_that_lands_mid_cycle_is_what_that_cycle_reports(served):
     """A stop asked while a cycle runs (after it took its requests, before it sent to the base):
-    the base gets zero, and the cycle logs and reports the zero it sent, not the command it had
-    planned.  (A helper session's probe found the race: 1 in 184 stops under load, the status
-    said 30 cm/s until the next cycle.)  Here the stop is asked from the servo command, which
-    each cycle sends just before the base's."""
+    the base gets zero, and the status reports the zero it sent, not the command it had planned
+    (which the cycle's row keeps: a replay compares plans).  (A helper session's probe found the
+    race: 1 in 184 stops under load, the status said 30 cm/s until the next cycle.)  Here the
+    stop is asked from the servo command, which each cycle sends just before the base's."""
     assert served.call("POST", "/api/dock")[0] == 202
     served.wait_for(lambda st: st["state"] == "Adistance" and st["command"]["v_cm_s"] > 5, 30)
     seen = {}
@@ -138,7 +138,8 @@ def test_a_stop_that_lands_mid_cycle_is_what_that_cycle_reports(served):
     t_end = time.monotonic() + 10
     while "status" not in seen and time.monotonic() < t_end:
         time.sleep(0.005)
-    assert seen["base"] == 0.0 and (seen["row"]["v_cmd_cm_s"], seen["row"]["w_cmd_rad_s"]) == (0.0, 0.0)
+    assert "status" in seen, "no cycle after the stop was asked"
+    assert seen["base"] == 0.0 and seen["row"]["v_cmd_cm_s"] > 5  # the plan, as logged
     assert (seen["status"]["command"]["v_cm_s"], seen["status"]["command"]["w_rad_s"]) == (0.0, 0.0)
     st = served.wait_for(lambda st: not st["active"], 5)
     assert st["state"] == "Stopped" and st["result"]["detail"] == "stopped by test"

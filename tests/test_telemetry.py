@@ -385,6 +385,36 @@ def test_runtime_fault_cycles_are_logged_and_the_recording_replays(cfg, tmp_path
     assert r.returncode == 0 and f"{images} cycles replayed: no differences" in r.stdout, r.stdout + r.stderr
 
 
+def test_a_failed_servo_command_mid_cycle_replays_without_a_difference(cfg, tmp_path):
+    """A servo that fails the cycle's command (not its read): the base is stopped and the status
+    says zero, but the cycle's recorded command is still the plan, which the replay compares with
+    its own (a review found 1 difference, "v_cmd_cm_s 0 -> 5", while that command was the zero sent)."""
+    from vdock.drivers.interfaces import DeviceError
+    from vdock.runtime import RuntimeLoop, SteppedClock
+    from vdock.sim.scenario import Scenario
+    from vdock.sim.world import SimBaseDevice, SimCamera, SimServoDevice, World
+    from vdock.telemetry import open_sinks
+
+    world = World(cfg, Scenario("t", (0.0, -120.0, 90.0)))
+    servo = SimServoDevice(world)
+    set_angle, failed = servo.set_angle_deg, []
+
+    def fail_once(deg):
+        if world.t >= 2.0 and not failed:
+            failed.append(world.t)
+            raise DeviceError("servo sim", "injected command failure")
+        return set_angle(deg)
+
+    servo.set_angle_deg = fail_once
+    rec = tmp_path / "run.mcap"
+    loop = RuntimeLoop(cfg, SimCamera(world), servo, SimBaseDevice(world), SteppedClock(), tmp_path / "log.csv",
+                       world.advance, sink=open_sinks(cfg, record=str(rec)))
+    rep = loop.run(max_time_s=120)
+    assert failed and rep.docked and len(rep.faults) == 1 and "injected command failure" in rep.faults[0][1]
+    r = _vdock("replay", str(rec))
+    assert r.returncode == 0 and "cycles replayed: no differences" in r.stdout, r.stdout + r.stderr
+
+
 class SlowSink:
     """A sink that takes 20 ms per cycle, like a slow disk."""
 

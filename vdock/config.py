@@ -313,7 +313,8 @@ class ServoConfig:
     min_deg: float = _f(-95.0, lo=-180, hi=180)  # limits in eps_s
     max_deg: float = _f(95.0, lo=-180, hi=180)
     speed_deg_s: float = _f(180.0, gt=0, hi=MAX_RATE_DEG_S)
-    timeout_s: float = _f(0.03, gt=0, hi=60)  # per attempt; a dead servo is known after (retries + 1) x this
+    # per attempt; a dead servo is known after (retries + 1) x this (a write may take 0.5 s)
+    timeout_s: float = _f(0.03, gt=0, hi=60)
     retries: int = _f(2, lo=0, hi=10)
     # Dynamixel: a servo in alarm (hardware error, torque cleared) is rebooted (0x08) at start and in
     # `vdock hw check`; false: it is reported and must be power-cycled

@@ -161,6 +161,7 @@ class RuntimeLoop:
         self.on_cycle = on_cycle  # called with (row, frame, detection) after every cycle
         self._requests: list[tuple[str, str]] = []
         self._cmd_lock = threading.Lock()  # orders a request's stop against the cycle's command
+        self.sent: Optional[tuple[float, float]] = None  # (v_cm_s, w_rad_s) this cycle sent the base
         if idle:  # bounded: a service runs for days
             self.report.latency_ms, self.report.period_ms = deque(maxlen=3000), deque(maxlen=3000)
             self.report.faults = deque(maxlen=100)
@@ -213,14 +214,15 @@ class RuntimeLoop:
         kind = "docked" if out.docked else ("undocked" if out.undocked else "failed")
         return MissionResult(self.mission, kind, out.reason.value if out.reason else None, out.detail)
 
-    def _send(self, v_cm_s: float, w_rad_s: float) -> tuple[float, float]:
+    def _send(self, v_cm_s: float, w_rad_s: float) -> None:
         """Send the command to the base, or zero when a stop or cancel was asked while this cycle
-        ran; returns what was sent (what the cycle logs and reports)."""
+        ran; ``sent`` says what went.  (The cycle's row and telemetry keep the planned command,
+        which a replay compares with its own plan.)"""
         with self._cmd_lock:
             if any(k in ("stop", "cancel") for k, _ in self._requests):
                 v_cm_s = w_rad_s = 0.0  # an end was asked while this cycle ran
             self.base.send(v_cm_s, w_rad_s)
-        return v_cm_s, w_rad_s
+            self.sent = (v_cm_s, w_rad_s)
 
     # ------------------------------------------------------------------ health
     def _health(self, frame, last_seq: int, last_fresh: float, fb, last_fb_seq: int, last_fb: float,
@@ -278,6 +280,7 @@ class RuntimeLoop:
                 if now - t0 > max_time_s:
                     rep.reason, rep.detail = Failure.TIMEOUT.value, f"run longer than {max_time_s:.0f} s"
                     break
+                self.sent = None  # what this cycle sends the base (None: nothing)
                 frame = self.camera.latest()
                 wall0 = time.perf_counter()  # latency: frame in -> command out
                 real = time.monotonic()
@@ -352,13 +355,13 @@ class RuntimeLoop:
                             self._parking_cm += max(0.0, fb.v_cm_s) * period
                             contact = contact or self._parking_cm >= self.cfg.decision.r_g_cm
                         cmd = self.sup.step(feats, servo_deg, period, contact)
-                    sent_v, sent_w = 0.0, 0.0  # (a device fault stops the base)
                     try:
                         if self.sup is not None:
                             self.servo.set_angle_deg(cmd.servo_deg)
-                        sent_v, sent_w = self._send(cmd.v_cm_s, cmd.w_rad_s)
+                        self._send(cmd.v_cm_s, cmd.w_rad_s)
                     except DeviceError as exc:
                         self._safe_stop()
+                        self.sent = (0.0, 0.0)
                         fault, fault_since = str(exc), now
                         rep.faults.append((round(now - t0, 3), str(exc)))
                     lat = 1e3 * (time.perf_counter() - wall0)
@@ -366,11 +369,11 @@ class RuntimeLoop:
                     rep.latency_ms.append(lat)
                     rep.deadline_misses += int(miss)
                     row.update(self._feature_cols(feats))
-                    row.update({"state": self.label, "fault": "", "v_cmd_cm_s": sent_v,
-                                "w_cmd_rad_s": sent_w, "servo_cmd_deg": cmd.servo_deg,
+                    row.update({"state": self.label, "fault": "", "v_cmd_cm_s": cmd.v_cm_s,
+                                "w_cmd_rad_s": cmd.w_rad_s, "servo_cmd_deg": cmd.servo_deg,
                                 "latency_ms": round(lat, 3), "deadline_miss": int(miss)})
                     if self.sink is not None:
-                        self.sink.cycle(Cycle(k, now - t0, period, v_cmd_cm_s=sent_v, w_cmd_rad_s=sent_w,
+                        self.sink.cycle(Cycle(k, now - t0, period, v_cmd_cm_s=cmd.v_cm_s, w_cmd_rad_s=cmd.w_rad_s,
                                               servo_cmd_deg=cmd.servo_deg, frame=frame.image, detection=det,
                                               features=feats, servo_deg=servo_deg, cam_rate_rad_s=rate,
                                               contact=contact, latency_ms=lat, deadline_miss=miss,

@@ -126,32 +126,34 @@ def run(args) -> int:
               "plots": plot_names}
     done, reused = [], 0
     t0 = time.perf_counter()
+
     def points_done() -> str:  # a Ctrl-C between a point's last run and its JSON is said too
         return f"{len(done)} of {count_of(len(points), 'point')} done in {out} (the same command resumes)"
 
-    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where), noted(points_done):
+    with terminate_as_interrupt(), open_runner(args, say) as (run_many, where):
         _prepare(out, prev, record)
-        bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
-        for k, p in enumerate(points):
-            stored = out / POINTS_DIR / f"{p.id}.json"
-            d = load_point(stored, p.id) if stored.with_suffix(".csv").is_file() else None
-            if d is None:  # not there, or half of it: computed (again)
-                t1 = time.perf_counter()
-                partial = out / POINTS_DIR / partial_name(f"{p.id}.csv")
-                with streamed_runs(partial) as keep:  # an interrupted point keeps its finished runs there
-                    results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"),
-                                       keep)
-                report_errors(results)
-                d = {"id": p.id, "overrides": p.overrides, "runs": args.runs, "seed": args.seed,
-                     "report": report(results), "wall_s": round(time.perf_counter() - t1, 2), "executor": where}
-                write_runs(stored.with_suffix(".csv"), results)
-                write_json(stored, d)  # last: a point is done when its JSON is there
-                partial.unlink(missing_ok=True)
-            else:
-                reused += 1
-            done.append({"id": p.id, "overrides": p.overrides, "report": d["report"], "wall_s": d.get("wall_s")})
-            bar.update()
-        bar.close()
+        with noted(points_done):  # (a vdock error there too: the points done are kept)
+            bar = tqdm(total=len(points), desc="points", unit="point", file=sys.stderr, disable=None)
+            for k, p in enumerate(points):
+                stored = out / POINTS_DIR / f"{p.id}.json"
+                d = load_point(stored, p.id) if stored.with_suffix(".csv").is_file() else None
+                if d is None:  # not there, or half of it: computed (again)
+                    t1 = time.perf_counter()
+                    partial = out / POINTS_DIR / partial_name(f"{p.id}.csv")
+                    with streamed_runs(partial) as keep:  # an interrupted point keeps its finished runs there
+                        results = run_many(p.cfg, s, args.runs, args.seed, progress_bar(args.runs, f"point {k + 1}"),
+                                           keep)
+                    report_errors(results)
+                    d = {"id": p.id, "overrides": p.overrides, "runs": args.runs, "seed": args.seed,
+                         "report": report(results), "wall_s": round(time.perf_counter() - t1, 2), "executor": where}
+                    write_runs(stored.with_suffix(".csv"), results)
+                    write_json(stored, d)  # last: a point is done when its JSON is there
+                    partial.unlink(missing_ok=True)
+                else:
+                    reused += 1
+                done.append({"id": p.id, "overrides": p.overrides, "report": d["report"], "wall_s": d.get("wall_s")})
+                bar.update()
+            bar.close()
     wall = time.perf_counter() - t0
     best = ranked(done)
     write_json(out / "results.json", {"sweep": sweep_id, "keys": keys, "runs": args.runs, "seed": args.seed,

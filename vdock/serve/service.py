@@ -106,7 +106,7 @@ class DockingService:
     def _status_of(self, row: dict) -> dict:
         """What GET /api/status says about this cycle (the loop's health is added when asked)."""
         loop = self.loop
-        rep, res, sup = loop.report, loop.result, loop.sup
+        rep, res, sup, sent = loop.report, loop.result, loop.sup, loop.sent
         if self._timeline_of[0] is not rep.states or self._timeline_of[1] != len(rep.states):  # new mission/state
             self._timeline_of = (rep.states, len(rep.states))
             self._timeline = [{"state": s, "t_s": t} for s, t in rep.states]
@@ -125,8 +125,9 @@ class DockingService:
             "result": dataclasses.asdict(res) if res is not None else None,
             "features": feats, "l_set_px": self.cfg.decision.l_set_px, "u0_px": self.cfg.camera.u0_px,
             "servo_deg": row["servo_deg"],
-            "command": {"v_cm_s": row.get("v_cmd_cm_s"), "w_rad_s": row.get("w_cmd_rad_s"),
-                        "servo_deg": row.get("servo_cmd_deg")},
+            # what the base was sent: zero where a stop landed mid-cycle or a device failed
+            "command": {"v_cm_s": sent[0] if sent else row.get("v_cmd_cm_s"),
+                        "w_rad_s": sent[1] if sent else row.get("w_cmd_rad_s"), "servo_deg": row.get("servo_cmd_deg")},
             "feedback": {"v_cm_s": row["fb_v_cm_s"], "w_rad_s": row["fb_w_rad_s"], "contact": bool(row["contact"])},
             "timeline": self._timeline,
             "events": [{"t_s": round(t, 2), "text": e} for t, e in (sup.events[-10:] if sup is not None else [])],

@@ -107,7 +107,7 @@ class MarkerDetector:
         keep_freed_memory()  # a frame's few 230 KB arrays: no page faults for each new frame
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
                                         vertical_slope=self._vertical_slope if self._undistort else None,
-                                        response=cfg.camera.response)
+                                        response=cfg.camera.response, strip_max_px=2 * self.d.downsample + 0.5)
 
     def _vertical_slope(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """du/dv at raw pixels (u, v) of the distorted image of a vertical line (lens model)."""
@@ -636,7 +636,7 @@ class MarkerDetector:
         of 2-3 px falls on one coarse column or two, as it lands within a pixel (a 2-px strip
         moved by 3/8 to 13/8 px took two, and was judged as a lone silhouette: not found).
         Refined seeds are fractional, hence the half pixel."""
-        return seg.w <= 2 * self.d.downsample + 0.5
+        return seg.w <= 2 * self.d.downsample + 0.5  # (the refiner's strip_max_px)
 
     @staticmethod
     def _edge_on_spine_seen(fb: VertexFit) -> bool:

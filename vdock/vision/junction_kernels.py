@@ -240,7 +240,7 @@ def assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_botto
 
 @njit(cache=True)
 def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, border_sign, side_w, side_bg,
-                  ridge):
+                  ridge, strip_max_px):
     """:func:`_plan`, expanded to what :func:`vdock.vision.kernels.refine_profiles` takes.
 
     Per profile: start, t, group, role, down a column, window length, half-width, pooled (a
@@ -272,15 +272,15 @@ def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, b
             sg[n] = row[4]
             wts[n, 0], wts[n, 1], wts[n, 2] = row[5], row[6], row[7]
     is_border = gkind < 0
-    # a silhouette's strip (a panel seen edge-on, up to 4 px wide) right of its border (+1, S1) or
-    # left of it (-1, S2)
+    # a silhouette's strip (a panel seen edge-on, up to strip_max_px wide) right of its border
+    # (+1, S1) or left of it (-1, S2)
     toward = np.zeros(ng, np.int64)
     for k in range(ng):
         j = gjob[k]
         if is_border[k]:
-            if side_bg[code[j], 0] and segs[j, 1, 0] > 0 and segs[j, 1, 2] <= 4.5:
+            if side_bg[code[j], 0] and segs[j, 1, 0] > 0 and segs[j, 1, 2] <= strip_max_px:
                 toward[k] = 1
-            elif side_bg[code[j], 1] and segs[j, 0, 0] > 0 and segs[j, 0, 2] <= 4.5:
+            elif side_bg[code[j], 1] and segs[j, 0, 0] > 0 and segs[j, 0, 2] <= strip_max_px:
                 toward[k] = -1
     mid, ridges = np.zeros(ng), np.zeros(ng)
     rad, rmax = np.zeros(ng, np.int64), np.zeros(ng, np.int64)

@@ -155,10 +155,13 @@ class JunctionRefiner:
 
     def __init__(self, edge_halfwidth_px: int, max_rms_px: float = 1.5, border_slope_sd: float = 0.01,
                  vertical_slope: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
-                 response: str = "srgb"):
+                 response: str = "srgb", strip_max_px: float = 4.5):
         """``vertical_slope(u, v)``: du/dv of the image of a vertical line through raw pixel (u, v),
         the border's prior slope (None: 0, an undistorted camera).  ``response``: how the camera's
-        levels follow the light (:mod:`vdock.srgb`); borders are located in linear light."""
+        levels follow the light (:mod:`vdock.srgb`); borders are located in linear light.
+        ``strip_max_px``: a silhouette's segment up to this wide is a strip (a panel seen edge-on:
+        two coarse columns, the detector's own rule)."""
+        self.strip_max_px = float(strip_max_px)
         self.tone = light_of_levels(response)
         self.r_cfg = int(edge_halfwidth_px)
         self.max_rms_px = float(max_rms_px)
@@ -194,7 +197,7 @@ class JunctionRefiner:
         (start, ti, g, role, vertical, kn, half, pooled, sg, wts, min_contrast, gjob, gkind, gvb, gsw, is_border, mid,
          rad, rmax, peer, ridge, ok, ju, jmid, jh, toward) = plan_profiles(
             segs, code, need_bottom, H, W, self.r_cfg, self.RAMP_MAX_PX, _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG,
-            self.ridge)
+            self.ridge, self.strip_max_px)
         if not len(gjob):
             return [None] * J
         mean = np.zeros(len(gjob))

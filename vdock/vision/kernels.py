@@ -714,9 +714,10 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     then fails (no point, or an rms over ``rms_max``: texture beside a silhouette, not a
     blur) keeps the line it had before it was widened.  ``tone``: the linear light of each
     level, for the border rows (:func:`_edges`).  ``toward`` per group: +1 (-1) a silhouette's
-    border with a strip right (left) of it, up to 4 px wide (a panel seen edge-on): its window is
-    not moved towards the strip, which would bring the strip's far edge into it (a 2-px strip
-    moved by 1 px: its border not found; by 1/2 px: B 0.5 px off).
+    border with a strip right (left) of it (a panel seen edge-on): its window is not re-centred
+    towards the strip, which would bring the strip's far edge into it (a 2-px strip moved by
+    1 px: its border not found; by 1/2 px: B 0.5 px off).  A window widened for a blurred step
+    is still centred on its edge.
     Returns per group (c0, c1, count, rms) and, (n_groups, 3), a silhouette border's rows with
     an edge in the colour band and, where they agree with it, in the black and white bands.
     """
