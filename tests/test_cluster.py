@@ -147,10 +147,9 @@ def test_without_dask_one_line():
 def dask_processes(workers: int = 1, scheduler_vdock: bool = True, worker_vdock: bool = True):
     """A ``dask scheduler`` and ``dask worker`` processes (each with vdock importable or not); yields
     (address, the scheduler's Popen); every process is killed at the end."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    address = f"tcp://127.0.0.1:{port}"
+    # the scheduler takes a free port itself and says it in its scheduler file (a port found free
+    # here and given to it could be taken by another process meanwhile)
+    sched_file = Path(tempfile.mkdtemp()) / "scheduler.json"
     # without vdock: a vdock on the path that cannot be imported (what a machine without it sees,
     # even where some vdock is in site-packages)
     shim = Path(tempfile.mkdtemp()) / "vdock"
@@ -162,15 +161,17 @@ def dask_processes(workers: int = 1, scheduler_vdock: bool = True, worker_vdock:
         return subprocess.Popen([sys.executable, "-m", *args], cwd="/", stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, env={**bare, "PYTHONPATH": str(ROOT)} if vdock else bare)
 
-    procs = [start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
-                    "--no-dashboard"], scheduler_vdock)]
+    procs = [start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                    "--scheduler-file", str(sched_file), "--no-dashboard"], scheduler_vdock)]
     try:
         deadline = time.monotonic() + 30
         while True:
             try:
+                address = json.loads(sched_file.read_text())["address"]
+                port = int(address.rpartition(":")[2])
                 socket.create_connection(("127.0.0.1", port), timeout=1).close()
                 break
-            except OSError:
+            except (OSError, ValueError, KeyError):
                 assert time.monotonic() < deadline, "the scheduler did not start"
                 time.sleep(0.2)
         procs += [start(["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
