@@ -105,9 +105,12 @@ class MarkerDetector:
         self._undistort = cfg.camera.has_distortion()
         warm_up()  # load the compiled kernels now, not in the first frame
         keep_freed_memory()  # a frame's few 230 KB arrays: no page faults for each new frame
+        # a strip (a panel seen edge-on) is two coarse columns wide at most (_strip); refined
+        # seeds are fractional, hence the half pixel
+        self._strip_max_px = 2 * self.d.downsample + 0.5
         self._refiner = JunctionRefiner(self.d.edge_halfwidth_px, border_slope_sd=self.d.border_slope_sd,
                                         vertical_slope=self._vertical_slope if self._undistort else None,
-                                        response=cfg.camera.response, strip_max_px=2 * self.d.downsample + 0.5)
+                                        response=cfg.camera.response, strip_max_px=self._strip_max_px)
 
     def _vertical_slope(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """du/dv at raw pixels (u, v) of the distorted image of a vertical line (lens model)."""
@@ -168,12 +171,17 @@ class MarkerDetector:
             self._why = None
         return det
 
+    def _note(self, line: str) -> None:
+        """An explain line (explain mode only)."""
+        if self._why is not None:
+            self._why.append(line)
+
     def _reject(self, kind: str, r: Optional[Segment], b: Optional[Segment], stage: str) -> None:
         """Note why a candidate failed (explain mode only)."""
         if self._why is not None:
             seg = r if r is not None else b
-            self._why.append(f"{kind} candidate at x={seg.x:.0f}..{seg.x + seg.w:.0f}, y={seg.y:.0f}..{seg.y + seg.h:.0f}: "
-                             f"{stage}")
+            self._note(f"{kind} candidate at x={seg.x:.0f}..{seg.x + seg.w:.0f}, y={seg.y:.0f}..{seg.y + seg.h:.0f}: "
+                       f"{stage}")
 
     # ------------------------------------------------------------------ coarse
     def _coarse(self, roi: np.ndarray, ox: int, oy: int) -> tuple[list[Segment], np.ndarray, np.ndarray]:
@@ -488,19 +496,15 @@ class MarkerDetector:
             if m >= len(after) or after[m] != 2 or (m + 1 < len(after) and after[m + 1] == 4):
                 return det
             red, bx, bw, at_r = r, c0 + i, float(max(2, j - i)), None
-        def note(line: str) -> None:
-            if self._why is not None:
-                self._why.append(line)
-
         blue = Segment("blue", float(bx), r.y, bw, r.h, r.top_r, r.top_r, r.bot_r, r.bot_r, 0.0, r.kref, r.wref)
-        note(f"S2 at x={r.x:.0f}..{r.x + r.w:.0f}: a blue strip at x={bx:.0f}..{bx + bw:.0f} and yellow beside it "
+        self._note(f"S2 at x={r.x:.0f}..{r.x + r.w:.0f}: a blue strip at x={bx:.0f}..{bx + bw:.0f} and yellow beside it "
              "(its blue panel nearly edge-on?): tried as a pair")
         pair = self._refine_candidate(img, "pair", red, blue, True, True, False)
         if pair is None or "R" not in pair.raw:
-            note("the S2 kept: " + ("the pair is refined without R" if pair is not None else "no pair"))
+            self._note("the S2 kept: " + ("the pair is refined without R" if pair is not None else "no pair"))
             return det
         if at_r is not None and abs(pair.raw["R"].u - at_r) > max(2.0, 0.25 * h):
-            note(f"the S2 kept: the pair's R is {abs(pair.raw['R'].u - at_r):.1f} px from the S2's B")
+            self._note(f"the S2 kept: the pair's R is {abs(pair.raw['R'].u - at_r):.1f} px from the S2's B")
             return det
         return pair
 
@@ -634,9 +638,8 @@ class MarkerDetector:
     def _strip(self, seg: Segment) -> bool:
         """Is ``seg`` a strip (a panel seen near edge-on), two coarse columns wide at most?  A strip
         of 2-3 px falls on one coarse column or two, as it lands within a pixel (a 2-px strip
-        moved by 3/8 to 13/8 px took two, and was judged as a lone silhouette: not found).
-        Refined seeds are fractional, hence the half pixel."""
-        return seg.w <= 2 * self.d.downsample + 0.5  # (the refiner's strip_max_px)
+        moved by 3/8 to 13/8 px took two, and was judged as a lone silhouette: not found)."""
+        return seg.w <= self._strip_max_px
 
     @staticmethod
     def _edge_on_spine_seen(fb: VertexFit) -> bool:
