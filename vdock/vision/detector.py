@@ -31,6 +31,7 @@ from vdock.alloc import keep_freed_memory
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
+from vdock.vision.blurred_border import BLUR_MIN_PX, FIT_RMS_MAX, blurred_pair
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, columns_class, grow_piece,
@@ -529,6 +530,9 @@ class MarkerDetector:
         if fb is None:
             self._reject(kind, r, b, "no subpixel border and band edges (junction refinement)")
             return None
+        if kind == "pair":
+            res = self._blurred_pair(img, r, b, names, res)
+            fb = res[0]
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
@@ -584,6 +588,34 @@ class MarkerDetector:
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
                 int(np.ceil(max(s.y + s.h for s in segs))))
         return Detection(self._features(fits), fits, kind, bbox, segments=(r, b), edge_on=edge_on)
+
+    def _blurred_pair(self, img: np.ndarray, r: Segment, b: Segment, names: list, res: list) -> list:
+        """The pair's B (and L and R where found) from the model of its blurred colour band
+        (:mod:`vdock.vision.blurred_border`) where that finds a motion blur of ``BLUR_MIN_PX``
+        or more and explains the band (its rms within ``FIT_RMS_MAX`` of B's step): the ramps
+        of L, B and R may then overlap, and the area method reads a mix of them.  Under real
+        light (seeds 0-5, the 165 pairs whose band looked blurred) the model took the views
+        with B over 0.6 px off from 259 to 222 of 1414; it put B 0.5 px farther off than the
+        area method in 3 of the 95 views it explained within 3 %, but in 5 of the 6 it
+        explained only within 5-8 %."""
+        fb = res[0]
+        ub = 0.5 * (fb.u + fb.u_bottom)
+        mid = {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
+        ul, ur = mid.get("L", r.left), mid.get("R", b.right)
+        if not ul < ub < ur:
+            return res
+        out = blurred_pair(img, self._refiner.tone, fb.v, fb.v_bottom, ul, ub, ur)
+        if out is None:
+            return res
+        u_l, u_b, u_r, blur, rms, step = out
+        if blur < BLUR_MIN_PX or rms > FIT_RMS_MAX * step or abs(u_b - ub) > max(3.0, 0.5 * blur):
+            return res
+        self._note(f"pair at x={ub:.1f}: a motion blur of {blur:.1f} px, B from the blurred band's model at "
+                   f"x={u_b:.1f}")
+        new = {"B": u_b, "L": u_l, "R": u_r}  # L or R out of the model's window: NaN, kept as it was
+        return [f if f is None or math.isnan(new[n]) else
+                replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
+                for n, f in zip(names, res)]
 
     def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),

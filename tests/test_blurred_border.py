@@ -1,0 +1,92 @@
+"""The blurred colour band's model (vision/blurred_border) and the detector's use of it."""
+
+import cv2
+import numpy as np
+import pytest
+
+import vdock.vision.detector as detector_mod
+from vdock.config import Config
+from vdock.sim.nuisance import box_kernel
+from vdock.sim.renderer import Renderer
+from vdock.sim.virtual_camera import VirtualCamera
+from vdock.vision.blurred_border import PANEL_OVER_SEGMENT, _cdf, fit_pair
+from vdock.vision.detector import MarkerDetector
+
+
+def test_the_footprint_is_a_box_as_wide_as_the_blur_convolved_with_the_pixel():
+    """_cdf against a numeric integral of box(w) * box(1), for blurs narrower and wider
+    than a pixel."""
+    for w in (0.0, 0.5, 1.0, 3.0, 12.5):
+        x = np.linspace(-10, 10, 40001)
+        dx = x[1] - x[0]
+        pix = (np.abs(x) <= 0.5).astype(float)
+        if w > 0:
+            box = (np.abs(x) <= w / 2).astype(float)
+            k = np.convolve(pix, box, mode="same") * dx
+        else:
+            k = pix
+        k /= k.sum() * dx
+        cdf = np.cumsum(k) * dx
+        for off in (-7.0, -3.2, -0.6, 0.0, 0.3, 1.1, 6.4):
+            # the share right of a step at -off: the footprint's mass beyond it
+            want = 1.0 - np.interp(-off, x, cdf)
+            assert _cdf(off, w) == pytest.approx(want, abs=2e-3), (w, off)
+
+
+def _pair_row(edges, colours, blur_px, n=60, seed=0):
+    """A colour band row drawn independently of the model: the pieces area-sampled at 1/8 px,
+    blurred by a box, plus noise; columns 0..n-1."""
+    fine = np.arange(n * 8) / 8.0 + 1 / 16 - 0.5
+    idx = np.searchsorted(np.asarray(edges), fine)
+    sig = np.asarray(colours, float)[idx]  # (n*8, 3)
+    row = sig.reshape(n, 8, 3).mean(axis=1)
+    if blur_px:
+        row = cv2.filter2D(row[None].astype(np.float32), -1, box_kernel(blur_px), borderType=cv2.BORDER_REPLICATE)[0]
+    return row + np.random.default_rng(seed).normal(0, 0.5, row.shape)
+
+
+@pytest.mark.parametrize("blur_px", [6.0, 11.0, 15.0])
+def test_the_model_finds_b_between_overlapping_ramps(blur_px):
+    """L, B and R 4 and 6 px apart under a blur of 6-15 px: B within 0.1 px, the blur within 0.5 px."""
+    uL, uB, uR = 26.3, 30.4, 36.6
+    oL, oR = uB - PANEL_OVER_SEGMENT * (uB - uL), uB + PANEL_OVER_SEGMENT * (uR - uB)
+    colours = [(90, 120, 80), (20, 140, 20), (20, 20, 160), (150, 40, 20), (10, 150, 170), (100, 90, 60)]
+    y = _pair_row([oL, uL, uB, uR, oR], colours, blur_px).astype(np.float64)
+    u = np.arange(len(y), dtype=np.float64)
+    fl, fb, fr, w, rms, step = fit_pair(u, y, uL + 1.5, uB - 1.2, uR + 1.0, PANEL_OVER_SEGMENT)
+    assert abs(fb - uB) < 0.1
+    assert abs(w - blur_px) < 0.5
+    assert rms < 0.04 * step
+
+
+# clean rendered pair views whose red is 4-6 px wide: under a 12-px blur the area method put B
+# 0.9-1.6 px off
+_NARROW_PAIRS = [(87.7, -112.5, 2.3717), (77.8, -111.4, 2.1998), (90.3, -121.2, 2.1472)]
+
+
+@pytest.mark.parametrize("pose", _NARROW_PAIRS)
+def test_a_blurred_pair_with_a_narrow_segment_has_b_from_the_model(pose, monkeypatch):
+    cfg = Config()
+    cfg.camera.response = "linear"  # the clean renderer mixes levels
+    t = VirtualCamera(cfg).observe(*pose, 0.0)
+    img = cv2.filter2D(Renderer(cfg, seed=3, clutter=0).render_clean(*pose, 0.0), -1, box_kernel(12.0),
+                       borderType=cv2.BORDER_REFLECT)
+    det = MarkerDetector(cfg).detect(img, explain=True)
+    assert det.kind == "pair"
+    assert abs(det.features.u_B - t.u_B) < 0.15
+    found = [(getattr(det.features, n), getattr(t, n)) for n in ("u_L", "u_R") if getattr(det.features, n) is not None]
+    assert found and all(abs(a - b) < 0.3 for a, b in found)  # L and R move with the model where found
+    assert any("motion blur of 1" in line for line in det.explain)
+    monkeypatch.setattr(detector_mod, "BLUR_MIN_PX", float("inf"))  # the area method alone
+    assert abs(MarkerDetector(cfg).detect(img).features.u_B - t.u_B) > 0.8
+
+
+def test_a_sharp_pair_keeps_the_area_methods_border():
+    """Without blur the model is not taken (the area method is the more precise there)."""
+    cfg = Config()
+    cfg.camera.response = "linear"
+    pose = _NARROW_PAIRS[0]
+    img = Renderer(cfg, seed=3, clutter=0).render_clean(*pose, 0.0)
+    det = MarkerDetector(cfg).detect(img, explain=True)
+    assert det.kind == "pair"
+    assert not any("motion blur" in line for line in det.explain)
