@@ -90,12 +90,20 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "column_band_class", "columns_class")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
+    from vdock.vision import blurred_border
+    names += [(blurred_border, k) for k in ("fit_pair", "_residual", "band_profile")]
     before = {k: list(getattr(m, k).signatures) for m, k in names}
     assert all(before.values())
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0))
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0), window=(200, 100, 440, 300))
     assert det.detect(Renderer(cfg).render(30.0, -150.0, 1.77, 0.0)).features.B_f
     assert det.detect(Renderer(cfg).render(150.0, -60.0, 2.76, 0.0)).kind == "S1"
+    # a pair under a 12-px motion blur: its band's model (vision/blurred_border) is fitted
+    import cv2
+    from vdock.sim.nuisance import box_kernel
+    blurred = cv2.filter2D(Renderer(cfg, seed=3, clutter=0).render_clean(87.7, -112.5, 2.3717, 0.0), -1,
+                           box_kernel(12.0))
+    assert any("motion blur" in line for line in det.detect(blurred, explain=True).explain)
     assert {k: list(getattr(m, k).signatures) for m, k in names} == before
 
 

@@ -852,4 +852,9 @@ def warm_up() -> None:
     JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue")),
                                     JunctionJob(None, red, ("green", "red"), need_bottom=False)])
     JunctionRefiner(5).refine(img, [JunctionJob(None, blue, ("bg", "blue"))])
+    # the blurred band's model (vision/blurred_border), on a band that does look blurred
+    from vdock.vision.blurred_border import blurred_pair
+    ramp = np.clip((np.arange(40) - 12) * 16, 0, 255).astype(np.uint8)
+    blurred_pair(np.ascontiguousarray(np.broadcast_to(ramp[None, :, None], (40, 40, 3))),
+                 np.arange(256, dtype=np.float64), 10.0, 30.0, 12.0, 20.0, 28.0)
     _warm = True
