@@ -90,3 +90,57 @@ def test_a_sharp_pair_keeps_the_area_methods_border():
     det = MarkerDetector(cfg).detect(img, explain=True)
     assert det.kind == "pair"
     assert not any("motion blur" in line for line in det.explain)
+
+
+def test_the_model_takes_a_step_sharper_than_a_pixel():
+    """A step with no blur drives the fitted blur to 0 (the footprint is the pixel alone): no
+    division by zero, and B on the step."""
+    from vdock.vision.blurred_border import fit_silhouette
+
+    u = np.arange(40, dtype=np.float64)
+    yc = np.where(u[:, None] < 12, 200.0, np.where(u[:, None] < 24, 30.0, 120.0)) * np.ones((1, 3))
+    yk = np.where(u[:, None] < 12, 200.0, 10.0) * np.ones((1, 3))
+    fb, fr, w, rms, step = fit_silhouette(u, yc, yk, yk.copy(), 12.3, 23.8, PANEL_OVER_SEGMENT)
+    assert w < 0.5 and abs(fb - 11.5) < 0.05 and rms < 1e-3 * step
+
+
+# clean rendered silhouettes under a 12-px blur whose panel's near segment is 8-11 px wide:
+# the area method put B 0.9-1.8 px off
+_BLURRED_SILHOUETTES = [("S1", (164.8, 69.3, -2.6473)), ("S1", (155.5, 87.0, -2.7309)),
+                        ("S2", (-143.5, 81.8, -0.4159)), ("S2", (-198.0, 97.2, -0.3153))]
+
+
+@pytest.mark.parametrize("kind,pose", _BLURRED_SILHOUETTES)
+def test_a_blurred_silhouette_has_b_from_the_model_of_its_bands(kind, pose, monkeypatch):
+    cfg = Config()
+    cfg.camera.response = "linear"
+    t = VirtualCamera(cfg).observe(*pose, 0.0)
+    img = cv2.filter2D(Renderer(cfg, seed=3, clutter=0).render_clean(*pose, 0.0), -1, box_kernel(12.0),
+                       borderType=cv2.BORDER_REFLECT)
+    det = MarkerDetector(cfg).detect(img, explain=True)
+    assert det.kind == kind
+    assert abs(det.features.u_B - t.u_B) < 0.1
+    assert any("B from the model of its bands" in line for line in det.explain)
+    monkeypatch.setattr(detector_mod, "blurred_silhouette", lambda *a, **k: None)  # the area method alone
+    assert abs(MarkerDetector(cfg).detect(img).features.u_B - t.u_B) > 0.8
+
+
+def _real_light_view(seed: int, index: int):
+    from vdock.sim.accuracy import sample_views
+    for i, v in enumerate(sample_views(Config(), index + 1, seed, light=1.0)):
+        if i == index:
+            return v
+
+
+@pytest.mark.parametrize("seed,index,kind,area_err_px", [(5, 7, "S2", 0.8), (1, 10, "S2", 2.5)])
+def test_a_silhouette_under_real_light_has_b_from_the_model(seed, index, kind, area_err_px, monkeypatch):
+    """Seed 5 view 7: a sharp S2 (the model's blur 1.9 px), the area method 0.80 px off; seed 1
+    view 10: an S2 blurred by 14 px, the area method 2.5 px off."""
+    from vdock.sim.real_light import detector_config
+
+    cfg = detector_config(Config(), 1.0)
+    v = _real_light_view(seed, index)
+    det = MarkerDetector(cfg).detect(v.image)
+    assert det.kind == kind and abs(det.features.u_B - v.truth.u_B) < 0.15
+    monkeypatch.setattr(detector_mod, "blurred_silhouette", lambda *a, **k: None)
+    assert abs(MarkerDetector(cfg).detect(v.image).features.u_B - v.truth.u_B) > area_err_px - 0.1

@@ -32,6 +32,10 @@ W_MAX_PX = 30.0
 # (its rms per sample within this share of B's colour step; see MarkerDetector._blurred_pair)
 BLUR_MIN_PX = 5.0
 FIT_RMS_MAX = 0.04
+# a silhouette's model: its window reaches this far over the background, and it is taken up
+# to a blur of SILHOUETTE_BLUR_MAX_PX (a plateau of the background of 6 px left in the window)
+BACKGROUND_REACH_PX = 16.0
+SILHOUETTE_BLUR_MAX_PX = 20.0
 
 
 @njit(cache=True)
@@ -52,113 +56,165 @@ def _cdf(x, w):
     return 1.0 - h * (b - x) ** 2 / (2.0 * ramp)
 
 
+@njit(cache=True, inline="always")
+def _cdf_of(x, a, b, h, k):
+    """:func:`_cdf` with its footprint's constants taken once per blur: ``a``, ``b`` the
+    half-widths of its plateau and support, ``h`` its height, ``k`` = h / (2 (b - a))."""
+    if x <= -b:
+        return 0.0
+    if x >= b:
+        return 1.0
+    if x <= -a:
+        return k * (x + b) * (x + b)
+    if x <= a:
+        return 0.5 * h * (b - a) + h * (x + a)
+    return 1.0 - k * (b - x) * (b - x)
+
+
 @njit(cache=True)
-def _residual(u, y, p, ratio, out, X):
-    """What the best colours leave of the profile ``y`` (n x 3) at columns ``u`` for the
-    breakpoints and blur ``p`` (u_L, u_B, u_R, w), into ``out`` (n * 3); returns its sum of
-    squares, and the colours (6 x 3) into ``X``.  They solve the 6 x 6 normal equations
-    (Cholesky, a small ridge for a piece outside the window, which has no column)."""
+def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
+    """What the best piecewise-constant colours (pieces between ``edges``, seen through the
+    footprint of a blur ``w``) leave of the profile ``y`` (n x 3) at columns ``u``, into
+    ``out[o:o + 3n]``; returns its sum of squares and the colour step (the norm of the
+    colours' difference) across edge ``kb``.  The colours solve the normal equations
+    (Cholesky; a small ridge for a piece outside the window, which has no column).  ``P``: the
+    number of pieces (the first P - 1 of ``edges``); ``A`` ... ``z``: workspace."""
     n = u.shape[0]
-    uL, uB, uR, w = p[0], p[1], p[2], p[3]
-    e0, e4 = uB - ratio * (uB - uL), uB + ratio * (uR - uB)
-    A = np.empty((n, 6))
-    M = np.zeros((6, 6))
-    rhs = np.zeros((6, 3))
+    for k in range(P):
+        for m in range(P):
+            M[k, m] = 0.0
+            L[k, m] = 0.0
+        for ch in range(3):
+            rhs[k, ch] = 0.0
+    fa, fb = 0.5 * abs(w - 1.0), 0.5 * (w + 1.0)
+    fh = 1.0 / max(w, 1.0)
+    fk = fh / (2.0 * max(fb - fa, 1e-12))  # (no ramp at w = 0: its branch is never reached)
     for i in range(n):
-        c1 = _cdf(u[i] - e0, w)
-        c2 = _cdf(u[i] - uL, w)
-        c3 = _cdf(u[i] - uB, w)
-        c4 = _cdf(u[i] - uR, w)
-        c5 = _cdf(u[i] - e4, w)
-        A[i, 0], A[i, 1], A[i, 2], A[i, 3], A[i, 4], A[i, 5] = 1.0 - c1, c1 - c2, c2 - c3, c3 - c4, c4 - c5, c5
-        for k in range(6):
+        prev = 1.0
+        for k in range(P - 1):
+            c = _cdf_of(u[i] - edges[k], fa, fb, fh, fk)
+            A[i, k] = prev - c
+            prev = c
+        A[i, P - 1] = prev
+        for k in range(P):
             a = A[i, k]
             if a == 0.0:
                 continue
-            for m in range(k, 6):
+            for m in range(k, P):
                 M[k, m] += a * A[i, m]
             for ch in range(3):
                 rhs[k, ch] += a * y[i, ch]
     tr = 0.0
-    for k in range(6):
+    for k in range(P):
         tr += M[k, k]
-    L = np.zeros((6, 6))
-    for k in range(6):
+    for k in range(P):
         M[k, k] += 1e-9 * tr + 1e-12
-        for m in range(k + 1, 6):
-            M[m, k] = M[k, m]
-    for k in range(6):  # Cholesky
+    for k in range(P):
         s = M[k, k]
         for m in range(k):
             s -= L[k, m] * L[k, m]
         L[k, k] = math.sqrt(max(s, 1e-300))
-        for i in range(k + 1, 6):
-            s = M[i, k]
+        for i in range(k + 1, P):
+            s = M[k, i]
             for m in range(k):
                 s -= L[i, m] * L[k, m]
             L[i, k] = s / L[k, k]
     for ch in range(3):
-        z = np.empty(6)
-        for k in range(6):
+        for k in range(P):
             s = rhs[k, ch]
             for m in range(k):
                 s -= L[k, m] * z[m]
             z[k] = s / L[k, k]
-        for k in range(5, -1, -1):
+        for k in range(P - 1, -1, -1):
             s = z[k]
-            for m in range(k + 1, 6):
+            for m in range(k + 1, P):
                 s -= L[m, k] * X[m, ch]
             X[k, ch] = s / L[k, k]
     sse = 0.0
     for i in range(n):
         for ch in range(3):
             v = y[i, ch]
-            for k in range(6):
+            for k in range(P):
                 v -= A[i, k] * X[k, ch]
-            out[i * 3 + ch] = v
+            out[o + i * 3 + ch] = v
             sse += v * v
-    return sse
+    step = 0.0
+    for ch in range(3):
+        step += (X[kb, ch] - X[kb + 1, ch]) ** 2
+    return sse, math.sqrt(step)
 
 
 @njit(cache=True)
-def fit_pair(u, y, uL, uB, uR, ratio, iters=20):
-    """The model's breakpoints and blur fitted to the colour band's mean row ``y`` (n x 3,
-    linear light) at columns ``u``, from the estimates ``uL`` < ``uB`` < ``uR``: returns
-    (u_L, u_B, u_R, w, rms per sample).  Levenberg-Marquardt on the residual that the
-    best colours leave, its Jacobian by forward differences (4 parameters)."""
-    m = 3 * u.shape[0]
+def _residual(mode, u, ys, p, ratio, out, ws):
+    """The model's residual into ``out``; returns its sum of squares and B's colour step (the
+    largest over the bands).  ``mode`` 0, a pair: ``p`` = (u_L, u_B, u_R, w), one band
+    ``ys[0]`` (background | green | red | blue | yellow | background).  ``mode`` 1, a
+    silhouette whose panel lies right of B: ``p`` = (u_B, u_R, w), its colour band ``ys[0]``
+    (background | blue | yellow | background) and its black and white bands ``ys[1]``,
+    ``ys[2]`` (background | black or white | background).  ``ws``: :func:`_workspace`."""
+    A, M, rhs, L, X, z, e = ws
+    if mode == 0:
+        uL, uB, uR, w = p[0], p[1], p[2], p[3]
+        e[0], e[1], e[2], e[3], e[4] = uB - ratio * (uB - uL), uL, uB, uR, uB + ratio * (uR - uB)
+        return _pieces(u, ys[0], e, 6, w, out, 0, 2, A, M, rhs, L, X, z)
+    uB, uR, w = p[0], p[1], p[2]
+    uo = uB + ratio * (uR - uB)
+    n = u.shape[0]
+    e[0], e[1], e[2] = uB, uR, uo
+    s0, t0 = _pieces(u, ys[0], e, 4, w, out, 0, 0, A, M, rhs, L, X, z)
+    e[1] = uo
+    s1, t1 = _pieces(u, ys[1], e, 3, w, out, 3 * n, 0, A, M, rhs, L, X, z)
+    s2, t2 = _pieces(u, ys[2], e, 3, w, out, 6 * n, 0, A, M, rhs, L, X, z)
+    return s0 + s1 + s2, max(t0, max(t1, t2))
+
+
+@njit(cache=True)
+def _workspace(n):
+    """The arrays :func:`_pieces` works in, for ``n`` columns and up to 6 pieces."""
+    return (np.empty((n, 6)), np.zeros((6, 6)), np.zeros((6, 3)), np.zeros((6, 6)), np.zeros((6, 3)), np.zeros(6),
+            np.zeros(5))
+
+
+@njit(cache=True)
+def _fit(mode, u, ys, p0, ratio, iters=20):
+    """Levenberg-Marquardt on the residual the best colours leave (its Jacobian by forward
+    differences), from the estimates ``p0`` with the blur (last) tried at each of ``_W_GRID``
+    first.  Returns the parameters, the rms per sample and B's colour step."""
+    npar = p0.shape[0]
+    m = 3 * u.shape[0] * (1 if mode == 0 else 3)
+    ws = _workspace(u.shape[0])
     r, rq = np.empty(m), np.empty(m)
-    X = np.empty((6, 3))
-    p = np.array([uL, uB, uR, 1.0])
+    p = p0.copy()
     best = -1.0
     for w0 in _W_GRID:
-        q = p.copy()
-        q[3] = w0
-        c = _residual(u, y, q, ratio, rq, X)
+        q = p0.copy()
+        q[npar - 1] = w0
+        c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
         if best < 0 or c < best:
             best, p = c, q
-    c = _residual(u, y, p, ratio, r, X)
+    c, _ = _residual(mode, u, ys, p, ratio, r, ws)
     lam = 1e-2
-    J = np.zeros((m, 4))
+    J = np.zeros((m, npar))
     for _ in range(iters):
-        for k in range(4):
+        for k in range(npar):
             q = p.copy()
             q[k] += 1e-3
-            _residual(u, y, q, ratio, rq, X)
+            _residual(mode, u, ys, q, ratio, rq, ws)
             J[:, k] = (rq - r) / 1e-3
         Hs = J.T @ J
         g = J.T @ r
         moved = False
-        step = np.zeros(4)
+        step = np.zeros(npar)
         while lam < 1e6:
             M = Hs.copy()
-            for k in range(4):
+            for k in range(npar):
                 M[k, k] += lam * (Hs[k, k] + 1e-9)
             step = -np.linalg.solve(M, g)
             q = p + step
-            q[3] = min(max(q[3], 0.0), W_MAX_PX)
-            if q[0] < q[1] < q[2]:
-                cq = _residual(u, y, q, ratio, rq, X)
+            q[npar - 1] = min(max(q[npar - 1], 0.0), W_MAX_PX)
+            ordered = q[0] < q[1] and (npar < 4 or q[1] < q[2])
+            if ordered:
+                cq, _ = _residual(mode, u, ys, q, ratio, rq, ws)
                 if cq < c:
                     p, c = q, cq
                     r[:] = rq
@@ -166,11 +222,32 @@ def fit_pair(u, y, uL, uB, uR, ratio, iters=20):
                     moved = True
                     break
             lam *= 10.0
-        if not moved or np.abs(step).max() < 1e-3:
+        if not moved or np.abs(step).max() < 1e-2:
             break
-    c = _residual(u, y, p, ratio, r, X)
-    step_b = math.sqrt((X[2, 0] - X[3, 0]) ** 2 + (X[2, 1] - X[3, 1]) ** 2 + (X[2, 2] - X[3, 2]) ** 2)
-    return p[0], p[1], p[2], p[3], math.sqrt(c / m), step_b
+    c, step_b = _residual(mode, u, ys, p, ratio, r, ws)
+    return p, math.sqrt(c / m), step_b
+
+
+@njit(cache=True)
+def fit_pair(u, y, uL, uB, uR, ratio, iters=20):
+    """The pair model's (u_L, u_B, u_R, w, rms per sample, B's step), fitted to the colour
+    band's mean row ``y`` (n x 3, linear light) at columns ``u`` from the estimates ``uL`` <
+    ``uB`` < ``uR``."""
+    ys = np.zeros((1, y.shape[0], 3))
+    ys[0] = y
+    p, rms, step = _fit(0, u, ys, np.array([uL, uB, uR, 1.0]), ratio, iters)
+    return p[0], p[1], p[2], p[3], rms, step
+
+
+@njit(cache=True)
+def fit_silhouette(u, yc, yk, yw, uB, uR, ratio, iters=20):
+    """The silhouette model's (u_B, u_R, w, rms per sample, B's step) fitted to the mean rows of
+    the colour, black and white bands (n x 3 each, linear light) at columns ``u``, the panel
+    right of B, from the estimates ``uB`` < ``uR``."""
+    ys = np.zeros((3, yc.shape[0], 3))
+    ys[0], ys[1], ys[2] = yc, yk, yw
+    p, rms, step = _fit(1, u, ys, np.array([uB, uR, 1.0]), ratio, iters)
+    return p[0], p[1], p[2], rms, step
 
 
 @njit(cache=True)
@@ -207,12 +284,59 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
         return None
     y = band_profile(img, tone, r0, r1, c0, c1)
     u = np.arange(c0, c1, dtype=np.float64)
-    scratch, colours = np.empty(3 * len(u)), np.empty((6, 3))
-    sharp = _residual(u, y, np.array([u_b - s_l, u_b, u_b + s_r, 2.0]), PANEL_OVER_SEGMENT, scratch, colours)
-    wide = _residual(u, y, np.array([u_b - s_l, u_b, u_b + s_r, 8.0]), PANEL_OVER_SEGMENT, scratch, colours)
+    scratch, ys, ws = np.empty(3 * len(u)), y[None], _workspace(len(u))
+    sharp, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 2.0]), PANEL_OVER_SEGMENT, scratch, ws)
+    wide, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 8.0]), PANEL_OVER_SEGMENT, scratch, ws)
     if wide >= sharp:  # no blur to speak of: the area method's border stands, and the fit's time is saved
         return None
     fl, fb, fr, w, rms, step = fit_pair(u, y, u_b - s_l, u_b, u_b + s_r, PANEL_OVER_SEGMENT)
     # L or R beyond the window's reach (or its ramp not wholly inside) is not measured by the fit
     inside = lambda x: c0 + 0.5 * w + 1.0 <= x <= c1 - 1 - 0.5 * w - 1.0  # noqa: E731
     return (fl if inside(fl) else math.nan), fb, (fr if inside(fr) else math.nan), w, rms, step
+
+
+@njit(cache=True)
+def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
+    """:func:`fit_silhouette` on the three bands' mean rows (``rows``: 3 x 2, first and past
+    rows) over columns ``c0..c1-1``, mirrored when the panel lies left of B (``sgn`` -1)."""
+    n = c1 - c0
+    ys = np.zeros((3, n, 3))
+    for b in range(3):
+        prof = band_profile(img, tone, rows[b, 0], rows[b, 1], c0, c1)
+        for i in range(n):
+            ys[b, i if sgn > 0 else n - 1 - i] = prof[i]
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = (c0 + i) if sgn > 0 else -(c1 - 1 - i)
+    p, rms, step = _fit(1, u, ys, np.array([sgn * u_b, sgn * u_b + s, 1.0]), ratio, 20)
+    inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0
+    return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step
+
+
+def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: float, u_b: float, u_far: float,
+                       reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float]]:
+    """(u_B, u of the panel's other border, blur_px, rms, B's step) of a silhouette whose colour
+    band spans rows ``v_top`` to ``v_bottom`` at B, from the estimates ``u_b`` and ``u_far``
+    (R for an S1, right of B; L for an S2, left of it; raw pixels).  The other border is NaN
+    where its ramp is not inside the window.  None when a band leaves the frame.
+
+    The fit uses the middles of the colour band and of the black and white bands (the spine
+    is their edge too, which keeps it against a wall of the segment's colour), and columns
+    from ``BACKGROUND_REACH_PX`` on the background's side to the panel's estimated end plus
+    10 px (at most ``reach_px``).  An S2 is fitted mirrored."""
+    H, W = img.shape[:2]
+    h = v_bottom - v_top
+    bands = ((v_top + 0.3 * h, v_top + 0.7 * h), (v_top - 0.6 * h, v_top - 0.2 * h),
+             (v_bottom + 0.2 * h, v_bottom + 0.6 * h))
+    rows = np.array([(int(round(a)), int(round(b)) + 1) for a, b in bands], np.int64)
+    if h < 4 or rows[:, 0].min() < 0 or rows[:, 1].max() > H:
+        return None
+    sgn = 1.0 if u_far > u_b else -1.0
+    s = max(sgn * (u_far - u_b), 1.0)
+    near, far = BACKGROUND_REACH_PX, min(1.75 * s + 10.0, reach_px)
+    c0 = int(math.floor(u_b - (near if sgn > 0 else far)))
+    c1 = int(math.ceil(u_b + (far if sgn > 0 else near))) + 1
+    c0, c1 = max(c0, 0), min(c1, W)
+    if c1 - c0 < 8:
+        return None
+    return _silhouette_in(img, tone, rows, c0, c1, sgn, float(u_b), s, PANEL_OVER_SEGMENT)

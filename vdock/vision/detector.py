@@ -31,7 +31,8 @@ from vdock.alloc import keep_freed_memory
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
-from vdock.vision.blurred_border import BLUR_MIN_PX, FIT_RMS_MAX, blurred_pair
+from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, SILHOUETTE_BLUR_MAX_PX, blurred_pair,
+                                          blurred_silhouette)
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, columns_class, grow_piece,
@@ -532,7 +533,9 @@ class MarkerDetector:
             return None
         if kind == "pair":
             res = self._blurred_pair(img, r, b, names, res)
-            fb = res[0]
+        elif not edge_on:
+            res = self._modelled_silhouette(img, kind, r if kind == "S2" else b, names, res)
+        fb = res[0]
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
@@ -614,6 +617,38 @@ class MarkerDetector:
                    f"x={u_b:.1f}")
         new = {"B": u_b, "L": u_l, "R": u_r}  # L or R out of the model's window: NaN, kept as it was
         return [f if f is None or math.isnan(new[n]) else
+                replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
+                for n, f in zip(names, res)]
+
+    def _modelled_silhouette(self, img: np.ndarray, kind: str, seg: Segment, names: list, res: list) -> list:
+        """A silhouette's B (and its panel's other border, where found) from the model of its
+        colour, black and white bands (:mod:`vdock.vision.blurred_border`): the background beside
+        B is one colour per band, blurred or not.  The area method must take a background it
+        knows nothing of at the window's end, and a motion blur mixes it into the window; the
+        model explains both.  Taken where the model explains the bands (its rms within
+        ``FIT_RMS_MAX`` of B's largest step), puts B within max(3 px, half the blur) of the area
+        method's, and finds a blur up to ``SILHOUETTE_BLUR_MAX_PX``.  Under real light (seeds
+        0-5, 991 silhouettes) it took the views with B over 0.6 px off from 221 to 135 of 1414,
+        and the u_B median from 0.17 to 0.10 px."""
+        fb = res[0]
+        ub = 0.5 * (fb.u + fb.u_bottom)
+        partner = "R" if kind == "S1" else "L"
+        mid = {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
+        far = mid.get(partner, seg.right if kind == "S1" else seg.left)
+        if (far - ub) * (1 if kind == "S1" else -1) <= 0:
+            return res
+        out = blurred_silhouette(img, self._refiner.tone, fb.v, fb.v_bottom, ub, far)
+        if out is None:
+            return res
+        u_b, u_far, blur, rms, step = out
+        if blur > SILHOUETTE_BLUR_MAX_PX or rms > FIT_RMS_MAX * step or abs(u_b - ub) > max(3.0, 0.5 * blur):
+            return res
+        self._note(f"{kind} at x={ub:.1f}: B from the model of its bands at x={u_b:.1f} (a blur of {blur:.1f} px)")
+        # the other border (R or L: two colours of one panel, no unknown background) is the area
+        # method's without a motion blur (under ideal colours the model's was the worse: the
+        # L/R median 0.021 -> 0.034 px)
+        new = {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan}
+        return [f if f is None or math.isnan(new.get(n, math.nan)) else
                 replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
                 for n, f in zip(names, res)]
 

@@ -853,8 +853,10 @@ def warm_up() -> None:
                                     JunctionJob(None, red, ("green", "red"), need_bottom=False)])
     JunctionRefiner(5).refine(img, [JunctionJob(None, blue, ("bg", "blue"))])
     # the blurred band's model (vision/blurred_border), on a band that does look blurred
-    from vdock.vision.blurred_border import blurred_pair
+    # and a silhouette's (any silhouette's bands are modelled)
+    from vdock.vision.blurred_border import blurred_pair, blurred_silhouette
     ramp = np.clip((np.arange(40) - 12) * 16, 0, 255).astype(np.uint8)
-    blurred_pair(np.ascontiguousarray(np.broadcast_to(ramp[None, :, None], (40, 40, 3))),
-                 np.arange(256, dtype=np.float64), 10.0, 30.0, 12.0, 20.0, 28.0)
+    ramps = np.ascontiguousarray(np.broadcast_to(ramp[None, :, None], (40, 40, 3)))
+    blurred_pair(ramps, np.arange(256, dtype=np.float64), 10.0, 30.0, 12.0, 20.0, 28.0)
+    blurred_silhouette(ramps, np.arange(256, dtype=np.float64), 15.0, 25.0, 20.0, 28.0)
     _warm = True
