@@ -144,3 +144,35 @@ def test_a_silhouette_under_real_light_has_b_from_the_model(seed, index, kind, a
     assert det.kind == kind and abs(det.features.u_B - v.truth.u_B) < 0.15
     monkeypatch.setattr(detector_mod, "blurred_silhouette", lambda *a, **k: None)
     assert abs(MarkerDetector(cfg).detect(v.image).features.u_B - v.truth.u_B) > area_err_px - 0.1
+
+
+# clean rendered S3 views with one panel nearly edge-on (its red or blue 1.6-2.6 px wide), blurred:
+# taken as silhouettes, their B was 2.4-3.3 px off at 8c47056 (the silhouette's model tied the
+# black band's end to B, and the bands run on over the edge-on panel)
+_HIDDEN_PANELS = [("S2", (-109.5, -132.1, 0.9840), 12.0), ("S2", (-142.7, -175.0, 0.7242), 12.0),
+                  ("S1", (184.8, -229.7, 2.1925), 8.0), ("S1", (155.0, -183.1, 2.2227), 8.0)]
+
+
+@pytest.mark.parametrize("kind,pose,blur_px", _HIDDEN_PANELS)
+def test_a_silhouette_with_the_other_panel_edge_on_beside_it_is_fitted_with_that_panel(kind, pose, blur_px):
+    cfg = Config()
+    cfg.camera.response = "linear"
+    t = VirtualCamera(cfg).observe(*pose, 0.0)
+    assert min(t.u_B - t.u_L, t.u_R - t.u_B) < 3  # one panel nearly edge-on
+    img = cv2.filter2D(Renderer(cfg, seed=3, clutter=0).render_clean(*pose, 0.0), -1, box_kernel(blur_px),
+                       borderType=cv2.BORDER_REFLECT)
+    det = MarkerDetector(cfg).detect(img, explain=True)
+    assert det.kind == kind
+    assert any("nearly edge-on (its bands run on past B" in line for line in det.explain)
+    assert abs(det.features.u_B - t.u_B) < 0.25
+
+
+def test_a_true_silhouettes_bands_end_at_its_border():
+    """A silhouette with nothing beside it is not fitted as one with a hidden panel."""
+    cfg = Config()
+    cfg.camera.response = "linear"
+    for kind, pose in _BLURRED_SILHOUETTES:
+        img = cv2.filter2D(Renderer(cfg, seed=3, clutter=0).render_clean(*pose, 0.0), -1, box_kernel(12.0),
+                           borderType=cv2.BORDER_REFLECT)
+        det = MarkerDetector(cfg).detect(img, explain=True)
+        assert not any("nearly edge-on (its bands" in line for line in det.explain), pose

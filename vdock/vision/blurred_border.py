@@ -36,6 +36,12 @@ FIT_RMS_MAX = 0.04
 # to a blur of SILHOUETTE_BLUR_MAX_PX (a plateau of the background of 6 px left in the window)
 BACKGROUND_REACH_PX = 16.0
 SILHOUETTE_BLUR_MAX_PX = 20.0
+# a silhouette whose black and white bands run on this far past its colour's border over the
+# background's side has the other panel beside it, nearly edge-on (real light, seeds 0-5: the
+# colour's border minus the bands' end had a median of -0.15 px on 931 true silhouettes, 95 %
+# under 0.46 px, and 1.8 px on 85 S3 views taken as silhouettes, 75 % over 0.75 px)
+HIDDEN_PANEL_PX = 0.75
+HIDDEN_RED_MIN_PX = 0.5  # the narrowest hidden red (blue) the model takes
 
 
 @njit(cache=True)
@@ -147,25 +153,55 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
 @njit(cache=True)
 def _residual(mode, u, ys, p, ratio, out, ws):
     """The model's residual into ``out``; returns its sum of squares and B's colour step (the
-    largest over the bands).  ``mode`` 0, a pair: ``p`` = (u_L, u_B, u_R, w), one band
-    ``ys[0]`` (background | green | red | blue | yellow | background).  ``mode`` 1, a
-    silhouette whose panel lies right of B: ``p`` = (u_B, u_R, w), its colour band ``ys[0]``
-    (background | blue | yellow | background) and its black and white bands ``ys[1]``,
-    ``ys[2]`` (background | black or white | background).  ``ws``: :func:`_workspace`."""
+    largest over the bands; for ``mode`` 2 the colour band's).  ``ws``: :func:`_workspace`.
+
+    ``mode`` 0, a pair: ``p`` = (u_L, u_B, u_R, w), one band ``ys[0]`` (background | green |
+    red | blue | yellow | background).  The others are a silhouette whose panel lies right of
+    B, its colour band ``ys[0]`` and its black and white bands ``ys[1]``, ``ys[2]``: ``mode`` 1,
+    ``p`` = (u_B, u_R, w), the colour band background | blue | yellow | background and each of
+    the others background | black or white | background from B to the panel's end; ``mode`` 2,
+    ``p`` = (u_B, u_R, u_e, w), the same with the black and white bands' near end ``u_e`` free;
+    ``mode`` 3, ``p`` = (s, u_B, u_R, w), the other panel beside B, its red ``s`` px wide (seen
+    nearly edge-on): background | green | red | blue | yellow | background, the black and white
+    bands over both panels."""
     A, M, rhs, L, X, z, e = ws
-    if mode == 0:
-        uL, uB, uR, w = p[0], p[1], p[2], p[3]
-        e[0], e[1], e[2], e[3], e[4] = uB - ratio * (uB - uL), uL, uB, uR, uB + ratio * (uR - uB)
-        return _pieces(u, ys[0], e, 6, w, out, 0, 2, A, M, rhs, L, X, z)
-    uB, uR, w = p[0], p[1], p[2]
-    uo = uB + ratio * (uR - uB)
     n = u.shape[0]
+    if mode == 0 or mode == 3:
+        if mode == 0:
+            uL, uB, uR, w = p[0], p[1], p[2], p[3]
+        else:
+            uB, uR, w = p[1], p[2], p[3]
+            uL = uB - p[0]
+        oL, oR = uB - ratio * (uB - uL), uB + ratio * (uR - uB)
+        e[0], e[1], e[2], e[3], e[4] = oL, uL, uB, uR, oR
+        s0, t0 = _pieces(u, ys[0], e, 6, w, out, 0, 2, A, M, rhs, L, X, z)
+        if mode == 0:
+            return s0, t0
+        e[1] = oR
+        s1, t1 = _pieces(u, ys[1], e, 3, w, out, 3 * n, 0, A, M, rhs, L, X, z)
+        s2, t2 = _pieces(u, ys[2], e, 3, w, out, 6 * n, 0, A, M, rhs, L, X, z)
+        return s0 + s1 + s2, max(t0, max(t1, t2))
+    uB, uR, w = p[0], p[1], (p[2] if mode == 1 else p[3])
+    ue = p[2] if mode == 2 else uB
+    uo = uB + ratio * (uR - uB)
     e[0], e[1], e[2] = uB, uR, uo
     s0, t0 = _pieces(u, ys[0], e, 4, w, out, 0, 0, A, M, rhs, L, X, z)
-    e[1] = uo
+    e[0], e[1] = ue, uo
     s1, t1 = _pieces(u, ys[1], e, 3, w, out, 3 * n, 0, A, M, rhs, L, X, z)
     s2, t2 = _pieces(u, ys[2], e, 3, w, out, 6 * n, 0, A, M, rhs, L, X, z)
-    return s0 + s1 + s2, max(t0, max(t1, t2))
+    return s0 + s1 + s2, (t0 if mode == 2 else max(t0, max(t1, t2)))
+
+
+@njit(cache=True)
+def _valid(mode, q):
+    """``q`` within the model's order (and a hidden panel's red no narrower than nothing)."""
+    if mode == 0:
+        return q[0] < q[1] < q[2]
+    if mode == 1:
+        return q[0] < q[1]
+    if mode == 2:
+        return q[0] < q[1] and q[2] < q[1]
+    return q[0] >= 0.0 and q[1] < q[2]
 
 
 @njit(cache=True)
@@ -176,22 +212,27 @@ def _workspace(n):
 
 
 @njit(cache=True)
-def _fit(mode, u, ys, p0, ratio, iters=20):
+def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     """Levenberg-Marquardt on the residual the best colours leave (its Jacobian by forward
-    differences), from the estimates ``p0`` with the blur (last) tried at each of ``_W_GRID``
-    first.  Returns the parameters, the rms per sample and B's colour step."""
+    differences), from the estimates ``p0``: with ``grid``, the blur (last) tried at each of
+    ``_W_GRID`` first (and, in ``mode`` 3, a hidden red of 0 and 3 px).  Returns the
+    parameters, the rms per sample and B's colour step."""
     npar = p0.shape[0]
     m = 3 * u.shape[0] * (1 if mode == 0 else 3)
     ws = _workspace(u.shape[0])
     r, rq = np.empty(m), np.empty(m)
     p = p0.copy()
     best = -1.0
-    for w0 in _W_GRID:
-        q = p0.copy()
-        q[npar - 1] = w0
-        c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
-        if best < 0 or c < best:
-            best, p = c, q
+    if grid:
+        for k0 in range(2 if mode == 3 else 1):
+            for w0 in _W_GRID:
+                q = p0.copy()
+                q[npar - 1] = w0
+                if k0 == 1:
+                    q[0] = 3.0
+                c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
+                if best < 0 or c < best:
+                    best, p = c, q
     c, _ = _residual(mode, u, ys, p, ratio, r, ws)
     lam = 1e-2
     J = np.zeros((m, npar))
@@ -212,8 +253,9 @@ def _fit(mode, u, ys, p0, ratio, iters=20):
             step = -np.linalg.solve(M, g)
             q = p + step
             q[npar - 1] = min(max(q[npar - 1], 0.0), W_MAX_PX)
-            ordered = q[0] < q[1] and (npar < 4 or q[1] < q[2])
-            if ordered:
+            if mode == 3:
+                q[0] = max(q[0], 0.0)
+            if _valid(mode, q):
                 cq, _ = _residual(mode, u, ys, q, ratio, rq, ws)
                 if cq < c:
                     p, c = q, cq
@@ -297,8 +339,15 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
 
 @njit(cache=True)
 def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
-    """:func:`fit_silhouette` on the three bands' mean rows (``rows``: 3 x 2, first and past
-    rows) over columns ``c0..c1-1``, mirrored when the panel lies left of B (``sgn`` -1)."""
+    """The silhouette's model on the three bands' mean rows (``rows``: 3 x 2, first and past
+    rows) over columns ``c0..c1-1``, mirrored when the panel lies left of B (``sgn`` -1):
+    (u_B, the other border or NaN, blur, rms, B's step, the hidden red's width or NaN).
+
+    First the silhouette itself (``mode`` 1).  Then its black and white bands' near end is
+    fitted apart from the colour's border (``mode`` 2, from the estimates at that blur): where
+    they run on more than ``HIDDEN_PANEL_PX`` past it over the background's side, there is more
+    marker there, the other panel seen nearly edge-on (its red or blue a strip of a few pixels
+    that the coarse search did not segment), and B is fitted with that panel (``mode`` 3)."""
     n = c1 - c0
     ys = np.zeros((3, n, 3))
     for b in range(3):
@@ -308,14 +357,22 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     u = np.empty(n)
     for i in range(n):
         u[i] = (c0 + i) if sgn > 0 else -(c1 - 1 - i)
-    p, rms, step = _fit(1, u, ys, np.array([sgn * u_b, sgn * u_b + s, 1.0]), ratio, 20)
+    ub0 = sgn * u_b
+    p, rms, step = _fit(1, u, ys, np.array([ub0, ub0 + s, 1.0]), ratio, 20, True)
+    hidden = np.nan
+    q, _, _ = _fit(2, u, ys, np.array([ub0, ub0 + s, ub0, p[2]]), ratio, 20, False)
+    if q[0] - q[2] > HIDDEN_PANEL_PX:
+        h3, rms3, step3 = _fit(3, u, ys, np.array([0.0, ub0, ub0 + s, 1.0]), ratio, 20, True)
+        if h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
+            p[0], p[1], p[2], rms, step, hidden = h3[1], h3[2], h3[3], rms3, step3, h3[0]
     inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0
-    return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step
+    return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step, hidden
 
 
 def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: float, u_b: float, u_far: float,
-                       reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float]]:
-    """(u_B, u of the panel's other border, blur_px, rms, B's step) of a silhouette whose colour
+                       reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float, float]]:
+    """(u_B, u of the panel's other border, blur_px, rms, B's step, the width of the other
+    panel's red (blue) seen edge-on beside B, or NaN) of a silhouette whose colour
     band spans rows ``v_top`` to ``v_bottom`` at B, from the estimates ``u_b`` and ``u_far``
     (R for an S1, right of B; L for an S2, left of it; raw pixels).  The other border is NaN
     where its ramp is not inside the window.  None when a band leaves the frame.

@@ -628,8 +628,11 @@ class MarkerDetector:
         model explains both.  Taken where the model explains the bands (its rms within
         ``FIT_RMS_MAX`` of B's largest step), puts B within max(3 px, half the blur) of the area
         method's, and finds a blur up to ``SILHOUETTE_BLUR_MAX_PX``.  Under real light (seeds
-        0-5, 991 silhouettes) it took the views with B over 0.6 px off from 221 to 135 of 1414,
-        and the u_B median from 0.17 to 0.10 px."""
+        0-5, 991 silhouettes) it took the views with B over 0.6 px off from 221 to 140 of 1413,
+        and the u_B median from 0.17 to 0.11 px.  Where the black and white bands run on past
+        the colour's border, the other panel lies beside B nearly edge-on (an S3 view whose red
+        or blue strip the coarse search did not segment), and B is fitted with that panel: the
+        views over 0.6 px off went from 140 to 130, the u_B p95 from 1.38 to 1.15 px."""
         fb = res[0]
         ub = 0.5 * (fb.u + fb.u_bottom)
         partner = "R" if kind == "S1" else "L"
@@ -640,10 +643,13 @@ class MarkerDetector:
         out = blurred_silhouette(img, self._refiner.tone, fb.v, fb.v_bottom, ub, far)
         if out is None:
             return res
-        u_b, u_far, blur, rms, step = out
+        u_b, u_far, blur, rms, step, hidden = out
         if blur > SILHOUETTE_BLUR_MAX_PX or rms > FIT_RMS_MAX * step or abs(u_b - ub) > max(3.0, 0.5 * blur):
             return res
-        self._note(f"{kind} at x={ub:.1f}: B from the model of its bands at x={u_b:.1f} (a blur of {blur:.1f} px)")
+        beside = "" if math.isnan(hidden) else (f", with the other panel beside it nearly edge-on (its bands run on "
+                                                 f"past B; its {'red' if kind == 'S1' else 'blue'} {hidden:.1f} px)")
+        self._note(f"{kind} at x={ub:.1f}: B from the model of its bands at x={u_b:.1f} (a blur of {blur:.1f} px)"
+                   + beside)
         # the other border (R or L: two colours of one panel, no unknown background) is the area
         # method's without a motion blur (under ideal colours the model's was the worse: the
         # L/R median 0.021 -> 0.034 px)
