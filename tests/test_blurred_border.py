@@ -150,7 +150,9 @@ def test_a_silhouette_under_real_light_has_b_from_the_model(seed, index, kind, a
 # taken as silhouettes, their B was 2.4-3.3 px off at 8c47056 (the silhouette's model tied the
 # black band's end to B, and the bands run on over the edge-on panel)
 _HIDDEN_PANELS = [("S2", (-109.5, -132.1, 0.9840), 12.0), ("S2", (-142.7, -175.0, 0.7242), 12.0),
-                  ("S1", (184.8, -229.7, 2.1925), 8.0), ("S1", (155.0, -183.1, 2.2227), 8.0)]
+                  ("S1", (184.8, -229.7, 2.1925), 8.0), ("S1", (155.0, -183.1, 2.2227), 8.0),
+                  # its red 2.0 px: fitted from a fixed 3-px start, B came out 5.0 px off (a wrong minimum)
+                  ("S1", (48.3, -51.5, 2.3374), 12.0)]
 
 
 @pytest.mark.parametrize("kind,pose,blur_px", _HIDDEN_PANELS)

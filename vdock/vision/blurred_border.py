@@ -362,7 +362,21 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     hidden = np.nan
     q, _, _ = _fit(2, u, ys, np.array([ub0, ub0 + s, ub0, p[2]]), ratio, 20, False)
     if q[0] - q[2] > HIDDEN_PANEL_PX:
-        h3, rms3, step3 = _fit(3, u, ys, np.array([0.0, ub0, ub0 + s, 1.0]), ratio, 20, True)
+        # started where the run-on says (the bands end at the hidden panel's end, ratio x its red
+        # out from B, which lies that far from the bands' end), and a third narrower and wider,
+        # at the blur the bands showed and 3 px
+        # either side: a start at a fixed red width (3 px) slid into the wrong minimum of two
+        # (one clean view: B 5.3 px off, where the truth's was the lower)
+        s_run = (q[0] - q[2]) / ratio
+        ws, scratch = _workspace(n), np.empty(9 * n)
+        best, start = -1.0, np.zeros(4)
+        for fs in (0.6, 1.0, 1.5):
+            for dw in (-3.0, 0.0, 3.0):
+                t = np.array([fs * s_run, q[2] + ratio * fs * s_run, q[1], max(q[3] + dw, 0.5)])
+                c, _ = _residual(3, u, ys, t, ratio, scratch, ws)
+                if best < 0 or c < best:
+                    best, start = c, t
+        h3, rms3, step3 = _fit(3, u, ys, start, ratio, 20, False)
         if h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
             p[0], p[1], p[2], rms, step, hidden = h3[1], h3[2], h3[3], rms3, step3, h3[0]
     inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0

@@ -632,7 +632,7 @@ class MarkerDetector:
         and the u_B median from 0.17 to 0.11 px.  Where the black and white bands run on past
         the colour's border, the other panel lies beside B nearly edge-on (an S3 view whose red
         or blue strip the coarse search did not segment), and B is fitted with that panel: the
-        views over 0.6 px off went from 140 to 130, the u_B p95 from 1.38 to 1.15 px."""
+        views over 0.6 px off went from 140 to 127, the u_B p95 from 1.38 to 1.10 px."""
         fb = res[0]
         ub = 0.5 * (fb.u + fb.u_bottom)
         partner = "R" if kind == "S1" else "L"
