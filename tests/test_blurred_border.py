@@ -1,5 +1,7 @@
 """The blurred colour band's model (vision/blurred_border) and the detector's use of it."""
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -178,3 +180,55 @@ def test_a_true_silhouettes_bands_end_at_its_border():
                            borderType=cv2.BORDER_REFLECT)
         det = MarkerDetector(cfg).detect(img, explain=True)
         assert not any("nearly edge-on (its bands" in line for line in det.explain), pose
+
+
+def test_a_fit_on_noise_is_not_taken():
+    """Squeezed under a wide blur, a piece's colour leaves the scale of light and made B's step
+    700-80,000: the rms test (4 % of it) then passed a fit on noise (a fuzzing helper's finding).
+    The step's colours are clamped to 0-255, and such fits fail it."""
+    from vdock.srgb import light_of_levels
+    from vdock.vision.blurred_border import FIT_RMS_MAX, blurred_pair, blurred_silhouette
+
+    tone = light_of_levels("srgb")
+
+    def noise(seed):
+        return np.random.default_rng(seed).integers(0, 256, (60, 80, 3), dtype=np.uint8)
+
+    pairs = [blurred_pair(noise(k), tone, 20.0, 40.0, 37.0, 40.0, 43.0) for k in [7] + list(range(40))]
+    sils = [blurred_silhouette(noise(k), tone, 20.0, 40.0, 40.0, 50.0) for k in [33] + list(range(40))]
+    assert pairs[0] is not None and sils[0] is not None  # fitted, and
+    assert all(o[5] <= 442 for o in pairs if o is not None) and all(o[4] <= 442 for o in sils if o is not None)
+    assert not [o for o in pairs if o is not None and o[4] <= FIT_RMS_MAX * o[5]]  # none taken
+    assert not [o for o in sils if o is not None and o[3] <= FIT_RMS_MAX * o[4]]
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf"), 1e19, -1e19])
+def test_the_models_take_non_finite_or_huge_estimates_as_no_fit(bad):
+    from vdock.srgb import light_of_levels
+    from vdock.vision.blurred_border import blurred_pair, blurred_silhouette
+
+    tone = light_of_levels("srgb")
+    img = np.random.default_rng(1).integers(0, 256, (200, 400, 3), dtype=np.uint8)
+    args = [100.0, 140.0, 300.0, 310.0, 320.0]
+    for k in range(5):
+        a = list(args)
+        a[k] = bad
+        out = blurred_pair(img, tone, *a)
+        assert out is None or all(math.isfinite(out[i]) for i in (1, 3, 4, 5))  # (L, R: NaN where unmeasured)
+    for k in range(4):
+        a = [100.0, 140.0, 310.0, 320.0]
+        a[k] = bad
+        out = blurred_silhouette(img, tone, *a)
+        assert out is None or all(math.isfinite(out[i]) for i in (0, 2, 3, 4))
+
+
+def test_b_from_a_model_stays_in_the_frame():
+    """A blurred pair cut by the frame's left edge: the model put B at -3.8 px (truth 4.8, the
+    area method 3.95; a fuzzing helper's finding).  B must lie in the model's window."""
+    from vdock.sim.renderer import Renderer as R
+
+    pose = (39.525657660827534, -171.93799729488322, 1.5517521508447139)
+    full = cv2.filter2D(R(Config(), seed=2, clutter=120).render(*pose, 0.0), -1, box_kernel(10))
+    img = np.ascontiguousarray(full[:, 142:])
+    f = MarkerDetector(Config()).detect(img).features
+    assert f.u_B is None or f.u_B >= 0.0

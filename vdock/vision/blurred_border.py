@@ -83,7 +83,8 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
     footprint of a blur ``w``) leave of the profile ``y`` (n x 3) at columns ``u``, into
     ``out[o:o + 3n]``; returns its sum of squares and the colour step (the norm of the
     colours' difference) across edge ``kb``.  The colours solve the normal equations
-    (Cholesky; a small ridge for a piece outside the window, which has no column).  ``P``: the
+    (Cholesky; a small ridge for a piece outside the window, which has no column); the step's
+    colours are clamped to the scale of light (0-255), so it is at most 442.  ``P``: the
     number of pieces (the first P - 1 of ``edges``); ``A`` ... ``z``: workspace."""
     n = u.shape[0]
     for k in range(P):
@@ -144,9 +145,11 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
                 v -= A[i, k] * X[k, ch]
             out[o + i * 3 + ch] = v
             sse += v * v
+    # B's step from the colours as light can be (0-255): a piece squeezed to a pixel or two under
+    # a wide blur takes a colour far outside that, whose step no rms test could then fail
     step = 0.0
     for ch in range(3):
-        step += (X[kb, ch] - X[kb + 1, ch]) ** 2
+        step += (min(max(X[kb, ch], 0.0), 255.0) - min(max(X[kb + 1, ch], 0.0), 255.0)) ** 2
     return sse, math.sqrt(step)
 
 
@@ -314,11 +317,16 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
     than an 8-px one at the estimates).  The fit uses the band's middle
     rows and columns out to each panel's estimated end plus 10 px (at most ``reach_px``)."""
     H, W = img.shape[:2]
-    h = v_bottom - v_top
-    r0, r1 = int(round(v_top + 0.3 * h)), int(round(v_top + 0.7 * h)) + 1
-    if h < 4 or r0 < 0 or r1 > H:
+    v_top, v_bottom, u_l, u_b, u_r = (float(x) for x in (v_top, v_bottom, u_l, u_b, u_r))
+    if not all(map(math.isfinite, (v_top, v_bottom, u_l, u_b, u_r))) or not 0.0 <= u_b < W:
         return None
-    s_l, s_r = max(u_b - u_l, 1.0), max(u_r - u_b, 1.0)
+    h = v_bottom - v_top
+    if not 4 <= h <= H:
+        return None
+    r0, r1 = int(round(v_top + 0.3 * h)), int(round(v_top + 0.7 * h)) + 1
+    if r0 < 0 or r1 > H:
+        return None
+    s_l, s_r = min(max(u_b - u_l, 1.0), W), min(max(u_r - u_b, 1.0), W)
     c0 = int(math.floor(u_b - min(1.75 * s_l + 10.0, reach_px)))
     c1 = int(math.ceil(u_b + min(1.75 * s_r + 10.0, reach_px))) + 1
     c0, c1 = max(c0, 0), min(c1, W)
@@ -334,6 +342,8 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
     fl, fb, fr, w, rms, step = fit_pair(u, y, u_b - s_l, u_b, u_b + s_r, PANEL_OVER_SEGMENT)
     # L or R beyond the window's reach (or its ramp not wholly inside) is not measured by the fit
     inside = lambda x: c0 + 0.5 * w + 1.0 <= x <= c1 - 1 - 0.5 * w - 1.0  # noqa: E731
+    if not c0 <= fb <= c1 - 1:  # B itself must be where the fit saw the band (never off the frame)
+        return None
     return (fl if inside(fl) else math.nan), fb, (fr if inside(fr) else math.nan), w, rms, step
 
 
@@ -377,7 +387,7 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
                 if best < 0 or c < best:
                     best, start = c, t
         h3, rms3, step3 = _fit(3, u, ys, start, ratio, 20, False)
-        if h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
+        if _valid(3, h3) and h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
             p[0], p[1], p[2], rms, step, hidden = h3[1], h3[2], h3[3], rms3, step3, h3[0]
     inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0
     return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step, hidden
@@ -396,18 +406,26 @@ def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom
     from ``BACKGROUND_REACH_PX`` on the background's side to the panel's estimated end plus
     10 px (at most ``reach_px``).  An S2 is fitted mirrored."""
     H, W = img.shape[:2]
+    v_top, v_bottom, u_b, u_far = (float(x) for x in (v_top, v_bottom, u_b, u_far))
+    if not all(map(math.isfinite, (v_top, v_bottom, u_b, u_far))) or not 0.0 <= u_b < W or u_far == u_b:
+        return None
     h = v_bottom - v_top
+    if not 4 <= h <= H:
+        return None
     bands = ((v_top + 0.3 * h, v_top + 0.7 * h), (v_top - 0.6 * h, v_top - 0.2 * h),
              (v_bottom + 0.2 * h, v_bottom + 0.6 * h))
     rows = np.array([(int(round(a)), int(round(b)) + 1) for a, b in bands], np.int64)
-    if h < 4 or rows[:, 0].min() < 0 or rows[:, 1].max() > H:
+    if rows[:, 0].min() < 0 or rows[:, 1].max() > H:
         return None
     sgn = 1.0 if u_far > u_b else -1.0
-    s = max(sgn * (u_far - u_b), 1.0)
+    s = min(max(sgn * (u_far - u_b), 1.0), W)
     near, far = BACKGROUND_REACH_PX, min(1.75 * s + 10.0, reach_px)
     c0 = int(math.floor(u_b - (near if sgn > 0 else far)))
     c1 = int(math.ceil(u_b + (far if sgn > 0 else near))) + 1
     c0, c1 = max(c0, 0), min(c1, W)
     if c1 - c0 < 8:
         return None
-    return _silhouette_in(img, tone, rows, c0, c1, sgn, float(u_b), s, PANEL_OVER_SEGMENT)
+    out = _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, PANEL_OVER_SEGMENT)
+    if not c0 <= out[0] <= c1 - 1:  # B itself must be where the fit saw the bands
+        return None
+    return out

@@ -142,6 +142,9 @@ class MarkerDetector:
         self._why = [] if explain else None
         if img is None or img.ndim != 3 or img.shape[2] != 3:
             raise ValueError("expected a BGR image")
+        # the kernels are compiled for C-ordered frames: a cropped view would compile them anew
+        # for its layout in the first frame (4.9 s, 46 ms from the disk cache)
+        img = np.ascontiguousarray(img)
         H, W = img.shape[:2]
         ds = self.d.downsample
         if H < 8 * ds or W < 8 * ds:  # too small to hold the marker's bands: nothing to find
@@ -611,8 +614,8 @@ class MarkerDetector:
         if out is None:
             return res
         u_l, u_b, u_r, blur, rms, step = out
-        if blur < BLUR_MIN_PX or rms > FIT_RMS_MAX * step or abs(u_b - ub) > max(3.0, 0.5 * blur):
-            return res
+        if not (blur >= BLUR_MIN_PX and rms <= FIT_RMS_MAX * step and abs(u_b - ub) <= max(3.0, 0.5 * blur)):
+            return res  # (written so that a NaN fails it)
         self._note(f"pair at x={ub:.1f}: a motion blur of {blur:.1f} px, B from the blurred band's model at "
                    f"x={u_b:.1f}")
         new = {"B": u_b, "L": u_l, "R": u_r}  # L or R out of the model's window: NaN, kept as it was
@@ -644,8 +647,9 @@ class MarkerDetector:
         if out is None:
             return res
         u_b, u_far, blur, rms, step, hidden = out
-        if blur > SILHOUETTE_BLUR_MAX_PX or rms > FIT_RMS_MAX * step or abs(u_b - ub) > max(3.0, 0.5 * blur):
-            return res
+        if not (blur <= SILHOUETTE_BLUR_MAX_PX and rms <= FIT_RMS_MAX * step
+                and abs(u_b - ub) <= max(3.0, 0.5 * blur)):
+            return res  # (written so that a NaN fails it)
         beside = "" if math.isnan(hidden) else (f", with the other panel beside it nearly edge-on (its bands run on "
                                                  f"past B; its {'red' if kind == 'S1' else 'blue'} {hidden:.1f} px)")
         self._note(f"{kind} at x={ub:.1f}: B from the model of its bands at x={u_b:.1f} (a blur of {blur:.1f} px)"
@@ -666,6 +670,7 @@ class MarkerDetector:
         seeds = prev.seeds
         if seeds is None:
             return None
+        img = np.ascontiguousarray(img)  # (as in detect)
         r, b = (None if s is None else shifted(s, shift_px) for s in seeds)
         det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw, prev.edge_on)
         if det is None or sorted(det.raw) != sorted(prev.raw):
