@@ -370,7 +370,7 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     ub0 = sgn * u_b
     p, rms, step = _fit(1, u, ys, np.array([ub0, ub0 + s, 1.0]), ratio, 20, True)
     hidden = np.nan
-    q, _, _ = _fit(2, u, ys, np.array([ub0, ub0 + s, ub0, p[2]]), ratio, 20, False)
+    q, _, _ = _fit(2, u, ys, np.array([p[0], p[1], p[0], p[2]]), ratio, 20, False)
     if q[0] - q[2] > HIDDEN_PANEL_PX:
         # started where the run-on says (the bands end at the hidden panel's end, ratio x its red
         # out from B, which lies that far from the bands' end), and a third narrower and wider,
