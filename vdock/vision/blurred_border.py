@@ -280,7 +280,7 @@ def fit_pair(u, y, uL, uB, uR, ratio, iters=20):
     ``uB`` < ``uR``."""
     ys = np.zeros((1, y.shape[0], 3))
     ys[0] = y
-    p, rms, step = _fit(0, u, ys, np.array([uL, uB, uR, 1.0]), ratio, iters)
+    p, rms, step = _fit(0, u, ys, np.array([uL, uB, uR, 1.0]), ratio, iters, True)  # (all arguments: one compilation)
     return p[0], p[1], p[2], p[3], rms, step
 
 
@@ -291,7 +291,7 @@ def fit_silhouette(u, yc, yk, yw, uB, uR, ratio, iters=20):
     right of B, from the estimates ``uB`` < ``uR``."""
     ys = np.zeros((3, yc.shape[0], 3))
     ys[0], ys[1], ys[2] = yc, yk, yw
-    p, rms, step = _fit(1, u, ys, np.array([uB, uR, 1.0]), ratio, iters)
+    p, rms, step = _fit(1, u, ys, np.array([uB, uR, 1.0]), ratio, iters, True)
     return p[0], p[1], p[2], rms, step
 
 
