@@ -1,20 +1,23 @@
-"""A pair's borders under horizontal motion blur, by a model of the blurred colour band.
+"""B (and L, R) by a model of the marker's bands, blurred or not.
 
 A horizontal motion blur spreads every vertical colour border into a ramp as wide as
 the blur.  Once that is wider than a colour segment (a far or oblique panel under a
 10-px blur), the ramps of L, B and R overlap and no window holds B's ramp alone: the
 area method (:mod:`vdock.vision.edges`) then reads a mix of them, 1-3 px off (on clean
-rendered pair views blurred by 12 px, a median of 0.9 px).
+rendered pair views blurred by 12 px, a median of 0.9 px).  A silhouette's window holds a
+background of unknown colour too, which a blur mixes into its ramp.
 
-The model: a row of the colour band, in linear light, is the panels' piecewise
-constant colours (background | green | red | blue | yellow | background) seen through
-the pixel's footprint, a box as wide as the blur convolved with the pixel.  Its
-breakpoints are the panel ends, L, B and R; a panel's end lies where its colour
-segment's length says (the red and the blue are 7.07 of each panel's 12 cm,
-benchmark.md).  For given breakpoints and blur the six colours are a linear least
-squares solution; the breakpoints and the blur are fitted by Levenberg-Marquardt on
-what that leaves (variable projection).  On the same clean views blurred by 12 px
-it puts B 0.02-0.4 px from the truth, and it measures the blur itself.
+The model: a band row, in linear light, is piecewise-constant colours seen through the
+pixel's footprint, a box as wide as the blur convolved with the pixel.  A pair's colour
+band is background | green | red | blue | yellow | background; a silhouette's colour band
+background | blue | yellow | background and its black and white bands background |
+black or white | background (mirrored for an S2), or, where those bands run on past the
+colour's border, with the other panel beside B nearly edge-on.  A panel's end lies where
+its segment's length says (the red and the blue are 7.07 of each panel's 12 cm,
+benchmark.md).  For given breakpoints and blur the colours are a linear least-squares
+solution; the breakpoints and the blur are fitted by Levenberg-Marquardt on what that
+leaves (variable projection).  On the clean pair views blurred by 12 px it puts B
+0.02-0.4 px from the truth, and it measures the blur itself.
 """
 
 from __future__ import annotations
