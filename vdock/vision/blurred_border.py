@@ -47,28 +47,20 @@ HIDDEN_PANEL_PX = 0.75
 HIDDEN_RED_MIN_PX = 0.5  # the narrowest hidden red (blue) the model takes
 
 
-@njit(cache=True)
-def _cdf(x, w):
-    """The share of a pixel's footprint (a box ``w`` px wide convolved with the 1-px pixel)
-    that lies right of a step ``x`` px left of the pixel's centre."""
+@njit(cache=True, inline="always")
+def _footprint(w):
+    """The constants of a pixel's footprint under a blur ``w`` (a box ``w`` px wide convolved
+    with the 1-px pixel): the half-widths of its plateau and support, its height, and
+    height / (2 x ramp width)."""
     a, b = 0.5 * abs(w - 1.0), 0.5 * (w + 1.0)
-    if x <= -b:
-        return 0.0
-    if x >= b:
-        return 1.0
     h = 1.0 / max(w, 1.0)
-    ramp = b - a
-    if x <= -a:
-        return h * (x + b) ** 2 / (2.0 * ramp)
-    if x <= a:
-        return h * ramp / 2.0 + h * (x + a)
-    return 1.0 - h * (b - x) ** 2 / (2.0 * ramp)
+    return a, b, h, h / (2.0 * max(b - a, 1e-12))  # (no ramp at w = 0: its branch is never reached)
 
 
 @njit(cache=True, inline="always")
 def _cdf_of(x, a, b, h, k):
-    """:func:`_cdf` with its footprint's constants taken once per blur: ``a``, ``b`` the
-    half-widths of its plateau and support, ``h`` its height, ``k`` = h / (2 (b - a))."""
+    """The share of the footprint (:func:`_footprint`) that lies right of a step ``x`` px left
+    of the pixel's centre."""
     if x <= -b:
         return 0.0
     if x >= b:
@@ -78,6 +70,13 @@ def _cdf_of(x, a, b, h, k):
     if x <= a:
         return 0.5 * h * (b - a) + h * (x + a)
     return 1.0 - k * (b - x) * (b - x)
+
+
+@njit(cache=True)
+def _cdf(x, w):
+    """:func:`_cdf_of` under a blur ``w``."""
+    a, b, h, k = _footprint(w)
+    return _cdf_of(x, a, b, h, k)
 
 
 @njit(cache=True)
@@ -96,9 +95,7 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
             L[k, m] = 0.0
         for ch in range(3):
             rhs[k, ch] = 0.0
-    fa, fb = 0.5 * abs(w - 1.0), 0.5 * (w + 1.0)
-    fh = 1.0 / max(w, 1.0)
-    fk = fh / (2.0 * max(fb - fa, 1e-12))  # (no ramp at w = 0: its branch is never reached)
+    fa, fb, fh, fk = _footprint(w)
     for i in range(n):
         prev = 1.0
         for k in range(P - 1):
@@ -221,7 +218,7 @@ def _workspace(n):
 def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     """Levenberg-Marquardt on the residual the best colours leave (its Jacobian by forward
     differences), from the estimates ``p0``: with ``grid``, the blur (last) tried at each of
-    ``_W_GRID`` first (and, in ``mode`` 3, a hidden red of 0 and 3 px).  Returns the
+    ``_W_GRID`` first.  Returns the
     parameters, the rms per sample and B's colour step."""
     npar = p0.shape[0]
     m = 3 * u.shape[0] * (1 if mode == 0 else 3)
@@ -230,15 +227,12 @@ def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     p = p0.copy()
     best = -1.0
     if grid:
-        for k0 in range(2 if mode == 3 else 1):
-            for w0 in _W_GRID:
-                q = p0.copy()
-                q[npar - 1] = w0
-                if k0 == 1:
-                    q[0] = 3.0
-                c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
-                if best < 0 or c < best:
-                    best, p = c, q
+        for w0 in _W_GRID:
+            q = p0.copy()
+            q[npar - 1] = w0
+            c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
+            if best < 0 or c < best:
+                best, p = c, q
     c, _ = _residual(mode, u, ys, p, ratio, r, ws)
     lam = 1e-2
     J = np.zeros((m, npar))

@@ -88,6 +88,19 @@ def _without_spurs(sub: np.ndarray, y: int, bh: int, width_max: int = 2, share: 
     return y + t, b - t
 
 
+def _mids(names: list, res: list) -> dict:
+    """Each found vertex's border at its mid-row (the mean of its ends), by name."""
+    return {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
+
+
+def _moved(names: list, res: list, mid: dict, new: dict) -> list:
+    """The fits with each border named in ``new`` moved sideways onto it (at its mid-row); a
+    name missing there, or NaN (out of the model's window), keeps its fit."""
+    return [f if f is None or math.isnan(new.get(n, math.nan)) else
+            replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
+            for n, f in zip(names, res)]
+
+
 class MarkerDetector:
     def __init__(self, cfg: Config):
         self.cfg = cfg
@@ -605,8 +618,8 @@ class MarkerDetector:
         area method in 3 of the 95 views it explained within 3 %, but in 5 of the 6 it
         explained only within 5-8 %."""
         fb = res[0]
-        ub = 0.5 * (fb.u + fb.u_bottom)
-        mid = {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
+        mid = _mids(names, res)
+        ub = mid["B"]
         ul, ur = mid.get("L", r.left), mid.get("R", b.right)
         if not ul < ub < ur:
             return res
@@ -618,10 +631,7 @@ class MarkerDetector:
             return res  # (written so that a NaN fails it)
         self._note(f"pair at x={ub:.1f}: a motion blur of {blur:.1f} px, B from the blurred band's model at "
                    f"x={u_b:.1f}")
-        new = {"B": u_b, "L": u_l, "R": u_r}  # L or R out of the model's window: NaN, kept as it was
-        return [f if f is None or math.isnan(new[n]) else
-                replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
-                for n, f in zip(names, res)]
+        return _moved(names, res, mid, {"B": u_b, "L": u_l, "R": u_r})
 
     def _modelled_silhouette(self, img: np.ndarray, kind: str, seg: Segment, names: list, res: list) -> list:
         """A silhouette's B (and its panel's other border, where found) from the model of its
@@ -637,9 +647,9 @@ class MarkerDetector:
         or blue strip the coarse search did not segment), and B is fitted with that panel: the
         views over 0.6 px off went from 140 to 127, the u_B p95 from 1.38 to 1.10 px."""
         fb = res[0]
-        ub = 0.5 * (fb.u + fb.u_bottom)
         partner = "R" if kind == "S1" else "L"
-        mid = {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
+        mid = _mids(names, res)
+        ub = mid["B"]
         far = mid.get(partner, seg.right if kind == "S1" else seg.left)
         if (far - ub) * (1 if kind == "S1" else -1) <= 0:
             return res
@@ -657,10 +667,7 @@ class MarkerDetector:
         # the other border (R or L: two colours of one panel, no unknown background) is the area
         # method's without a motion blur (under ideal colours the model's was the worse: the
         # L/R median 0.021 -> 0.034 px)
-        new = {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan}
-        return [f if f is None or math.isnan(new.get(n, math.nan)) else
-                replace(f, u=f.u + new[n] - mid[n], u_bottom=f.u_bottom + new[n] - mid[n])
-                for n, f in zip(names, res)]
+        return _moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan})
 
     def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
