@@ -77,6 +77,17 @@ def test_a_faint_tinted_black_splits_from_a_dark_ink_by_its_chroma():
     assert lab[:, 0].tolist() == [0] * 7 + [4] * 6 + [0] * 5
 
 
+def test_a_run_is_classified_by_its_interior_without_its_end_rows():
+    """A run of 3 rows or more is judged on its interior, past its anti-aliased end rows: red
+    between two yellow end rows of the same brightest and darkest levels (one run) is red; the
+    mean over the whole run would be yellow."""
+    col = _column((3, 6), 1, H=12)
+    col[3] = col[5] = (30, 220, 220)
+    assert _lab(col)[3:6, 0].tolist() == [1, 1, 1]
+    col[4] = (30, 220, 220)  # the interior yellow too
+    assert _lab(col)[3:6, 0].tolist() == [2, 2, 2]
+
+
 def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     """A detection after the detector's warm-up compiles nothing more: no first-frame stall."""
     from vdock.config import Config

@@ -148,6 +148,9 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
                 r += 1
                 continue
             s = r
+            # the run's channel sums, in integers (exact; a float sum's latency chain was a
+            # seventh of the kernel's time, where the walk itself is most of it)
+            sb, sg, sr = np.int64(bgr[r, col, 0]), np.int64(bgr[r, col, 1]), np.int64(bgr[r, col, 2])
             r += 1
             while r < H:
                 mx1 = float(mx_t[col, r])
@@ -157,6 +160,9 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
                     break
                 mx0 += mx1
                 mn0 += mn1
+                sb += bgr[r, col, 0]
+                sg += bgr[r, col, 1]
+                sr += bgr[r, col, 2]
                 r += 1
             e = r
             ln = e - s
@@ -171,11 +177,12 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
             # must not decide a column)
             ra2 = ra - 1 if ra >= 1 else ra
             rb2 = rb + 1 if rb + 1 < H else rb
+            if k == 1:  # the interior's sums: without the run's end rows
+                sb -= np.int64(bgr[s, col, 0]) + np.int64(bgr[e - 1, col, 0])
+                sg -= np.int64(bgr[s, col, 1]) + np.int64(bgr[e - 1, col, 1])
+                sr -= np.int64(bgr[s, col, 2]) + np.int64(bgr[e - 1, col, 2])
+            cc[0], cc[1], cc[2] = float(sb) / (i1 - i0), float(sg) / (i1 - i0), float(sr) / (i1 - i0)
             for ch in range(3):
-                acc = 0.0
-                for i in range(i0, i1):
-                    acc += float(bgr[i, col, ch])
-                cc[ch] = acc / (i1 - i0)
                 kk[ch] = 0.5 * (float(bgr[ra, col, ch]) + float(bgr[ra2, col, ch]))
                 ww[ch] = 0.5 * (float(bgr[rb, col, ch]) + float(bgr[rb2, col, ch]))
             # (a 2-row run's black is its neighbour row, often mixed with the colour: no grey test)
