@@ -424,26 +424,6 @@ def test_spurs_are_cut_from_a_segments_box():
     assert _without_spurs(slant, 0, 10) == (1, 9)
 
 
-def test_the_coarse_image_is_the_block_mean_opencvs_area_resize_gives(cfg):
-    """Halving by OpenCV's bilinear resize (the faster one) gives its area resize's image, level
-    for level: on noise of every level, on a cropped view of a frame, and at odd sizes in
-    blocks; other factors take the area resize itself."""
-    from vdock.vision.detector import _coarse_image
-
-    rng = np.random.default_rng(5)
-    area = lambda a, ds: cv2.resize(a, (a.shape[1] // ds, a.shape[0] // ds), interpolation=cv2.INTER_AREA)
-    for h, w in ((480, 640), (2, 2), (38, 514), (122, 6)):
-        img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-        assert np.array_equal(_coarse_image(img, 2), area(img, 2))
-    frame = Renderer(cfg, seed=2).render(20.0, -120.0, 1.7, 0.0)
-    view = frame[37:37 + 2 * 91, 101:101 + 2 * 150]  # a search window: not contiguous
-    assert np.array_equal(_coarse_image(view, 2), area(np.ascontiguousarray(view), 2))
-    for ds in (3, 4):
-        img = rng.integers(0, 256, (12 * ds, 20 * ds, 3), dtype=np.uint8)
-        assert np.array_equal(_coarse_image(img, ds), area(img, ds))
-    assert _coarse_image(frame, 1) is frame
-
-
 def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(cfg):
     """Rendered real-light frame of a docking run (seed 1, run 161 of `vdock eval --camera rendered
     --light 1`; crop put back): a navy floor between a black disc above and a beige one below

@@ -88,16 +88,6 @@ def _without_spurs(sub: np.ndarray, y: int, bh: int, width_max: int = 2, share: 
     return y + t, b - t
 
 
-def _coarse_image(roi: np.ndarray, ds: int) -> np.ndarray:
-    """``roi`` (its sides multiples of ``ds``) averaged over ``ds`` x ``ds`` blocks.  For halving,
-    OpenCV's bilinear resize samples every pixel pair half and half, in the same fixed point as
-    its area resize: the same image (tests/test_detector.py), in 60 % of the time."""
-    if ds == 1:
-        return roi
-    h, w = roi.shape[0] // ds, roi.shape[1] // ds
-    return cv2.resize(roi, (w, h), interpolation=cv2.INTER_LINEAR if ds == 2 else cv2.INTER_AREA)
-
-
 def _mids(names: list, res: list) -> dict:
     """Each found vertex's border at its mid-row (the mean of its ends), by name."""
     return {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
@@ -217,7 +207,7 @@ class MarkerDetector:
         d = self.d
         ds = d.downsample
         h, w = roi.shape[0] // ds, roi.shape[1] // ds
-        small = _coarse_image(roi, ds)
+        small = roi if ds == 1 else cv2.resize(roi, (w, h), interpolation=cv2.INTER_AREA)
         small = np.ascontiguousarray(small)
         segs: list[Segment] = []
         # per column, a run of one colour counts when the pixel above it is the marker's black
