@@ -232,3 +232,66 @@ def test_b_from_a_model_stays_in_the_frame():
     img = np.ascontiguousarray(full[:, 142:])
     f = MarkerDetector(Config()).detect(img).features
     assert f.u_B is None or f.u_B >= 0.0
+
+
+def _silhouette_image(blur_px, colours, seed=0):
+    """A synthetic S1 under a horizontal blur, drawn in linear light and written in sRGB levels:
+    rows 0-19 the black band (background | black | background), 20-39 the colour band
+    (background | blue | yellow | background), 40-59 the white band; B at 30.4, R at 42.5."""
+    from vdock.srgb import encode
+
+    uB, uR = 30.4, 42.5
+    uo = uB + PANEL_OVER_SEGMENT * (uR - uB)
+    bgk, bgc, bgw, black, blue, yellow, white = colours
+    rows = [_pair_row([uB, uo], [bgk, black, bgk], blur_px, n=80, seed=seed)] * 20
+    rows += [_pair_row([uB, uR, uo], [bgc, blue, yellow, bgc], blur_px, n=80, seed=seed + 1)] * 20
+    rows += [_pair_row([uB, uo], [bgw, white, bgw], blur_px, n=80, seed=seed + 2)] * 20
+    light = np.stack(rows)
+    return np.ascontiguousarray(np.round(255.0 * encode(light / 255.0)).clip(0, 255).astype(np.uint8)), uB, uR
+
+
+@pytest.mark.parametrize("blur_px", [0.0, 6.0, 14.0])
+def test_a_silhouettes_model_gives_the_colours_under_the_blur(blur_px):
+    """The model's black, colour and white (linear light) are the drawn ones, within 3 % of
+    the scale, whatever the blur: what the detector's band check judges where every column
+    next to B mixes in the background."""
+    from vdock.srgb import light_of_levels
+    from vdock.vision.blurred_border import blurred_silhouette
+
+    colours = [(60, 120, 90), (150, 80, 40), (90, 200, 170), (8, 9, 10), (120, 30, 10), (5, 110, 140),
+               (170, 180, 190)]
+    img, uB, uR = _silhouette_image(blur_px, colours)
+    out = blurred_silhouette(img, light_of_levels("srgb"), 20.0 - 0.5, 40.0 - 0.5, uB + 1.0, uR - 1.0)
+    assert out is not None and abs(out[0] - uB) < 0.2
+    k, c, w = out[6]
+    for got, want in ((k, colours[3]), (c, colours[4]), (w, colours[6])):
+        assert np.abs(got - np.array(want)).max() < 0.03 * 255, (got, want)
+
+
+def test_a_silhouette_blurred_across_its_band_column_passes_on_its_models_colours(monkeypatch):
+    """Real-light view (seed 0, view 171 of the accuracy set: S1, dl 12.1 px, a 14-px motion
+    blur; crop put back): the blur mixes the background into every column of the blue next to
+    B, and the column check fails (B was missed).  The model's colours (black, blue, white)
+    have the banding: B is found 0.1 px from its truth (514.51 px), and --explain says why."""
+    from test_detector import _crop_in_frame
+
+    img = _crop_in_frame("s1_blurred_across_its_band_column.png", (470, 190))
+    det = MarkerDetector(Config()).detect(img, explain=True)
+    assert det.features.B_f and abs(det.features.u_B - 514.51) < 0.3
+    assert any("its bands pass on its model's colours" in line for line in det.explain)
+    monkeypatch.setattr(MarkerDetector, "_model_bands_ok", lambda *a: False)  # the columns alone
+    assert not MarkerDetector(Config()).detect(img).features.B_f
+
+
+def test_model_colours_off_the_scale_of_light_are_not_judged():
+    """A piece squeezed under a wide blur takes any colour (real light, seed 0 view 138: black
+    0, the blue's green and red 255, B 8 px off): colours off the scale give no band check."""
+    det = MarkerDetector(Config())
+    tone = det._refiner.tone
+    ok = np.array([[5.0, 6.0, 7.0], [60.0, 20.0, 5.0], [150.0, 160.0, 170.0]])
+    levels, blur = det._levels_of(ok, 12.0)
+    assert blur == 12.0 and np.allclose(tone[np.round(levels).astype(int)], ok, rtol=0.05, atol=0.5)
+    for bad in (-30.0, 400.0, float("nan")):
+        b = ok.copy()
+        b[1, 1] = bad
+        assert det._levels_of(b, 12.0) is None

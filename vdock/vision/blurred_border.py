@@ -196,6 +196,36 @@ def _residual(mode, u, ys, p, ratio, out, ws):
 
 
 @njit(cache=True)
+def _band_colours(mode, u, ys, p, ratio):
+    """The colours (linear light, BGR) a silhouette's fit (``mode`` 1 or 3, parameters ``p``)
+    gives its black band, its own colour and its white band: rows of a 3 x 3 array.  A blur
+    mixes the background into every column next to B; these are what lies under the blur."""
+    n = u.shape[0]
+    out = np.empty((3, 3))
+    ws = _workspace(n)
+    A, M, rhs, L, X, z, e = ws
+    scratch = np.empty(3 * n)
+    if mode == 3:
+        uB, uR, w = p[1], p[2], p[3]
+        uL = uB - p[0]
+        e[0], e[1], e[2], e[3], e[4] = uB - ratio * (uB - uL), uL, uB, uR, uB + ratio * (uR - uB)
+        _pieces(u, ys[0], e, 6, w, scratch, 0, 2, A, M, rhs, L, X, z)
+        out[1] = X[3]  # (background | green | red | own colour | ...)
+        e[1] = e[4]
+    else:
+        uB, uR, w = p[0], p[1], p[2]
+        e[0], e[1], e[2] = uB, uR, uB + ratio * (uR - uB)
+        _pieces(u, ys[0], e, 4, w, scratch, 0, 0, A, M, rhs, L, X, z)
+        out[1] = X[1]  # (background | own colour | ...)
+        e[1] = e[2]
+    _pieces(u, ys[1], e, 3, w, scratch, 0, 0, A, M, rhs, L, X, z)
+    out[0] = X[1]
+    _pieces(u, ys[2], e, 3, w, scratch, 0, 0, A, M, rhs, L, X, z)
+    out[2] = X[1]
+    return out
+
+
+@njit(cache=True)
 def _valid(mode, q):
     """``q`` within the model's order (and a hidden panel's red no narrower than nothing)."""
     if mode == 0:
@@ -348,7 +378,8 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
 def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     """The silhouette's model on the three bands' mean rows (``rows``: 3 x 2, first and past
     rows) over columns ``c0..c1-1``, mirrored when the panel lies left of B (``sgn`` -1):
-    (u_B, the other border or NaN, blur, rms, B's step, the hidden red's width or NaN).
+    (u_B, the other border or NaN, blur, rms, B's step, the hidden red's width or NaN, the
+    bands' colours (:func:`_band_colours`)).
 
     First the silhouette itself (``mode`` 1).  Then its black and white bands' near end is
     fitted apart from the colour's border (``mode`` 2, from the estimates at that blur): where
@@ -367,6 +398,7 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     ub0 = sgn * u_b
     p, rms, step = _fit(1, u, ys, np.array([ub0, ub0 + s, 1.0]), ratio, 20, True)
     hidden = np.nan
+    fit_mode, fitted = 1, p.copy()
     q, _, _ = _fit(2, u, ys, np.array([p[0], p[1], p[0], p[2]]), ratio, 20, False)
     if q[0] - q[2] > HIDDEN_PANEL_PX:
         # started where the run-on says (the bands end at the hidden panel's end, ratio x its red
@@ -385,15 +417,19 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
                     best, start = c, t
         h3, rms3, step3 = _fit(3, u, ys, start, ratio, 20, False)
         if _valid(3, h3) and h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
+            fit_mode, fitted = 3, h3
             p[0], p[1], p[2], rms, step, hidden = h3[1], h3[2], h3[3], rms3, step3, h3[0]
+    colours = _band_colours(fit_mode, u, ys, fitted, ratio)
     inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0
-    return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step, hidden
+    return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step, hidden, colours
 
 
 def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: float, u_b: float, u_far: float,
-                       reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float, float]]:
+                       reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float, float, np.ndarray]]:
     """(u_B, u of the panel's other border, blur_px, rms, B's step, the width of the other
-    panel's red (blue) seen edge-on beside B, or NaN) of a silhouette whose colour
+    panel's red (blue) seen edge-on beside B, or NaN, and the colours the fit gives the black
+    band, the silhouette's colour and the white band: rows of a 3 x 3 array, BGR in linear
+    light) of a silhouette whose colour
     band spans rows ``v_top`` to ``v_bottom`` at B, from the estimates ``u_b`` and ``u_far``
     (R for an S1, right of B; L for an S2, left of it; raw pixels).  The other border is NaN
     where its ramp is not inside the window.  None when a band leaves the frame.

@@ -35,8 +35,8 @@ from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, SILHOUETTE_BL
                                           blurred_silhouette)
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import (banded_runs, class_beside, colour_beside, column_band_class, columns_class, grow_piece,
-                                  warm_up)
+from vdock.vision.kernels import (band_class, banded_runs, class_beside, colour_beside, column_band_class, columns_class,
+                                  grow_piece, warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -547,15 +547,17 @@ class MarkerDetector:
         if fb is None:
             self._reject(kind, r, b, "no subpixel border and band edges (junction refinement)")
             return None
+        bands = None  # a silhouette's band colours and blur from its model, where that explains them
         if kind == "pair":
             res = self._blurred_pair(img, r, b, names, res)
         elif not edge_on:
-            res = self._modelled_silhouette(img, kind, r if kind == "S2" else b, names, res)
+            res, bands = self._modelled_silhouette(img, kind, r if kind == "S2" else b, names, res)
         fb = res[0]
         if fb.v_bottom - fb.v < self.d.min_dl_px:
             self._reject(kind, r, b, f"border line {fb.v_bottom - fb.v:.1f} px < detector.min_dl_px")
             return None
-        if not self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r):
+        if not (self._bands_ok(img, fb, kind, b, b if kind == "S1" else r if kind == "S2" else None, r)
+                or self._model_bands_ok(kind, fb, bands)):
             self._reject(kind, r, b, "full-resolution bands: no black above or no white below B (colour model)")
             return None
         if kind == "pair" and not any(f is not None for n, f in zip(names[1:], res[1:]) if seen[n]) \
@@ -633,7 +635,8 @@ class MarkerDetector:
                    f"x={u_b:.1f}")
         return _moved(names, res, mid, {"B": u_b, "L": u_l, "R": u_r})
 
-    def _modelled_silhouette(self, img: np.ndarray, kind: str, seg: Segment, names: list, res: list) -> list:
+    def _modelled_silhouette(self, img: np.ndarray, kind: str, seg: Segment, names: list,
+                             res: list) -> tuple[list, Optional[np.ndarray]]:
         """A silhouette's B (and its panel's other border, where found) from the model of its
         colour, black and white bands (:mod:`vdock.vision.blurred_border`): the background beside
         B is one colour per band, blurred or not.  The area method must take a background it
@@ -645,21 +648,25 @@ class MarkerDetector:
         and the u_B median from 0.17 to 0.11 px.  Where the black and white bands run on past
         the colour's border, the other panel lies beside B nearly edge-on (an S3 view whose red
         or blue strip the coarse search did not segment), and B is fitted with that panel: the
-        views over 0.6 px off went from 140 to 127, the u_B p95 from 1.38 to 1.10 px."""
+        views over 0.6 px off went from 140 to 127, the u_B p95 from 1.38 to 1.10 px.
+
+        Returns the fits and, where the model is taken, the colours it gives the black band,
+        the silhouette's colour and the white band (3 x 3, BGR levels) with its blur
+        (:meth:`_model_bands_ok`)."""
         fb = res[0]
         partner = "R" if kind == "S1" else "L"
         mid = _mids(names, res)
         ub = mid["B"]
         far = mid.get(partner, seg.right if kind == "S1" else seg.left)
         if (far - ub) * (1 if kind == "S1" else -1) <= 0:
-            return res
+            return res, None
         out = blurred_silhouette(img, self._refiner.tone, fb.v, fb.v_bottom, ub, far)
         if out is None:
-            return res
-        u_b, u_far, blur, rms, step, hidden = out
+            return res, None
+        u_b, u_far, blur, rms, step, hidden, colours = out
         if not (blur <= SILHOUETTE_BLUR_MAX_PX and rms <= FIT_RMS_MAX * step
                 and abs(u_b - ub) <= max(3.0, 0.5 * blur)):
-            return res  # (written so that a NaN fails it)
+            return res, None  # (written so that a NaN fails it)
         beside = "" if math.isnan(hidden) else (f", with the other panel beside it nearly edge-on (its bands run on "
                                                  f"past B; its {'red' if kind == 'S1' else 'blue'} {hidden:.1f} px)")
         self._note(f"{kind} at x={ub:.1f}: B from the model of its bands at x={u_b:.1f} (a blur of {blur:.1f} px)"
@@ -667,7 +674,35 @@ class MarkerDetector:
         # the other border (R or L: two colours of one panel, no unknown background) is the area
         # method's without a motion blur (under ideal colours the model's was the worse: the
         # L/R median 0.021 -> 0.034 px)
-        return _moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan})
+        return (_moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan}),
+                self._levels_of(colours, blur))
+
+    def _levels_of(self, light: np.ndarray, blur: float) -> Optional[tuple[np.ndarray, float]]:
+        """Colours in linear light as levels (the camera's response), or None where one lies
+        off the scale of light (2 % slack): a piece squeezed under a wide blur takes any colour
+        (real light, seed 0 view 138: under a 17-px blur black 0, the blue's green and red
+        channels 255, and B 8 px off).  Returned with ``blur`` (for the explain line)."""
+        tone = self._refiner.tone
+        slack = 0.02 * (tone[-1] - tone[0])
+        if not (np.all(light >= tone[0] - slack) and np.all(light <= tone[-1] + slack)):
+            return None
+        return np.interp(np.clip(light, tone[0], tone[-1]), tone, np.arange(len(tone), dtype=np.float64)), blur
+
+    def _model_bands_ok(self, kind: str, f: VertexFit, bands: Optional[tuple[np.ndarray, float]]) -> bool:
+        """B's banding judged on the colours of a silhouette's model (:meth:`_modelled_silhouette`)
+        where the full-resolution columns fail it: under a motion blur as wide as the segment,
+        every column next to B mixes in the background, and the model's pieces are what lies
+        under the blur.  The colour model's relations, as in the columns (without the black's
+        grey test).  Under real light (seeds 0-5) it found B in 5 more views, 0.06-0.26 px from
+        the truth, with no false B on the 299 empty scenes."""
+        if bands is None:
+            return False
+        (k, c, w), blur = bands
+        ok = band_class(k, c, w, self._lut, *self._model[2:], 9.0) > 0
+        if ok:
+            self._note(f"{kind} at x={f.u:.1f}: its bands pass on its model's colours (black, colour, white under a "
+                       f"blur of {blur:.1f} px), not in the columns next to B")
+        return ok
 
     def track(self, img: np.ndarray, prev: Detection, shift_px: float = 0.0) -> Optional[Detection]:
         """Refine from ``prev``'s seeds moved ``shift_px`` sideways (the predicted image motion),
