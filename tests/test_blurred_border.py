@@ -263,9 +263,10 @@ def test_a_silhouettes_model_gives_the_colours_under_the_blur(blur_px):
     img, uB, uR = _silhouette_image(blur_px, colours)
     out = blurred_silhouette(img, light_of_levels("srgb"), 20.0 - 0.5, 40.0 - 0.5, uB + 1.0, uR - 1.0)
     assert out is not None and abs(out[0] - uB) < 0.2
-    k, c, w = out[6]
+    k, c, w, strip = out[6]
     for got, want in ((k, colours[3]), (c, colours[4]), (w, colours[6])):
         assert np.abs(got - np.array(want)).max() < 0.03 * 255, (got, want)
+    assert np.isnan(strip).all()  # no other panel beside B
 
 
 def test_a_silhouette_blurred_across_its_band_column_passes_on_its_models_colours(monkeypatch):
@@ -289,9 +290,48 @@ def test_model_colours_off_the_scale_of_light_are_not_judged():
     det = MarkerDetector(Config())
     tone = det._refiner.tone
     ok = np.array([[5.0, 6.0, 7.0], [60.0, 20.0, 5.0], [150.0, 160.0, 170.0]])
-    levels, blur = det._levels_of(ok, 12.0)
-    assert blur == 12.0 and np.allclose(tone[np.round(levels).astype(int)], ok, rtol=0.05, atol=0.5)
+    levels = det._levels_of(ok)
+    assert np.allclose(tone[np.round(levels).astype(int)], ok, rtol=0.05, atol=0.5)
     for bad in (-30.0, 400.0, float("nan")):
         b = ok.copy()
         b[1, 1] = bad
-        assert det._levels_of(b, 12.0) is None
+        assert det._levels_of(b) is None
+
+
+def test_the_far_border_of_an_edge_on_strip_beside_a_silhouette_is_its_vertex():
+    """Real-light view (seed 0, view 53: S3 with its blue panel nearly edge-on, a strip of 2.2 px
+    that the coarse search did not segment; crop put back): found as an S2, whose model finds
+    the strip beside B.  Its far border is R, reported 0.1 px from the truth (269.60 px) where
+    R was missing; the strip's colour is checked to be blue."""
+    from test_detector import _crop_in_frame
+
+    img = _crop_in_frame("s2_beside_an_unsegmented_blue_strip.png", (220, 180))
+    det = MarkerDetector(Config()).detect(img, explain=True)
+    assert det.kind == "S2" and abs(det.features.u_B - 267.44) < 0.3
+    assert det.features.u_R is not None and abs(det.features.u_R - 269.60) < 0.3
+    assert any("the far border of the other panel's blue strip" in line for line in det.explain)
+
+
+def test_a_sub_pixel_sliver_beside_a_silhouette_gives_no_vertex():
+    """Ideal colours (seed 4, view 10: S2 whose blue panel is edge-on and has no R in the truth):
+    the model finds a 0.6-px blue sliver beside B.  Narrower than HIDDEN_VERTEX_MIN_PX, it gives
+    no R (a reported R where there is none counts as a swap)."""
+    from test_detector import _crop_in_frame
+    from vdock.sim.real_light import detector_config
+
+    img = _crop_in_frame("s2_beside_a_sub_pixel_blue_sliver_ideal.png", (330, 180))
+    det = MarkerDetector(detector_config(Config(), 0.0)).detect(img, explain=True)
+    assert det.kind == "S2" and abs(det.features.u_B - 375.98) < 0.5
+    assert any("its blue 0.6 px" in line for line in det.explain) and det.features.u_R is None
+
+
+def test_a_silhouettes_other_border_moves_with_its_model_only_where_the_two_agree():
+    """Real-light view (seed 4, view 38: S1 beside a red panel seen edge-on, a 7.8-px blur; crop
+    put back): the model put R 22 px from the truth (470.24 px), nearer L (435.36): a swap.  The
+    model's other border is taken only within max(3 px, half the blur) of the area method's."""
+    from test_detector import _crop_in_frame
+
+    img = _crop_in_frame("s1_whose_models_r_strays.png", (400, 170))
+    f = MarkerDetector(Config()).detect(img).features
+    assert f.B_f and abs(f.u_B - 436.38) < 2.0
+    assert f.u_R is None or abs(f.u_R - 470.24) < abs(f.u_R - 435.36)

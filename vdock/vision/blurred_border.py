@@ -198,10 +198,11 @@ def _residual(mode, u, ys, p, ratio, out, ws):
 @njit(cache=True)
 def _band_colours(mode, u, ys, p, ratio):
     """The colours (linear light, BGR) a silhouette's fit (``mode`` 1 or 3, parameters ``p``)
-    gives its black band, its own colour and its white band: rows of a 3 x 3 array.  A blur
-    mixes the background into every column next to B; these are what lies under the blur."""
+    gives its black band, its own colour, its white band and (``mode`` 3) the other panel's
+    colour seen edge-on beside B, NaN without it: rows of a 4 x 3 array.  A blur mixes the
+    background into every column next to B; these are what lies under the blur."""
     n = u.shape[0]
-    out = np.empty((3, 3))
+    out = np.full((4, 3), np.nan)
     ws = _workspace(n)
     A, M, rhs, L, X, z, e = ws
     scratch = np.empty(3 * n)
@@ -211,6 +212,7 @@ def _band_colours(mode, u, ys, p, ratio):
         e[0], e[1], e[2], e[3], e[4] = uB - ratio * (uB - uL), uL, uB, uR, uB + ratio * (uR - uB)
         _pieces(u, ys[0], e, 6, w, scratch, 0, 2, A, M, rhs, L, X, z)
         out[1] = X[3]  # (background | green | red | own colour | ...)
+        out[3] = X[2]
         e[1] = e[4]
     else:
         uB, uR, w = p[0], p[1], p[2]
@@ -428,8 +430,8 @@ def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom
                        reach_px: float = 30.0) -> Optional[tuple[float, float, float, float, float, float, np.ndarray]]:
     """(u_B, u of the panel's other border, blur_px, rms, B's step, the width of the other
     panel's red (blue) seen edge-on beside B, or NaN, and the colours the fit gives the black
-    band, the silhouette's colour and the white band: rows of a 3 x 3 array, BGR in linear
-    light) of a silhouette whose colour
+    band, the silhouette's colour, the white band and that red (blue; NaN without it): rows
+    of a 4 x 3 array, BGR in linear light) of a silhouette whose colour
     band spans rows ``v_top`` to ``v_bottom`` at B, from the estimates ``u_b`` and ``u_far``
     (R for an S1, right of B; L for an S2, left of it; raw pixels).  The other border is NaN
     where its ramp is not inside the window.  None when a band leaves the frame.

@@ -40,6 +40,10 @@ from vdock.vision.kernels import (band_class, banded_runs, class_beside, colour_
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
+# the narrowest strip of the other panel beside a silhouette whose far border is reported as its
+# vertex (ideal colours, seed 4 view 10: a 0.6-px strip beside an S2 whose blue panel the truth
+# has edge-on, without R, and so a swap)
+HIDDEN_VERTEX_MIN_PX = 1.0
 
 
 @dataclass
@@ -673,20 +677,50 @@ class MarkerDetector:
                    + beside)
         # the other border (R or L: two colours of one panel, no unknown background) is the area
         # method's without a motion blur (under ideal colours the model's was the worse: the
-        # L/R median 0.021 -> 0.034 px)
-        return (_moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX else math.nan}),
-                self._levels_of(colours, blur))
+        # L/R median 0.021 -> 0.034 px), and where the model's is not as near it as B must be
+        # (real light, seed 4 view 38: the model's R 22 px from the truth, nearer L, a swap)
+        near = abs(u_far - mid.get(partner, math.nan)) <= max(3.0, 0.5 * blur)
+        res = _moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX and near else math.nan})
+        levels = self._levels_of(colours[:3])
+        if levels is not None and not math.isnan(hidden):
+            self._hidden_vertex(kind, names, res, hidden, levels, colours[3])
+        return res, (None if levels is None else (levels, blur))
 
-    def _levels_of(self, light: np.ndarray, blur: float) -> Optional[tuple[np.ndarray, float]]:
+    def _hidden_vertex(self, kind: str, names: list, res: list, hidden: float, levels: np.ndarray,
+                       light: np.ndarray) -> None:
+        """The other panel's far border (R beside an S2, L beside an S1) where the model found
+        that panel beside B nearly edge-on: B + (-) the width of its blue (red), appended to
+        ``names`` and ``res``, where that strip is ``HIDDEN_VERTEX_MIN_PX`` wide or more and
+        its colour has the banding and is the other panel's.  Such S3 views were found as silhouettes with R (L) missing: under real light
+        (seeds 0-5) 12 of the 36 views that found B and missed R; there the strip's width
+        was within 0.4 px of R - B.  The vertex's rows are B's (the strip is a few px wide)."""
+        other, cls = ("R", 4) if kind == "S2" else ("L", 1)
+        if hidden < HIDDEN_VERTEX_MIN_PX or (other in names and res[names.index(other)] is not None):
+            return
+        strip = self._levels_of(light[None])
+        if strip is None or band_class(levels[0], strip[0], levels[2], self._lut, *self._model[2:], 9.0) != cls:
+            return
+        fb = res[0]
+        du = hidden if kind == "S2" else -hidden
+        f = VertexFit(fb.u + du, fb.v, fb.v_bottom, fb.u_bottom + du, fb.rms)
+        if other in names:
+            res[names.index(other)] = f
+        else:
+            names.append(other)
+            res.append(f)
+        self._note(f"{kind} at x={fb.u:.1f}: {other} at x={f.u:.1f}, the far border of the other panel's "
+                   f"{'blue' if kind == 'S2' else 'red'} strip that the model found beside B")
+
+    def _levels_of(self, light: np.ndarray) -> Optional[np.ndarray]:
         """Colours in linear light as levels (the camera's response), or None where one lies
-        off the scale of light (2 % slack): a piece squeezed under a wide blur takes any colour
-        (real light, seed 0 view 138: under a 17-px blur black 0, the blue's green and red
-        channels 255, and B 8 px off).  Returned with ``blur`` (for the explain line)."""
+        off the scale of light (2 % slack) or is NaN: a piece squeezed under a wide blur takes
+        any colour (real light, seed 0 view 138: under a 17-px blur black 0, the blue's green
+        and red channels 255, and B 8 px off)."""
         tone = self._refiner.tone
         slack = 0.02 * (tone[-1] - tone[0])
         if not (np.all(light >= tone[0] - slack) and np.all(light <= tone[-1] + slack)):
             return None
-        return np.interp(np.clip(light, tone[0], tone[-1]), tone, np.arange(len(tone), dtype=np.float64)), blur
+        return np.interp(np.clip(light, tone[0], tone[-1]), tone, np.arange(len(tone), dtype=np.float64))
 
     def _model_bands_ok(self, kind: str, f: VertexFit, bands: Optional[tuple[np.ndarray, float]]) -> bool:
         """B's banding judged on the colours of a silhouette's model (:meth:`_modelled_silhouette`)
