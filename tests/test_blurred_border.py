@@ -335,3 +335,32 @@ def test_a_silhouettes_other_border_moves_with_its_model_only_where_the_two_agre
     f = MarkerDetector(Config()).detect(img).features
     assert f.B_f and abs(f.u_B - 436.38) < 2.0
     assert f.u_R is None or abs(f.u_R - 470.24) < abs(f.u_R - 435.36)
+
+
+def test_b_may_lie_a_strips_width_from_the_area_methods_border_where_the_strip_is_the_other_panels():
+    """Real-light view (seed 1, view 140: S3 with its blue panel nearly edge-on, a strip of 4.6
+    px under a 7.7-px blur; crop put back): the area method read the red and the blurred strip
+    as one ramp and put B at 108.8 px, past R.  The model finds the strip beside B, blue: B is
+    taken from it although 10.5 px from the area method's, 0.03 px from the truth (98.37 px),
+    and the strip gives R (truth 103.03 px)."""
+    from test_detector import _crop_in_frame
+
+    img = _crop_in_frame("s2_beside_a_blurred_blue_strip_past_its_area_border.png", (40, 180))
+    f = MarkerDetector(Config()).detect(img).features
+    assert abs(f.u_B - 98.37) < 0.3 and abs(f.u_R - 103.03) < 0.3
+
+
+def test_a_strip_the_model_finds_inside_a_silhouettes_own_colour_does_not_move_b(monkeypatch):
+    """Real-light view (seed 0, view 159: S1 under a 9.5-px blur; crop put back): the model finds
+    a 9.9-px "red" strip beside B, which lies inside the blue itself, and B 16.8 px into the
+    panel.  The strip's colour is not the other panel's (red), so B stays the area method's,
+    within 0.1 px of the truth (500.63 px)."""
+    from test_detector import _crop_in_frame
+
+    seen = []
+    real = detector_mod.blurred_silhouette
+    monkeypatch.setattr(detector_mod, "blurred_silhouette", lambda *a, **k: seen.append(real(*a, **k)) or seen[-1])
+    img = _crop_in_frame("s1_whose_model_finds_a_phantom_strip.png", (450, 180))
+    f = MarkerDetector(Config()).detect(img).features
+    assert any(o is not None and o[5] > 8.0 and o[0] - 500.63 > 10.0 for o in seen)  # the phantom
+    assert abs(f.u_B - 500.63) < 0.1

@@ -668,8 +668,17 @@ class MarkerDetector:
         if out is None:
             return res, None
         u_b, u_far, blur, rms, step, hidden, colours = out
+        levels = self._levels_of(colours[:3])
+        strip = self._strip_of_partner(kind, hidden, levels, colours[3])
+        # with the other panel's strip beside B (of that panel's colour), the area method's border
+        # may lie anywhere over the strip and its ramps, towards the background: there B may be
+        # as far from it as the strip's width and the blur (real light, seeds 0-5: 8 S3 views found
+        # as an S2 had the area method's B 6-10 px out at the strip's far edge, the model's within
+        # 1.2 px of the truth)
+        out_side = (ub - u_b) * (1.0 if kind == "S2" else -1.0)
+        over_strip = strip and 0.0 <= out_side <= hidden + blur
         if not (blur <= SILHOUETTE_BLUR_MAX_PX and rms <= FIT_RMS_MAX * step
-                and abs(u_b - ub) <= max(3.0, 0.5 * blur)):
+                and (abs(u_b - ub) <= max(3.0, 0.5 * blur) or over_strip)):
             return res, None  # (written so that a NaN fails it)
         beside = "" if math.isnan(hidden) else (f", with the other panel beside it nearly edge-on (its bands run on "
                                                  f"past B; its {'red' if kind == 'S1' else 'blue'} {hidden:.1f} px)")
@@ -681,24 +690,29 @@ class MarkerDetector:
         # (real light, seed 4 view 38: the model's R 22 px from the truth, nearer L, a swap)
         near = abs(u_far - mid.get(partner, math.nan)) <= max(3.0, 0.5 * blur)
         res = _moved(names, res, mid, {"B": u_b, partner: u_far if blur >= BLUR_MIN_PX and near else math.nan})
-        levels = self._levels_of(colours[:3])
-        if levels is not None and not math.isnan(hidden):
-            self._hidden_vertex(kind, names, res, hidden, levels, colours[3])
+        if strip:
+            self._hidden_vertex(kind, names, res, hidden)
         return res, (None if levels is None else (levels, blur))
 
-    def _hidden_vertex(self, kind: str, names: list, res: list, hidden: float, levels: np.ndarray,
-                       light: np.ndarray) -> None:
-        """The other panel's far border (R beside an S2, L beside an S1) where the model found
-        that panel beside B nearly edge-on: B + (-) the width of its blue (red), appended to
-        ``names`` and ``res``, where that strip is ``HIDDEN_VERTEX_MIN_PX`` wide or more and
-        its colour has the banding and is the other panel's.  Such S3 views were found as silhouettes with R (L) missing: under real light
-        (seeds 0-5) 12 of the 36 views that found B and missed R; there the strip's width
-        was within 0.4 px of R - B.  The vertex's rows are B's (the strip is a few px wide)."""
-        other, cls = ("R", 4) if kind == "S2" else ("L", 1)
-        if hidden < HIDDEN_VERTEX_MIN_PX or (other in names and res[names.index(other)] is not None):
-            return
+    def _strip_of_partner(self, kind: str, hidden: float, levels: Optional[np.ndarray], light: np.ndarray) -> bool:
+        """Is the strip the model found beside B (``hidden`` px wide, colour ``light``) the other
+        panel's blue (beside an S2) or red (an S1)?  Its colour has the banding between the
+        model's black and white (``levels``) and is that panel's."""
+        if math.isnan(hidden) or levels is None:
+            return False
         strip = self._levels_of(light[None])
-        if strip is None or band_class(levels[0], strip[0], levels[2], self._lut, *self._model[2:], 9.0) != cls:
+        return strip is not None and band_class(levels[0], strip[0], levels[2], self._lut, *self._model[2:],
+                                                9.0) == (4 if kind == "S2" else 1)
+
+    def _hidden_vertex(self, kind: str, names: list, res: list, hidden: float) -> None:
+        """The other panel's far border (R beside an S2, L beside an S1) where the model found
+        that panel's strip beside B (:meth:`_strip_of_partner`): B + (-) the strip's width,
+        appended to ``names`` and ``res``, where that is ``HIDDEN_VERTEX_MIN_PX`` or more.
+        Such S3 views were found as silhouettes with R (L) missing: under real light (seeds 0-5)
+        12 of the 36 views that found B and missed R; there the strip's width was within 0.4 px
+        of R - B.  The vertex's rows are B's (the strip is a few px wide)."""
+        other = "R" if kind == "S2" else "L"
+        if hidden < HIDDEN_VERTEX_MIN_PX or (other in names and res[names.index(other)] is not None):
             return
         fb = res[0]
         du = hidden if kind == "S2" else -hidden
