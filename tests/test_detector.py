@@ -692,3 +692,18 @@ def test_between_silhouettes_of_equal_standing_the_larger_segment_goes_first(cfg
     d = MarkerDetector(cfg).detect(img)
     # the S2 (which the blue strip beside it then makes a pair) before the strip's S1
     assert d.kind in ("S2", "pair") and d.features.u_B == pytest.approx(309.5, abs=1.0)
+
+
+def test_an_edge_on_strip_with_the_other_panels_colours_on_its_wrong_side_is_a_blend(cfg):
+    """Real-light view (seed 8, view 195: S1 of navy and brown over a mint wall, B at 278.36 px;
+    crop put back): the S1's border is not refined, and blue and yellow blur to a red strip at
+    R, with blue left of it and yellow right, which passed for an S2 edge-on: B 83 px off.  With
+    one panel edge-on the other faces the camera, so the marker's colours cannot lie so: no B
+    rather than a wrong one.  A true S1's blue strip beside such a red blend (seed 12, view 33,
+    B at 526.60 px) is still found."""
+    det = MarkerDetector(cfg).detect(_crop_in_frame("s1_whose_blue_and_yellow_blend_to_a_red_strip_at_r.png",
+                                                    (240, 110)), explain=True)
+    assert not det.features.B_f or abs(det.features.u_B - 278.36) < 1.0
+    assert any("on the wrong side of it" in line for line in det.explain)
+    f = MarkerDetector(cfg).detect(_crop_in_frame("s1_far_with_a_red_blend_at_r.png", (480, 180))).features
+    assert f.B_f and abs(f.u_B - 526.60) < 0.3

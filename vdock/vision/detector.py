@@ -445,6 +445,10 @@ class MarkerDetector:
             # have the marker's heights (_refine_candidate)
             lone = not self._silhouette_plausible(img, kind, seg, other or hidden)
             edge_on = not other and self._strip(seg)
+            if edge_on and self._out_of_order(lab, seg, kind, origin):
+                self._reject(kind, r, b, "edge-on strip with the other panel's colours on the wrong side of it (a blend "
+                                         "at their border)")
+                return None
             # plausible only because its other colour would lie out of the frame
             at_frame_edge = not (lone or other or hidden or self._strip(seg))
             # with its other colour beside it, their border must be found (L or R)
@@ -459,6 +463,21 @@ class MarkerDetector:
         try_r = want_r or (b is not None and b.x + b.w < W - ds)
         return self._refine_candidate(img, kind, r, b, want_l, want_r, edge_on, lone, at_frame_edge, partner_beside,
                                       try_l, try_r)
+
+    def _out_of_order(self, lab: np.ndarray, seg: Segment, kind: str, origin: tuple[int, int]) -> bool:
+        """Are the other panel's colours, with the banding (``lab``), on the wrong side of ``seg``,
+        a strip taken for one panel seen edge-on?  With one panel edge-on the other faces the
+        camera, and the marker's colours run green, red, blue, yellow: a red strip has no blue
+        left of it, nor yellow right of it (the blue would lie between), a blue strip no green
+        left of it (the red would).  Where they are, the strip is a blend of two colours at their
+        border: blue and yellow blur to a red at R.  (So a red right of a blue strip is no
+        sign: it is that blend beside a true one.)  Real light, seeds 0-9: 4 of the 32 edge-on
+        detections had them, all 9-83 px from B; seeds 10-13, not looked at before: 3, all
+        11-12 px from B."""
+        if kind == "S2":
+            return (self._neighbour(lab, seg, "left", 4, origin, columns=slice(0, 2))
+                    or self._neighbour(lab, seg, "right", 2, origin, columns=slice(0, 2)))
+        return self._neighbour(lab, seg, "left", 3, origin, columns=slice(0, 2))
 
     def _columns_class(self, img: np.ndarray, seg: Segment, rows: tuple[int, int], c0: int, c1: int) -> np.ndarray:
         """The class (0-4) of each column c0..c1-1's median colour over ``rows`` of the colour
