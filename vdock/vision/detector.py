@@ -466,14 +466,15 @@ class MarkerDetector:
 
     def _out_of_order(self, lab: np.ndarray, seg: Segment, kind: str, origin: tuple[int, int]) -> bool:
         """Are the other panel's colours, with the banding (``lab``), on the wrong side of ``seg``,
-        a strip taken for one panel seen edge-on?  With one panel edge-on the other faces the
-        camera, and the marker's colours run green, red, blue, yellow: a red strip has no blue
-        left of it, nor yellow right of it (the blue would lie between), a blue strip no green
-        left of it (the red would).  Where they are, the strip is a blend of two colours at their
-        border: blue and yellow blur to a red at R.  (So a red right of a blue strip is no
-        sign: it is that blend beside a true one.)  Real light, seeds 0-9: 4 of the 32 edge-on
-        detections had them, all 9-83 px from B; seeds 10-13, not looked at before: 3, all
-        11-12 px from B."""
+        a strip taken for one panel seen edge-on?  The marker's colours run green, red, blue,
+        yellow, and a panel is seen edge-on either from far to its side, the other panel hidden
+        behind it (background beyond B), or at the edge of the wedge, the other panel facing
+        the camera beside it (its blue, or red, next to B).  So a red strip has no blue left of
+        it, nor yellow right of it, and a blue strip no green left of it.  Where they are, the
+        strip is a blend of two colours at their border: blue and yellow blur to a red at R.
+        (So a red right of a blue strip is no sign: it is that blend beside a true one.)  Real
+        light, seeds 0-9: 4 of the 32 edge-on detections had them, all 9-83 px from B; seeds
+        10-13, not looked at before: 3, all 11-12 px from B."""
         if kind == "S2":
             return (self._neighbour(lab, seg, "left", 4, origin, columns=slice(0, 2))
                     or self._neighbour(lab, seg, "right", 2, origin, columns=slice(0, 2)))
@@ -659,7 +660,7 @@ class MarkerDetector:
         return _moved(names, res, mid, {"B": u_b, "L": u_l, "R": u_r})
 
     def _modelled_silhouette(self, img: np.ndarray, kind: str, seg: Segment, names: list,
-                             res: list) -> tuple[list, Optional[np.ndarray]]:
+                             res: list) -> tuple[list, Optional[tuple[np.ndarray, float]]]:
         """A silhouette's B (and its panel's other border, where found) from the model of its
         colour, black and white bands (:mod:`vdock.vision.blurred_border`): the background beside
         B is one colour per band, blurred or not.  The area method must take a background it
@@ -673,6 +674,9 @@ class MarkerDetector:
         or blue strip the coarse search did not segment), and B is fitted with that panel: the
         views over 0.6 px off went from 140 to 127, the u_B p95 from 1.38 to 1.10 px.
 
+        Where the model finds the other panel's strip beside B (:meth:`_strip_of_partner`), B
+        may lie that strip's width and the blur from the area method's border, and the strip's
+        far border becomes the other vertex, appended to ``names`` (:meth:`_hidden_vertex`).
         Returns the fits and, where the model is taken, the colours it gives the black band,
         the silhouette's colour and the white band (3 x 3, BGR levels) with its blur
         (:meth:`_model_bands_ok`)."""
