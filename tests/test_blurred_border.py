@@ -350,6 +350,19 @@ def test_b_may_lie_a_strips_width_from_the_area_methods_border_where_the_strip_i
     assert abs(f.u_B - 98.37) < 0.3 and abs(f.u_R - 103.03) < 0.3
 
 
+def test_under_a_small_blur_b_may_lie_a_border_windows_width_past_the_strip():
+    """Real-light view (seed 5, view 92: S3 with its blue panel nearly edge-on, a 3.9-px strip
+    under a 1.5-px blur; crop put back): the area method's window took in the yellow past the
+    strip and put B at 354.2 px, past R (351.75).  That is farther than the strip and the blur,
+    but within the strip and the border window's half-width: B from the model, 0.1 px from the
+    truth (347.94 px), and R from the strip."""
+    from test_detector import _crop_in_frame
+
+    f = MarkerDetector(Config()).detect(_crop_in_frame("s2_beside_a_blue_strip_whose_area_border_lies_in_the_yellow.png",
+                                                       (300, 180))).features
+    assert abs(f.u_B - 347.94) < 0.3 and abs(f.u_R - 351.75) < 0.3
+
+
 def test_a_strip_the_model_finds_inside_a_silhouettes_own_colour_does_not_move_b(monkeypatch):
     """Real-light view (seed 0, view 159: S1 under a 9.5-px blur; crop put back): the model finds
     a 9.9-px "red" strip beside B, which lies inside the blue itself, and B 16.8 px into the

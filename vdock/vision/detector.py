@@ -695,11 +695,12 @@ class MarkerDetector:
         strip = self._strip_of_partner(kind, hidden, levels, colours[3])
         # with the other panel's strip beside B (of that panel's colour), the area method's border
         # may lie anywhere over the strip and its ramps, towards the background: there B may be
-        # as far from it as the strip's width and the blur (real light, seeds 0-5: 8 S3 views found
-        # as an S2 had the area method's B 6-10 px out at the strip's far edge, the model's within
-        # 1.2 px of the truth)
+        # as far from it as the strip's width and the blur, or the border window's half-width
+        # where that is the wider (real light, seeds 0-5: 8 S3 views found as an S2 had the area
+        # method's B 6-10 px out at the strip's far edge, the model's within 1.2 px of the truth;
+        # seed 5 view 92, under a 1.5-px blur, 6.4 px out, past R into the yellow)
         out_side = (ub - u_b) * (1.0 if kind == "S2" else -1.0)
-        over_strip = strip and 0.0 <= out_side <= hidden + blur
+        over_strip = strip and 0.0 <= out_side <= hidden + max(blur, float(self.d.edge_halfwidth_px))
         if not (blur <= SILHOUETTE_BLUR_MAX_PX and rms <= FIT_RMS_MAX * step
                 and (abs(u_b - ub) <= max(3.0, 0.5 * blur) or over_strip)):
             return res, None  # (written so that a NaN fails it)
