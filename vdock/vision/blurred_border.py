@@ -156,7 +156,8 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
 @njit(cache=True)
 def _residual(mode, u, ys, p, ratio, out, ws):
     """The model's residual into ``out``; returns its sum of squares and B's colour step (the
-    largest over the bands; for ``mode`` 2 the colour band's).  ``ws``: :func:`_workspace`.
+    largest over the bands; for ``mode`` 2 the colour band's).  ``ws``: :func:`_workspace`; its
+    last array takes the silhouette's colours (:func:`_band_colours`).
 
     ``mode`` 0, a pair: ``p`` = (u_L, u_B, u_R, w), one band ``ys[0]`` (background | green |
     red | blue | yellow | background).  The others are a silhouette whose panel lies right of
@@ -167,7 +168,7 @@ def _residual(mode, u, ys, p, ratio, out, ws):
     ``mode`` 3, ``p`` = (s, u_B, u_R, w), the other panel beside B, its red ``s`` px wide (seen
     nearly edge-on): background | green | red | blue | yellow | background, the black and white
     bands over both panels."""
-    A, M, rhs, L, X, z, e = ws
+    A, M, rhs, L, X, z, e, C = ws
     n = u.shape[0]
     if mode == 0 or mode == 3:
         if mode == 0:
@@ -180,18 +181,25 @@ def _residual(mode, u, ys, p, ratio, out, ws):
         s0, t0 = _pieces(u, ys[0], e, 6, w, out, 0, 2, A, M, rhs, L, X, z)
         if mode == 0:
             return s0, t0
+        C[1], C[3] = X[3], X[2]  # (background | green | red | own colour | ...)
         e[1] = oR
         s1, t1 = _pieces(u, ys[1], e, 3, w, out, 3 * n, 0, A, M, rhs, L, X, z)
+        C[0] = X[1]
         s2, t2 = _pieces(u, ys[2], e, 3, w, out, 6 * n, 0, A, M, rhs, L, X, z)
+        C[2] = X[1]
         return s0 + s1 + s2, max(t0, max(t1, t2))
     uB, uR, w = p[0], p[1], (p[2] if mode == 1 else p[3])
     ue = p[2] if mode == 2 else uB
     uo = uB + ratio * (uR - uB)
     e[0], e[1], e[2] = uB, uR, uo
     s0, t0 = _pieces(u, ys[0], e, 4, w, out, 0, 0, A, M, rhs, L, X, z)
+    C[1] = X[1]  # (background | own colour | ...)
+    C[3] = np.nan
     e[0], e[1] = ue, uo
     s1, t1 = _pieces(u, ys[1], e, 3, w, out, 3 * n, 0, A, M, rhs, L, X, z)
+    C[0] = X[1]
     s2, t2 = _pieces(u, ys[2], e, 3, w, out, 6 * n, 0, A, M, rhs, L, X, z)
+    C[2] = X[1]
     return s0 + s1 + s2, (t0 if mode == 2 else max(t0, max(t1, t2)))
 
 
@@ -201,30 +209,9 @@ def _band_colours(mode, u, ys, p, ratio):
     gives its black band, its own colour, its white band and (``mode`` 3) the other panel's
     colour seen edge-on beside B, NaN without it: rows of a 4 x 3 array.  A blur mixes the
     background into every column next to B; these are what lies under the blur."""
-    n = u.shape[0]
-    out = np.full((4, 3), np.nan)
-    ws = _workspace(n)
-    A, M, rhs, L, X, z, e = ws
-    scratch = np.empty(3 * n)
-    if mode == 3:
-        uB, uR, w = p[1], p[2], p[3]
-        uL = uB - p[0]
-        e[0], e[1], e[2], e[3], e[4] = uB - ratio * (uB - uL), uL, uB, uR, uB + ratio * (uR - uB)
-        _pieces(u, ys[0], e, 6, w, scratch, 0, 2, A, M, rhs, L, X, z)
-        out[1] = X[3]  # (background | green | red | own colour | ...)
-        out[3] = X[2]
-        e[1] = e[4]
-    else:
-        uB, uR, w = p[0], p[1], p[2]
-        e[0], e[1], e[2] = uB, uR, uB + ratio * (uR - uB)
-        _pieces(u, ys[0], e, 4, w, scratch, 0, 0, A, M, rhs, L, X, z)
-        out[1] = X[1]  # (background | own colour | ...)
-        e[1] = e[2]
-    _pieces(u, ys[1], e, 3, w, scratch, 0, 0, A, M, rhs, L, X, z)
-    out[0] = X[1]
-    _pieces(u, ys[2], e, 3, w, scratch, 0, 0, A, M, rhs, L, X, z)
-    out[2] = X[1]
-    return out
+    ws = _workspace(u.shape[0])
+    _residual(mode, u, ys, p, ratio, np.empty(9 * u.shape[0]), ws)
+    return ws[7].copy()
 
 
 @njit(cache=True)
@@ -241,9 +228,10 @@ def _valid(mode, q):
 
 @njit(cache=True)
 def _workspace(n):
-    """The arrays :func:`_pieces` works in, for ``n`` columns and up to 6 pieces."""
+    """The arrays :func:`_pieces` works in, for ``n`` columns and up to 6 pieces, the edges, and
+    the colours of a silhouette's bands (:func:`_residual`)."""
     return (np.empty((n, 6)), np.zeros((6, 6)), np.zeros((6, 3)), np.zeros((6, 6)), np.zeros((6, 3)), np.zeros(6),
-            np.zeros(5))
+            np.zeros(5), np.full((4, 3), np.nan))
 
 
 @njit(cache=True)

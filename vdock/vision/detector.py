@@ -725,8 +725,7 @@ class MarkerDetector:
         if math.isnan(hidden) or levels is None:
             return False
         strip = self._levels_of(light[None])
-        return strip is not None and band_class(levels[0], strip[0], levels[2], self._lut, *self._model[2:],
-                                                9.0) == (4 if kind == "S2" else 1)
+        return strip is not None and self._class_between(levels[0], strip[0], levels[2]) == (4 if kind == "S2" else 1)
 
     def _hidden_vertex(self, kind: str, names: list, res: list, hidden: float) -> None:
         """The other panel's far border (R beside an S2, L beside an S1) where the model found
@@ -749,6 +748,11 @@ class MarkerDetector:
         self._note(f"{kind} at x={fb.u:.1f}: {other} at x={f.u:.1f}, the far border of the other panel's "
                    f"{'blue' if kind == 'S2' else 'red'} strip that the model found beside B")
 
+    def _class_between(self, k: np.ndarray, c: np.ndarray, w: np.ndarray) -> int:
+        """The colour model's class of ``c`` between the black ``k`` and white ``w`` (BGR levels),
+        without the black's grey test, as in the full-resolution columns (kernels.band_class)."""
+        return int(band_class(k, c, w, self._lut, *self._model[2:], 9.0))
+
     def _levels_of(self, light: np.ndarray) -> Optional[np.ndarray]:
         """Colours in linear light as levels (the camera's response), or None where one lies
         off the scale of light (2 % slack) or is NaN: a piece squeezed under a wide blur takes
@@ -770,7 +774,7 @@ class MarkerDetector:
         if bands is None:
             return False
         (k, c, w), blur = bands
-        ok = band_class(k, c, w, self._lut, *self._model[2:], 9.0) > 0
+        ok = self._class_between(k, c, w) > 0
         if ok:
             self._note(f"{kind} at x={f.u:.1f}: its bands pass on its model's colours (black, colour, white under a "
                        f"blur of {blur:.1f} px), not in the columns next to B")
