@@ -377,3 +377,16 @@ def test_a_strip_the_model_finds_inside_a_silhouettes_own_colour_does_not_move_b
     f = MarkerDetector(Config()).detect(img).features
     assert any(o is not None and o[5] > 8.0 and o[0] - 500.63 > 10.0 for o in seen)  # the phantom
     assert abs(f.u_B - 500.63) < 0.1
+
+
+def test_a_silhouettes_colour_ends_at_its_border_on_the_channels_own_scale():
+    """Real-light view (seed 15, view 133: an S2 53 px tall before a pink wall, under a warm
+    light and an 8.5-px blur; crop put back).  Its black and white bands span 131 levels in red
+    but 85 in blue, and the pink differs from the red panel by 27 levels in blue and green: a
+    third of the blue's span, but under a quarter of the red's.  Judged on the widest channel's
+    span the colour went on past the border, and B was not found; on each channel's own span
+    (the normalisation the colour classes use) it ends there."""
+    from test_detector import _crop_in_frame
+
+    f = MarkerDetector(Config()).detect(_crop_in_frame("s2_before_a_pink_wall_under_warm_light.png", (100, 90))).features
+    assert f.B_f and abs(f.u_B - 222.31) < 0.4 and abs(f.dl - 52.76) < 1.0

@@ -895,7 +895,10 @@ class MarkerDetector:
         silhouette's border?  Outside the marker is background, which cannot look like all
         three.  A blob of the colour on a floor or a wall, whose "bands" are that floor or wall
         above and below it, shows them going on past its edge; a floor of the colour between a
-        dark blob and a light one goes on past the blobs' edge."""
+        dark blob and a light one goes on past the blobs' edge.  A band "goes on" where each
+        channel changes by under a quarter of that channel's span from black to white (at least
+        12 levels): under a warm light the blue's span is a third smaller than the red's, and a
+        pink wall beside a red panel differs from it in blue and green only."""
         H, W = img.shape[:2]
         dl = f.v_bottom - f.v
         b = self.cfg.benchmark
@@ -914,8 +917,8 @@ class MarkerDetector:
             return False
         med = [tuple(np.median(img[r0:r1, cs].reshape(-1, 3).astype(np.float32), axis=0) for cs in (ins, outs))
                for r0, r1 in rows]
-        tol = max(12.0, 0.25 * float((med[2][0] - med[0][0]).max()))
-        return all(float(np.abs(o - i).max()) > tol for i, o in med)
+        scale = np.maximum(med[2][0] - med[0][0], 48.0)
+        return all(float((np.abs(o - i) / scale).max()) > 0.25 for i, o in med)
 
     # ------------------------------------------------------------------ fine
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:
