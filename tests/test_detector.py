@@ -602,6 +602,36 @@ def test_a_border_is_located_in_linear_light():
     assert levels_u < 100.25 - 0.5
 
 
+def test_a_silhouettes_border_against_a_wall_of_its_colour_is_the_spine_in_its_bands():
+    """An S2's red (R - B 120 levels) beside an orange wall (R - B 120 too), noise of 10 levels:
+    the colour rows' scalar has no step at the border, and noise gave two of them an edge
+    elsewhere, which outvoted the black and white rows' edges (they were dropped for
+    disagreeing): B 1.2 px off in one of 20 noisy frames and not found in 3.  The spine's edge
+    shows in the black and the white band alike; where those agree and the colour rows found
+    an edge in under half their rows, the band rows are the border: all 20 within 0.55 px of it
+    (the edge at 99.5 px), from the band rows."""
+    from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment
+    red = Segment("red", 60, 40, 40, 40, 39.5, 39.5, 79.5, 79.5, 1.0)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        img = np.empty((120, 200, 3))
+        img[:] = (70, 110, 190)  # the orange wall, BGR
+        img[20:40, :100], img[40:80, :100], img[80:100, :100] = (30, 30, 30), (60, 60, 180), (225, 225, 225)
+        img = np.clip(img + rng.normal(0, 10.0, img.shape), 0, 255).astype(np.uint8)
+        f = JunctionRefiner(5).refine(img, [JunctionJob(red, None, ("red", "bg"))])[0]
+        assert f is not None and abs(f.u - 99.5) < 0.55 and f.black_rows >= 2 and f.white_rows >= 2, seed
+
+
+def test_an_s2_before_a_wall_of_nearly_its_colour_is_found(cfg):
+    """Rendered real-light view (seed 15, view 181: an S2, dl 20.7 px, before an orange wall
+    that the colour classes call red; crop put back): the border was not found (two colour rows
+    with an edge, elsewhere).  From the black and white bands' rows B is 0.09 px from the truth
+    (430.67 px), dl 0.15 px."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_before_an_orange_wall.png", (370, 170)))
+    assert d.kind == "S2" and abs(d.features.u_B - 430.67) < 0.3 and abs(d.features.dl - 20.67) < 0.5
+    assert abs(d.features.u_L - 406.63) < 0.3
+
+
 @pytest.mark.parametrize("name, offset, u_b, u_r", [
     # seed 0 view 98 (dl 11.3 px): an 8-px blue strip with no segment at half resolution; was an
     # S2 without R

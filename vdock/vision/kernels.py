@@ -711,7 +711,10 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
 
     ``role`` per profile: 0 ordinary, 1 a silhouette border's colour-band row, 2 its black
     band row, 3 its white band row.  A silhouette's band rows count only when their median edge is within
-    0.5 px of the colour rows'.  After the first pass, windows found off-centre are moved
+    0.5 px of the colour rows', unless the colour rows found an edge in under half their rows and
+    the black and white rows agree with each other (each 2 or more, medians within 0.5 px): then
+    the band rows are the border and the colour rows are dropped (a wall of nearly the panel's
+    colour beside it: the colour band's step is lost in noise, the bands' is not).  After the first pass, windows found off-centre are moved
     (a border group whose line at ``border_mid`` is far from its window's centre for its
     half-width ``border_r``; a band profile whose edge is so near an end that a plateau
     sample may be mixed; a border group whose window a blurred step fills, widened towards
@@ -748,21 +751,36 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
             if not is_border[j] or first[j] < 0:
                 continue
             ec, eb = [], []
+            ek, ew = [0.0 for _ in range(0)], [0.0 for _ in range(0)]  # typed: numba infers no type from []
+            n_colour = 0
             for n in range(first[j], N):
                 if g[n] != j:
                     break
+                n_colour += role[n] == 1
                 if role[n] == 1 and np.isfinite(e[n]):
                     ec.append(e[n])
                 elif role[n] >= 2 and np.isfinite(e[n]):
                     eb.append(e[n])
+                    if role[n] == 2:
+                        ek.append(e[n])
+                    else:
+                        ew.append(e[n])
             rows[j, :] = 0
             rows[j, 0] = len(ec)
             if len(ec) >= 2 and len(eb) > 0 and abs(np.median(np.array(ec)) - np.median(np.array(eb))) > 0.5:
+                # against a wall of nearly the panel's own colour the colour rows' edges are few
+                # and scattered, while the spine's edge shows in the black and the white band
+                # alike: there the band rows are the border, not the colour rows
+                bands_agree = len(ek) >= 2 and len(ew) >= 2 and \
+                    abs(np.median(np.array(ek)) - np.median(np.array(ew))) <= 0.5
+                drop = 1 if bands_agree and 2 * len(ec) < n_colour else 2
                 for n in range(first[j], N):
                     if g[n] != j:
                         break
-                    if role[n] >= 2:
+                    if (role[n] == 1) if drop == 1 else (role[n] >= 2):
                         e[n] = np.nan
+                if drop == 1:
+                    rows[j, 0], rows[j, 1], rows[j, 2] = 0, len(ek), len(ew)
             else:
                 for n in range(first[j], N):
                     if g[n] != j:
