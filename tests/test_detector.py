@@ -622,6 +622,23 @@ def test_a_silhouettes_border_against_a_wall_of_its_colour_is_the_spine_in_its_b
         assert f is not None and abs(f.u - 99.5) < 0.55 and f.black_rows >= 2 and f.white_rows >= 2, seed
 
 
+def test_an_s2_whose_white_band_lies_in_a_shadow_is_found(cfg):
+    """Rendered real-light view (seed 1, view 49: an S2, dl 44.4 px, a shadow's edge across its
+    lower half; crop put back): the white band in the shade was darker in red than the lit red
+    above it, so neither the coarse runs nor the full-resolution bands had the banding.  Judged
+    in the light of each band (kernels._across_a_shade) B is 0.28 px from the truth (460.78)."""
+    f = MarkerDetector(cfg).detect(_crop_in_frame("s2_whose_white_band_lies_in_a_shadow.png", (380, 110))).features
+    assert f.B_f and abs(f.u_B - 460.78) < 0.5 and abs(f.u_L - 417.99) < 1.0 and abs(f.dl - 44.38) < 1.0
+
+
+def test_a_navy_disc_under_a_dark_green_one_is_no_s1(cfg):
+    """Rendered real-light empty scene (seed 17, view 62; crop put back): a navy disc under a
+    dark-green one, over a blue-grey wall.  The navy's thirds differ by its noise, under 15
+    levels: no shade is taken across it, and no B is found."""
+    assert not MarkerDetector(cfg).detect(_crop_in_frame("false_b_navy_disc_under_a_dark_green_one.png",
+                                                         (470, 30))).features.B_f
+
+
 def test_an_s2_before_a_wall_of_nearly_its_colour_is_found(cfg):
     """Rendered real-light view (seed 15, view 181: an S2, dl 20.7 px, before an orange wall
     that the colour classes call red; crop put back): the border was not found (two colour rows

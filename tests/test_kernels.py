@@ -88,6 +88,48 @@ def test_a_run_is_classified_by_its_interior_without_its_end_rows():
     assert _lab(col)[3:6, 0].tolist() == [2, 2, 2]
 
 
+def _default_lab(img):
+    """The class image of ``img`` under the detector's default colour model."""
+    from vdock.config import Config
+    from vdock.vision.detector import MarkerDetector
+    return banded_runs(img, _lut(), *MarkerDetector(Config())._model)[0]
+
+
+def _shaded_column(shade_in_band: bool, level: float = 0.76):
+    """Black over a red run (rows 10-29) over white, 40 rows.  A shade (all channels times
+    ``level``) covers the white band and, with ``shade_in_band``, the run's last 7 rows as well;
+    without it the whole run is lit and the white below is dimmer than the red in red by more
+    than the colour model allows: a grey, not paper."""
+    col = np.empty((40, 1, 3), np.float64)
+    col[:10], col[10:30], col[30:] = BLACK, COLOUR[1], WHITE
+    col[30:] *= level
+    if shade_in_band:
+        col[23:30] *= level
+    return np.rint(col).astype(np.uint8)
+
+
+def test_a_run_under_a_shades_edge_is_judged_in_the_light_of_each_band():
+    """A shadow's edge across the lower part of a red panel leaves its white band darker in red
+    than the run's mean allows (0.92 of it): judged on the mean, no banding.  The light falls
+    by one factor in all channels from the run's top third to its bottom third; the white taken
+    back to the top's light by that factor is paper, and the run keeps its class.  Where the run
+    is lit throughout, nothing says the white is shaded: a grey below a red stays unbanded."""
+    assert (_default_lab(_shaded_column(True))[10:30, 0] == 1).all()
+    assert not _default_lab(_shaded_column(False)).any()
+
+
+def test_a_dim_inks_noise_is_no_shade():
+    """A navy run whose halves differ by 10 % of its dim brightness (12 levels over the
+    channels, under 15) is not judged as under a shade: noise on a dark ink does that (real
+    light: a navy disc under a dark-green one passed for an S1 on an empty scene when it was).
+    Its "black" is too bright for the blue-grey "white" below, and would not be with the white
+    taken up by a tenth."""
+    col = np.empty((40, 1, 3), np.float64)
+    navy = np.array((90.0, 15.0, 15.0))
+    col[:10], col[10:20], col[20:30], col[30:] = (50, 66, 28), navy, 0.9 * navy, (97, 76, 56)
+    assert not _default_lab(np.rint(col).astype(np.uint8)).any()
+
+
 def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     """A detection after the detector's warm-up compiles nothing more: no first-frame stall."""
     from vdock.config import Config

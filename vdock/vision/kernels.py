@@ -91,6 +91,53 @@ def band_class(k, c, w, lut, black_k, black_white_k, white_k, sat_min, white_sat
     return hue_class(max(n0, 0.0), max(n1, 0.0), max(n2, 0.0), lut, sat_min)
 
 
+SHADE_RUN_MIN = 6  # interior rows a run needs before a shade across it is looked for
+SHADE_MIN = 0.08  # the smallest change of light between the run's ends taken as a shade's edge
+SHADE_MIN_LEVELS = 15.0  # ... and in levels, summed over the channels: above a dim ink's noise
+
+
+@njit(cache=True)
+def _ends_differ(mx_t, mn_t, col, i0, i1):
+    """A cheap first look for :func:`_across_a_shade`: do the brightest plus darkest channels of
+    the run's first two interior rows and its last two differ by half ``SHADE_MIN`` or more?"""
+    a = float(mx_t[col, i0]) + float(mx_t[col, i0 + 1]) + float(mn_t[col, i0]) + float(mn_t[col, i0 + 1])
+    b = float(mx_t[col, i1 - 1]) + float(mx_t[col, i1 - 2]) + float(mn_t[col, i1 - 1]) + float(mn_t[col, i1 - 2])
+    return abs(a - b) >= 0.5 * SHADE_MIN * max(a, b)
+
+
+@njit(cache=True)
+def _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                    white_cast_sat_max):
+    """:func:`band_class` of a run (interior rows i0:i1 of column ``col``) under a shade's edge
+    that crosses its colour band: the light there falls (or rises) by one factor in all
+    channels from the band's top to its bottom, so the white below is in the light of the run's
+    last rows and the black above in that of its first.  The colour is its top third, the white
+    taken back to that light by the ratio of the bottom third's brightness to the top third's
+    (from ``SHADE_MIN``, and ``SHADE_MIN_LEVELS`` above a dim ink's noise, up to the run's own
+    limit, its factor ``jump``).  ``ww`` and ``cc``
+    become what was judged.  (Real light: a soft shadow across the lower half of a red panel
+    left its white band darker in red than the lit red above, and the panel unfound.)"""
+    q = max(2, (i1 - i0) // 3)
+    top, bot = np.zeros(3), np.zeros(3)
+    for i in range(q):
+        for ch in range(3):
+            top[ch] += bgr[i0 + i, col, ch]
+            bot[ch] += bgr[i1 - 1 - i, col, ch]
+    st, sb = top[0] + top[1] + top[2], bot[0] + bot[1] + bot[2]
+    if st <= 0.0 or abs(sb - st) < max(SHADE_MIN * st, SHADE_MIN_LEVELS * q):
+        return 0
+    rho = sb / st
+    for ch in range(3):
+        top[ch] /= q
+        ww[ch] /= rho
+    cid = band_class(kk, top, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                     white_cast_sat_max, 0.6)
+    if cid:
+        for ch in range(3):
+            cc[ch] = top[ch]
+    return cid
+
+
 @njit(cache=True)
 def _differs(smx, smn, n, mx, mn, jump, slack):
     """Has a pixel's brightest (``mx``) or darkest (``mn``) channel, or its chroma (mx - mn), left
@@ -130,7 +177,9 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
     whose brightest and darkest channels and chroma stay within a factor ``jump`` of the run's mean: black ink, the colour and a tinted white split there even when the light makes
     all three chromatic.  A run of 2 rows or more, ending inside the image, is judged by
     :func:`band_class` on its interior mean, the pixel above it and the pixel below it (one row
-    further out for runs of 3 rows or more, past their anti-aliased ends)."""
+    further out for runs of 3 rows or more, past their anti-aliased ends); failing that, a run
+    of ``SHADE_RUN_MIN`` interior rows or more whose black is darker than it and whose ends
+    differ in light is judged as under a shade's edge (:func:`_across_a_shade`)."""
     H, W = bgr.shape[0], bgr.shape[1]
     lab = np.zeros((H, W), np.uint8)
     kref = np.zeros((H, W, 3), np.uint8)
@@ -188,6 +237,10 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
             # (a 2-row run's black is its neighbour row, often mixed with the colour: no grey test)
             cid = band_class(kk, cc, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
                              white_cast_sat_max, 0.6 if k == 1 else 9.0)
+            if cid == 0 and i1 - i0 >= SHADE_RUN_MIN and max(kk[0], max(kk[1], kk[2])) < black_k * max(
+                    cc[0], max(cc[1], cc[2])) and _ends_differ(mx_t, mn_t, col, i0, i1):
+                cid = _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, white_k, sat_min,
+                                      white_sat_max, white_cast_sat_max)
             if cid and k == 1:
                 # an anti-aliased end row that is mostly colour belongs to the band (as with a
                 # class image: the segment's first and last rows are the ones more than half
@@ -222,13 +275,28 @@ def _column_median(img, c, r0, r1, out):
 def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_k, white_k, sat_min,
                       white_sat_max, white_cast_sat_max):
     """:func:`band_class` of column ``c``'s medians over rows t0..t1 (black), v0..v1 (colour) and
-    b0..b1 (white) of ``img`` (BGR uint8), without the black's grey test."""
+    b0..b1 (white) of ``img`` (BGR uint8), without the black's grey test; failing that, as under
+    a shade's edge across the colour rows, as the coarse runs are (:func:`_across_a_shade`)."""
     k, col, w = np.empty(3), np.empty(3), np.empty(3)
     _column_median(img, c, t0, t1, k)
     _column_median(img, c, v0, v1, col)
     _column_median(img, c, b0, b1, w)
-    return band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
-                      9.0)
+    cid = band_class(k, col, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max, white_cast_sat_max,
+                     9.0)
+    if cid == 0 and v1 - v0 >= SHADE_RUN_MIN:
+        # a shade's edge across the colour band (see _across_a_shade): the colour's top third,
+        # the white taken back to its light by the bottom third's brightness against the top's
+        q = max(2, (v1 - v0) // 3)
+        top, bot = np.empty(3), np.empty(3)
+        _column_median(img, c, v0, v0 + q, top)
+        _column_median(img, c, v1 - q, v1, bot)
+        st, sb = top[0] + top[1] + top[2], bot[0] + bot[1] + bot[2]
+        if st > 0.0 and abs(sb - st) >= max(SHADE_MIN * st, SHADE_MIN_LEVELS):
+            for ch in range(3):
+                w[ch] *= st / sb
+            cid = band_class(k, top, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                             white_cast_sat_max, 9.0)
+    return cid
 
 
 @njit(cache=True)
