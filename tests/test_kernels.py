@@ -221,3 +221,46 @@ def test_a_panel_cut_by_a_highlight_grows_back_whole_but_not_into_a_wall_of_its_
         assert out[:2].tolist() == [0, 12]
         grown_end = 4 if x == 0 else 2  # the rows of the blue at the grown end
         assert out[grown_end:grown_end + 2].tolist() == [6, 13]
+
+
+# a warm paper and black under a warm light, as a camera gives them (BGR): the blue is the dimmest
+_WARM_K, _WARM_W, _WARM_RED = np.array([41.0, 61, 80]), np.array([126.0, 167, 211]), np.array([49.0, 72, 204])
+
+
+def _warm_red_column(mid):
+    """A coarse column of a red panel under the warm light: black band rows 0-5, ``mid`` (BGR)
+    in the colour rows 6-13, white band rows 14-18."""
+    col = np.empty((19, 1, 3))
+    col[:6], col[6:14], col[14:] = _WARM_K, mid, _WARM_W
+    return np.rint(col).astype(np.uint8)
+
+
+def test_a_highlight_is_the_line_towards_the_sensors_white():
+    """A glossy print's highlight adds the same light to every channel of the camera.  Against
+    a warm paper (its blue span 85 levels, its red 131) that is no grey in the normalised
+    colours but a blue-white, and the red ink under it turns magenta: its column still continues
+    the panel.  A blend of the red with a blue (its red channel down) is no highlight."""
+    from vdock.vision.kernels import _panel_column
+    pc = (_WARM_RED - _WARM_K) / (_WARM_W - _WARM_K)
+    lit = np.array([88.0, 94, 205])  # as one seen (real light): normalised blue +0.46, green +0.21, red +0.01
+    blend = 0.6 * _WARM_RED + 0.4 * np.array([150.0, 70, 40])
+    lut = _lut()
+    for mid, continues in ((_WARM_RED, True), (lit, True), (blend, False)):
+        img = _warm_red_column(mid)
+        assert _panel_column(img, 0, 8, 12, 14, 17, 1, _WARM_K, _WARM_W, pc, lut, 0.25) == continues, mid
+    spread = (lit - _WARM_K) / (_WARM_W - _WARM_K) - pc
+    assert spread.max() - spread.min() > 0.25  # the grey test alone did not take it
+
+
+def test_a_panel_grows_past_no_column_of_the_other_panels_ink():
+    """A red piece grows over one odd column (a highlight clipped white) to a column of its ink,
+    but not over a column of the blue beside it (its border with the other panel: a blur of the
+    blue and the yellow beyond may look like red with a highlight)."""
+    from vdock.vision.kernels import grow_segment
+    pc = (_WARM_RED - _WARM_K) / (_WARM_W - _WARM_K)
+    red, blue = _warm_red_column(_WARM_RED), _warm_red_column((90.0, 60, 50))
+    clipped = _warm_red_column((255.0, 255, 255))  # a highlight clipped white: bluish, normalised
+    lut = _lut()
+    for gap, end in ((clipped, 5), (blue, 2)):
+        img = np.ascontiguousarray(np.hstack([red] * 3 + [gap] + [red] * 2))
+        assert grow_segment(img, 0, 2, 8, 12, 14, 17, 1, _WARM_K, _WARM_W, pc, lut, 0.25, 20, 1) == end

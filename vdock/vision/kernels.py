@@ -414,12 +414,43 @@ def colour_beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min):
     return _beside(small, y0, y1, x0, x1, cid, right, wide, k, w, lut, sat_min, True)
 
 
+HIGHLIGHT_OFF_MAX = 0.12  # how far (normalised, any channel) a highlight's colour may lie off its line
+HIGHLIGHT_DIM_MAX = 0.04  # how much darker than the ink (normalised) a channel may be under one: noise
+
+
+@njit(cache=True)
+def _towards_sensor_white(px, k, w, pc):
+    """Is pixel ``px`` the ink of normalised colour ``pc`` with a highlight added: on the line
+    from ``pc`` towards the sensor's white (255 in every channel) normalised against the black
+    ``k`` and white ``w``, within ``HIGHLIGHT_OFF_MAX``?  A glossy print's highlight adds the
+    same light to every channel of the camera, up to its clipping; normalised against a warm
+    paper (its blue the dimmest) that is no grey but a blue-white, and a red ink under it turns
+    magenta (real light: (0.96, 0.31, 0.61) RGB against the ink's (0.95, 0.10, 0.15))."""
+    dn, dd, dp = 0.0, 0.0, 0.0
+    n, s = np.empty(3), np.empty(3)
+    for ch in range(3):
+        span = max(w[ch] - k[ch], 1.0)
+        n[ch] = (px[ch] - k[ch]) / span - pc[ch]
+        s[ch] = (255.0 - k[ch]) / span - pc[ch]
+        dn += n[ch] * s[ch]
+        dd += s[ch] * s[ch]
+    if dd <= 0.0:
+        return False
+    t = min(max(dn / dd, 0.0), 1.0)
+    for ch in range(3):
+        if n[ch] < -HIGHLIGHT_DIM_MAX:
+            return False  # a highlight takes no light away (a blend with the next ink does)
+        dp = max(dp, abs(n[ch] - t * s[ch]))
+    return t > 0.0 and dp <= HIGHLIGHT_OFF_MAX
+
+
 @njit(cache=True)
 def _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
     """Does coarse column ``c`` continue a segment of class ``cid`` and normalised colour ``pc``:
     its mid-band rows yt:yb mostly of that class and of that colour up to a grey added (a
-    highlight: the channels' differences from ``pc`` within 0.25 of each other) or taken away
-    (0.35 darker at most), and its rows wy0:wy1 (the white band below) mostly white, all
+    highlight: the channels' differences from ``pc`` within 0.25 of each other, or on the line
+    towards the sensor's white, :func:`_towards_sensor_white`) or taken away (0.35 darker at
+    most), and its rows wy0:wy1 (the white band below) mostly white, all
     against the segment's black ``k`` and white ``w`` references?"""
     n_c, n_w = 0, 0
     for r in range(yt, yb):
@@ -429,7 +460,7 @@ def _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
             for ch in range(3):
                 d = (px[ch] - k[ch]) / max(w[ch] - k[ch], 1.0) - pc[ch]
                 lo, hi = min(lo, d), max(hi, d)
-            if hi - lo <= 0.25 and lo >= -0.35:
+            if (hi - lo <= 0.25 and lo >= -0.35) or _towards_sensor_white(px, k, w, pc):
                 n_c += 1
     for r in range(wy0, wy1):
         lo, hi = 1e9, -1e9
@@ -458,15 +489,32 @@ def grow_segment(small, x0, x1, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min, w
     if yb <= yt or wy1 <= wy0:
         return edge
     c, miss = edge + step, 0
+    partner = 4 if cid == 1 else (1 if cid == 4 else -1)  # the other panel's ink beside B
     while 0 <= c < W and ((x1 - c) if step < 0 else (c - x0 + 1)) <= width_max:
         if _panel_column(small, c, yt, yb, wy0, wy1, cid, k, w, pc, lut, sat_min):
             edge, miss = c, 0
         else:
             miss += 1
-            if miss > 1:
-                break
+            if miss > 1 or _mostly_ink(small, c, yt, yb, partner, k, w, lut, sat_min):
+                break  # a column of the other panel's ink is B's border, not a highlight to skip
         c += step
     return edge
+
+
+@njit(cache=True)
+def _mostly_ink(small, c, yt, yb, cid, k, w, lut, sat_min):
+    """Are most of coarse column ``c``'s rows yt:yb an ink of class ``cid`` against ``k`` and
+    ``w``: of that class and no brighter than the paper (a clipped highlight under a warm light
+    normalises to a bright blue-white, which is no blue ink)?"""
+    n = 0
+    for r in range(yt, yb):
+        px = small[r, c]
+        bright = 0.0
+        for ch in range(3):
+            bright = max(bright, (px[ch] - k[ch]) / max(w[ch] - k[ch], 1.0))
+        if bright <= 1.1 and _normalised_class(px, k, w, lut, sat_min) == cid:
+            n += 1
+    return 2 * n > yb - yt
 
 
 @njit(cache=True)
