@@ -390,3 +390,17 @@ def test_a_silhouettes_colour_ends_at_its_border_on_the_channels_own_scale():
 
     f = MarkerDetector(Config()).detect(_crop_in_frame("s2_before_a_pink_wall_under_warm_light.png", (100, 90))).features
     assert f.B_f and abs(f.u_B - 222.31) < 0.4 and abs(f.dl - 52.76) < 1.0
+
+
+def test_a_silhouettes_bands_are_judged_to_end_past_the_other_panel_the_model_found():
+    """Real-light view (seed 14, view 35: an S3 with its blue panel nearly edge-on, an 8.5-px
+    blue strip under a 13-px blur, its green not beside the red's segment; crop put back).  The
+    model finds the strip beside B and its far border R; the black band, colour and white band
+    run on past B over that panel, so the check that they end was made at B and failed.  They
+    end past the panel's yellow (0.7 of the strip's width past R): there they are judged, and
+    B, R are 0.24 and 0.25 px from the truth (469.23, 477.75 px)."""
+    from test_detector import _crop_in_frame
+
+    f = MarkerDetector(Config()).detect(_crop_in_frame("s2_with_an_edge_on_blue_strip_whose_bands_end_past_its_yellow.png",
+                                                       (420, 185))).features
+    assert f.B_f and abs(f.u_B - 469.23) < 0.4 and abs(f.u_R - 477.75) < 0.5

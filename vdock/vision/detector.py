@@ -31,7 +31,8 @@ from vdock.alloc import keep_freed_memory
 from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
-from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, SILHOUETTE_BLUR_MAX_PX, blurred_pair,
+from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, PANEL_OVER_SEGMENT, SILHOUETTE_BLUR_MAX_PX,
+                                          blurred_pair,
                                           blurred_silhouette)
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
@@ -619,7 +620,7 @@ class MarkerDetector:
         if lone:
             alone = "silhouette without its panel's other colour (" + ("green" if kind == "S2" else "yellow") + \
                     ") beside it"
-            if not self._bands_end_at_border(img, fb, kind):
+            if not self._bands_end_at_border(img, self._outline_end(fb, kind, names, res), kind):
                 self._reject(kind, r, b, alone + ", and its black band, colour and white band do not all end at "
                                                  "its border")
                 return None
@@ -717,6 +718,22 @@ class MarkerDetector:
         if strip:
             self._hidden_vertex(kind, names, res, hidden)
         return res, (None if levels is None else (levels, blur))
+
+    @staticmethod
+    def _outline_end(fb: VertexFit, kind: str, names: list, res: list) -> VertexFit:
+        """Where a silhouette's marker ends on the background's side: at B, or, where the model
+        found the other panel's strip beside B (its far border R beside an S2, L beside an S1:
+        :meth:`_hidden_vertex`), past that panel's other colour, as foreshortened as the strip
+        (``PANEL_OVER_SEGMENT``).  There the black band, colour and white band end; judged at B,
+        they ran on over the strip, and such S3 views were rejected (real light, seeds 6-17: 4
+        found so, B 0.15-1.1 px off; none on seeds 0-5, where a 14-px blur leaves the panel's
+        end too soft to judge)."""
+        other = "R" if kind == "S2" else "L"
+        if other not in names or res[names.index(other)] is None:
+            return fb
+        fo = res[names.index(other)]
+        end = fo.u + (PANEL_OVER_SEGMENT - 1.0) * (fo.u - fb.u)
+        return replace(fb, u=end, u_bottom=fb.u_bottom + end - fb.u)
 
     def _strip_of_partner(self, kind: str, hidden: float, levels: Optional[np.ndarray], light: np.ndarray) -> bool:
         """Is the strip the model found beside B (``hidden`` px wide, colour ``light``) the other
