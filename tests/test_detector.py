@@ -622,6 +622,24 @@ def test_a_silhouettes_border_against_a_wall_of_its_colour_is_the_spine_in_its_b
         assert f is not None and abs(f.u - 99.5) < 0.55 and f.black_rows >= 2 and f.white_rows >= 2, seed
 
 
+@pytest.mark.parametrize("name, offset, kind, u_b", [
+    # a rendered docking under real light (seed 0, run 1, 24.2 s, near the dock): a blue panel in
+    # pieces under a shadow's edge; the piece right of a line 42 px inside it was an S1, with the
+    # panel's yellow beside it, and the tracker carried the wrong B into Parking (1.45 cm off)
+    ("s1_read_at_a_line_inside_its_blue_panel.png", (250, 0), None, None),
+    # real-light view (seed 9, view 208): the red panel's left end, cut off by a highlight, was an
+    # edge-on S2 strip 43 px from B; the panel's right end is the S2 (B 482.16 px)
+    ("s2_read_at_a_line_inside_its_red_panel.png", (400, 140), "S2", 482.16),
+])
+def test_a_silhouettes_b_is_no_line_inside_a_panel(cfg, name, offset, kind, u_b):
+    """A silhouette whose black band, colour and white band all go on across its B is a line
+    inside a panel, not the marker's edge, and is not taken (crops put back)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset))
+    assert (d.kind or None) == kind
+    if u_b is not None:
+        assert abs(d.features.u_B - u_b) < 0.3
+
+
 def test_an_s2_whose_white_band_lies_in_a_shadow_is_found(cfg):
     """Rendered real-light view (seed 1, view 49: an S2, dl 44.4 px, a shadow's edge across its
     lower half; crop put back): the white band in the shade was darker in red than the lit red

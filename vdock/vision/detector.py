@@ -36,8 +36,8 @@ from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, PANEL_OVER_SE
                                           blurred_silhouette)
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
-from vdock.vision.kernels import (band_class, banded_runs, class_beside, colour_beside, column_band_class, columns_class,
-                                  grow_piece, warm_up)
+from vdock.vision.kernels import (band_class, band_steps, banded_runs, class_beside, colour_beside, column_band_class,
+                                  columns_class, grow_piece, warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -617,6 +617,10 @@ class MarkerDetector:
         if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
             self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
             return None
+        if kind != "pair" and self._border_inside_a_panel(img, fb, kind):
+            self._reject(kind, r, b, "silhouette whose black band, colour and white band all go on across B "
+                                     "(a line inside a panel)")
+            return None
         if lone:
             alone = "silhouette without its panel's other colour (" + ("green" if kind == "S2" else "yellow") + \
                     ") beside it"
@@ -916,6 +920,26 @@ class MarkerDetector:
         channel changes by under a quarter of that channel's span from black to white (at least
         12 levels): under a warm light the blue's span is a third smaller than the red's, and a
         pink wall beside a red panel differs from it in blue and green only."""
+        steps = self._band_steps(img, f, kind)
+        return steps is not None and (steps == () or min(steps) > 0.25)
+
+    def _border_inside_a_panel(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+        """Do the black band, the colour and the white band all go on across a silhouette's B
+        unchanged (each channel within a tenth of its span)?  Then the marker goes on past it:
+        B is no edge of the marker but a line inside a panel (a blue panel in pieces under a
+        shadow's edge: the piece right of the line taken as an S1 with the panel's yellow beside
+        it, B 42 px off, near the dock).  A true silhouette's marker ends at B (background there),
+        or the other panel's strip or a wall of the panel's colour lies beyond it, and then its
+        colour or its bands change."""
+        steps = self._band_steps(img, f, kind)
+        return steps is not None and steps != () and max(steps) < 0.1
+
+    def _band_steps(self, img: np.ndarray, f: VertexFit, kind: str) -> Optional[tuple]:
+        """How much the black band, the colour and the white band change across a silhouette's
+        B: per band the largest channel change from 2-4 px inside to 3-5 px out, over that
+        channel's span from black to white (at least 48 levels; :func:`kernels.band_steps`, up
+        to 16 rows a band); () where the frame ends outside, None where it ends inside or a band
+        has under 2 rows."""
         H, W = img.shape[:2]
         dl = f.v_bottom - f.v
         b = self.cfg.benchmark
@@ -923,19 +947,17 @@ class MarkerDetector:
         ins = [int(round(f.u - out * j)) for j in (2, 3, 4)]
         outs = [int(round(f.u + out * j)) for j in (3, 4, 5)]
         if not all(0 <= c < W for c in ins):
-            return False
+            return None
         if not all(0 <= c < W for c in outs):
-            return True  # the frame ends there
+            return ()  # the frame ends there
         kh, wh = dl * b.top_band_cm / b.border_cm, dl * b.bottom_band_cm / b.border_cm
         rows = ((max(0, int(f.v - 0.6 * kh)), int(math.floor(f.v)) - 1),
                 (int(math.ceil(f.v)) + 1, int(math.floor(f.v_bottom))),
                 (int(math.ceil(f.v_bottom)) + 2, min(H, int(f.v_bottom + 0.6 * wh) + 1)))
         if any(r1 - r0 < 2 for r0, r1 in rows):
-            return False
-        med = [tuple(np.median(img[r0:r1, cs].reshape(-1, 3).astype(np.float32), axis=0) for cs in (ins, outs))
-               for r0, r1 in rows]
-        scale = np.maximum(med[2][0] - med[0][0], 48.0)
-        return all(float((np.abs(o - i) / scale).max()) > 0.25 for i, o in med)
+            return None
+        steps = band_steps(img, np.array(rows, np.int64), np.array(ins, np.int64), np.array(outs, np.int64))
+        return tuple(steps.tolist())
 
     # ------------------------------------------------------------------ fine
     def _band_column(self, f: VertexFit, kind: str, blue: Optional[Segment], seg: Optional[Segment]) -> int:

@@ -957,6 +957,37 @@ def refine_profiles(img, start, t, g, n_groups, vertical, kn, half, pooled, sign
     return c0, c1, cnt, rms, rows
 
 
+@njit(cache=True)
+def band_steps(img, rows, ins, outs):
+    """Per band (``rows``: 3 x 2, first and past rows of the black band, the colour and the
+    white band) the largest channel change of its median colour from columns ``ins`` to columns
+    ``outs`` of ``img`` (BGR uint8), over that channel's span from the inside's black to its
+    white (at least 48 levels).  At most 16 rows of a band are taken, evenly spaced."""
+    med = np.empty((3, 2, 3))
+    for b in range(3):
+        r0, r1 = rows[b, 0], rows[b, 1]
+        step = max(1, (r1 - r0) // 16)
+        nr = (r1 - r0 + step - 1) // step
+        for side in range(2):
+            cs = ins if side == 0 else outs
+            vals = np.empty(nr * cs.shape[0])
+            for ch in range(3):
+                n = 0
+                for r in range(r0, r1, step):
+                    for c in cs:
+                        vals[n] = img[r, c, ch]
+                        n += 1
+                med[b, side, ch] = np.median(vals[:n])
+    out = np.empty(3)
+    for b in range(3):
+        m = 0.0
+        for ch in range(3):
+            scale = max(med[2, 0, ch] - med[0, 0, ch], 48.0)
+            m = max(m, abs(med[b, 1, ch] - med[b, 0, ch]) / scale)
+        out[b] = m
+    return out
+
+
 _warm = False
 
 
@@ -976,6 +1007,7 @@ def warm_up() -> None:
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     columns_class(u8, 1, 4, 0, 3, np.zeros(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
+    band_steps(u8, np.array([[0, 2], [3, 5], [6, 8]], np.int64), np.array([0, 1], np.int64), np.array([5, 6], np.int64))
     i64, f64, yes = np.zeros(2, np.int64), np.zeros(2), np.ones(2, np.bool_)
     one = np.ones(1, np.bool_)
     refine_profiles(np.zeros((8, 8, 3), np.uint8), i64.copy(), i64, i64, 1, yes, np.full(2, 5, np.int64),
