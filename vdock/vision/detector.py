@@ -617,7 +617,7 @@ class MarkerDetector:
         if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
             self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
             return None
-        if kind != "pair" and self._border_inside_a_panel(img, fb, kind):
+        if kind != "pair" and self._border_inside_a_panel(img, fb, kind, edge_on):
             self._reject(kind, r, b, "silhouette whose black band, colour and white band all go on across B "
                                      "(a line inside a panel)")
             return None
@@ -923,20 +923,22 @@ class MarkerDetector:
         steps = self._band_steps(img, f, kind)
         return steps is not None and (steps == () or min(steps) > 0.25)
 
-    def _border_inside_a_panel(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+    def _border_inside_a_panel(self, img: np.ndarray, f: VertexFit, kind: str, strip: bool) -> bool:
         """Do the black band, the colour and the white band all go on across a silhouette's B
         unchanged (each channel within a tenth of its span)?  Then the marker goes on past it:
         B is no edge of the marker but a line inside a panel (a blue panel in pieces under a
         shadow's edge: the piece right of the line taken as an S1 with the panel's yellow beside
         it, B 42 px off, near the dock).  A true silhouette's marker ends at B (background there),
         or the other panel's strip or a wall of the panel's colour lies beyond it, and then its
-        colour or its bands change."""
-        steps = self._band_steps(img, f, kind)
+        colour or its bands change.  Inside is B's first pixel in a ``strip`` (a panel seen
+        edge-on, 2-3 px: past it lies background again), else 2-4 px in."""
+        first = int(math.floor(f.u + 1.0)) if kind == "S1" else int(math.floor(f.u))
+        steps = self._band_steps(img, f, kind, ins=[first] if strip else None)
         return steps is not None and steps != () and max(steps) < 0.1
 
-    def _band_steps(self, img: np.ndarray, f: VertexFit, kind: str) -> Optional[tuple]:
+    def _band_steps(self, img: np.ndarray, f: VertexFit, kind: str, ins: Optional[list] = None) -> Optional[tuple]:
         """How much the black band, the colour and the white band change across a silhouette's
-        B: per band the largest channel change from 2-4 px inside to 3-5 px out, over that
+        B: per band the largest channel change from 2-4 px inside (or columns ``ins``) to 3-5 px out, over that
         channel's span from black to white (at least 48 levels; :func:`kernels.band_steps`, up
         to 16 rows a band); () where the frame ends outside, None where it ends inside or a band
         has under 2 rows."""
@@ -944,7 +946,7 @@ class MarkerDetector:
         dl = f.v_bottom - f.v
         b = self.cfg.benchmark
         out = -1 if kind == "S1" else 1  # the side of B away from the segment
-        ins = [int(round(f.u - out * j)) for j in (2, 3, 4)]
+        ins = [int(round(f.u - out * j)) for j in (2, 3, 4)] if ins is None else ins
         outs = [int(round(f.u + out * j)) for j in (3, 4, 5)]
         if not all(0 <= c < W for c in ins):
             return None
