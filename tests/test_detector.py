@@ -412,16 +412,34 @@ def test_spurs_are_cut_from_a_segments_box():
     """One coarse column of "blue" reaching up from a segment into its black band (a dark line
     crossing it) made the box too tall to be a segment; the box is the body's rows again.  A
     one-column strip (a panel seen edge-on) keeps every row."""
-    from vdock.vision.detector import _without_spurs
+    from vdock.vision.kernels import segment_boxes
+
+    def box(m: np.ndarray) -> list:
+        return segment_boxes(m, np.array([[0, 0, m.shape[1], m.shape[0]]], np.int64), 5)[:, :4].tolist()
 
     m = np.zeros((22, 15), np.uint8)
     m[11:, :14] = 1
     m[:11, 14] = 1
-    assert _without_spurs(m, 94, 22) == (105, 11)
-    strip = np.ones((12, 1), np.uint8)
-    assert _without_spurs(strip, 30, 12) == (30, 12)
+    assert box(m) == [[0, 11, 15, 11]]
+    assert box(np.ones((12, 1), np.uint8)) == [[0, 0, 1, 12]]
     slant = np.tril(np.ones((10, 10), np.uint8))  # a steep slanted edge loses its one-pixel tip only
-    assert _without_spurs(slant, 0, 10) == (1, 9)
+    assert box(slant) == [[0, 1, 10, 9]]
+
+
+def test_a_segments_box_gives_the_bands_rows_one_column_in_from_its_ends():
+    """The band's first and last rows are read one column in from each end of a segment's box
+    (the end column is often a partly covered one); a box under half set is no segment."""
+    from vdock.vision.kernels import segment_boxes
+
+    m = np.zeros((12, 16), np.uint8)
+    m[2:10, 1:14] = 1
+    m[4:8, 0] = m[4:8, 15] = 1  # the end columns, partly covered: not read
+    m[3:9, 14] = 1  # one column in from the right end the band is shorter
+    out = segment_boxes(m, np.array([[0, 0, 16, 12]], np.int64), 5).tolist()
+    assert out == [[0, 2, 16, 8, 0, 7, 1, 6]]  # (its empty rows are cut first)
+    sparse = np.zeros((10, 10), np.uint8)
+    sparse[:, ::3] = 1
+    assert len(segment_boxes(sparse, np.array([[0, 0, 10, 10]], np.int64), 5)) == 0
 
 
 def test_a_floor_of_the_colour_between_a_dark_and_a_light_disc_is_no_silhouette(cfg):

@@ -141,10 +141,12 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     det = MarkerDetector(cfg)
     from vdock.vision import junction_kernels
     names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
-                                    "band_steps", "column_band_class", "columns_class")]
+                                    "band_steps", "column_band_class", "columns_class", "segment_boxes",
+                                    "levels_of")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     from vdock.vision import blurred_border
-    names += [(blurred_border, k) for k in ("fit_pair", "_residual", "band_profile", "_silhouette_in")]
+    names += [(blurred_border, k) for k in ("fit_pair", "_residual", "band_profile", "_silhouette_in",
+                                                          "_pair_in")]
     before = {k: list(getattr(m, k).signatures) for m, k in names}
     assert all(before.values())
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0))

@@ -157,7 +157,9 @@ def _pieces(u, y, edges, P, w, out, o, kb, A, M, rhs, L, X, z):
 def _residual(mode, u, ys, p, ratio, out, ws):
     """The model's residual into ``out``; returns its sum of squares and B's colour step (the
     largest over the bands; for ``mode`` 2 the colour band's).  ``ws``: :func:`_workspace`; its
-    last array takes the silhouette's colours (:func:`_band_colours`).
+    last array takes the silhouette's colours: black band, its own colour, white band and (``mode``
+    3) the other panel's colour seen edge-on beside B, NaN without it (BGR, linear light).  A
+    blur mixes the background into every column next to B; these are what lies under the blur.
 
     ``mode`` 0, a pair: ``p`` = (u_L, u_B, u_R, w), one band ``ys[0]`` (background | green |
     red | blue | yellow | background).  The others are a silhouette whose panel lies right of
@@ -204,17 +206,6 @@ def _residual(mode, u, ys, p, ratio, out, ws):
 
 
 @njit(cache=True)
-def _band_colours(mode, u, ys, p, ratio):
-    """The colours (linear light, BGR) a silhouette's fit (``mode`` 1 or 3, parameters ``p``)
-    gives its black band, its own colour, its white band and (``mode`` 3) the other panel's
-    colour seen edge-on beside B, NaN without it: rows of a 4 x 3 array.  A blur mixes the
-    background into every column next to B; these are what lies under the blur."""
-    ws = _workspace(u.shape[0])
-    _residual(mode, u, ys, p, ratio, np.empty(9 * u.shape[0]), ws)
-    return ws[7].copy()
-
-
-@njit(cache=True)
 def _valid(mode, q):
     """``q`` within the model's order (and a hidden panel's red no narrower than nothing)."""
     if mode == 0:
@@ -238,8 +229,8 @@ def _workspace(n):
 def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     """Levenberg-Marquardt on the residual the best colours leave (its Jacobian by forward
     differences), from the estimates ``p0``: with ``grid``, the blur (last) tried at each of
-    ``_W_GRID`` first.  Returns the
-    parameters, the rms per sample and B's colour step."""
+    ``_W_GRID`` first.  Returns the parameters, the rms per sample, B's colour step and the
+    colours of a silhouette's bands (:func:`_residual`'s last workspace array) there."""
     npar = p0.shape[0]
     m = 3 * u.shape[0] * (1 if mode == 0 else 3)
     ws = _workspace(u.shape[0])
@@ -253,7 +244,8 @@ def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
             c, _ = _residual(mode, u, ys, q, ratio, rq, ws)
             if best < 0 or c < best:
                 best, p = c, q
-    c, _ = _residual(mode, u, ys, p, ratio, r, ws)
+    c, step_b = _residual(mode, u, ys, p, ratio, r, ws)
+    colours = ws[7].copy()
     lam = 1e-2
     J = np.zeros((m, npar))
     for _ in range(iters):
@@ -276,18 +268,18 @@ def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
             if mode == 3:
                 q[0] = max(q[0], 0.0)
             if _valid(mode, q):
-                cq, _ = _residual(mode, u, ys, q, ratio, rq, ws)
+                cq, sq = _residual(mode, u, ys, q, ratio, rq, ws)
                 if cq < c:
-                    p, c = q, cq
+                    p, c, step_b = q, cq, sq
                     r[:] = rq
+                    colours[:] = ws[7]
                     lam = max(lam / 3.0, 1e-6)
                     moved = True
                     break
             lam *= 10.0
         if not moved or np.abs(step).max() < 1e-2:
             break
-    c, step_b = _residual(mode, u, ys, p, ratio, r, ws)
-    return p, math.sqrt(c / m), step_b
+    return p, math.sqrt(c / m), step_b, colours
 
 
 @njit(cache=True)
@@ -297,7 +289,7 @@ def fit_pair(u, y, uL, uB, uR, ratio, iters=20):
     ``uB`` < ``uR``."""
     ys = np.zeros((1, y.shape[0], 3))
     ys[0] = y
-    p, rms, step = _fit(0, u, ys, np.array([uL, uB, uR, 1.0]), ratio, iters, True)  # (all arguments: one compilation)
+    p, rms, step, _ = _fit(0, u, ys, np.array([uL, uB, uR, 1.0]), ratio, iters, True)  # (all arguments: one compilation)
     return p[0], p[1], p[2], p[3], rms, step
 
 
@@ -308,7 +300,7 @@ def fit_silhouette(u, yc, yk, yw, uB, uR, ratio, iters=20):
     right of B, from the estimates ``uB`` < ``uR``."""
     ys = np.zeros((3, yc.shape[0], 3))
     ys[0], ys[1], ys[2] = yc, yk, yw
-    p, rms, step = _fit(1, u, ys, np.array([uB, uR, 1.0]), ratio, iters, True)
+    p, rms, step, _ = _fit(1, u, ys, np.array([uB, uR, 1.0]), ratio, iters, True)
     return p[0], p[1], p[2], rms, step
 
 
@@ -323,6 +315,27 @@ def band_profile(img, tone, r0, r1, c0, c1):
                 out[c - c0, ch] += tone[img[r, c, ch]]
     out /= max(r1 - r0, 1)
     return out
+
+
+@njit(cache=True)
+def _pair_in(img, tone, r0, r1, c0, c1, u_b, s_l, s_r, ratio):
+    """The pair's model on the mean of rows ``r0..r1-1`` over columns ``c0..c1-1``, from B at
+    ``u_b`` with its red ``s_l`` and its blue ``s_r`` px wide: :func:`fit_pair`'s output, or
+    all NaN where the band shows no blur (a 2-px blur explains it better than an 8-px one at
+    the estimates; then the fit's time is saved)."""
+    y = band_profile(img, tone, r0, r1, c0, c1)
+    n = c1 - c0
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = c0 + i
+    ys = np.zeros((1, n, 3))
+    ys[0] = y
+    scratch, ws = np.empty(3 * n), _workspace(n)
+    sharp, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 2.0]), ratio, scratch, ws)
+    wide, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 8.0]), ratio, scratch, ws)
+    if wide >= sharp:
+        return np.nan, np.nan, np.nan, np.nan, np.nan, np.nan
+    return fit_pair(u, y, u_b - s_l, u_b, u_b + s_r, ratio)
 
 
 def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: float, u_l: float, u_b: float,
@@ -349,14 +362,9 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
     c0, c1 = max(c0, 0), min(c1, W)
     if c1 - c0 < 8:
         return None
-    y = band_profile(img, tone, r0, r1, c0, c1)
-    u = np.arange(c0, c1, dtype=np.float64)
-    scratch, ys, ws = np.empty(3 * len(u)), y[None], _workspace(len(u))
-    sharp, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 2.0]), PANEL_OVER_SEGMENT, scratch, ws)
-    wide, _ = _residual(0, u, ys, np.array([u_b - s_l, u_b, u_b + s_r, 8.0]), PANEL_OVER_SEGMENT, scratch, ws)
-    if wide >= sharp:  # no blur to speak of: the area method's border stands, and the fit's time is saved
+    fl, fb, fr, w, rms, step = _pair_in(img, tone, r0, r1, c0, c1, u_b, s_l, s_r, PANEL_OVER_SEGMENT)
+    if math.isnan(w):  # no blur to speak of: the area method's border stands
         return None
-    fl, fb, fr, w, rms, step = fit_pair(u, y, u_b - s_l, u_b, u_b + s_r, PANEL_OVER_SEGMENT)
     # L or R beyond the window's reach (or its ramp not wholly inside) is not measured by the fit
     inside = lambda x: c0 + 0.5 * w + 1.0 <= x <= c1 - 1 - 0.5 * w - 1.0  # noqa: E731
     if not c0 <= fb <= c1 - 1:  # B itself must be where the fit saw the band (never off the frame)
@@ -369,7 +377,7 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     """The silhouette's model on the three bands' mean rows (``rows``: 3 x 2, first and past
     rows) over columns ``c0..c1-1``, mirrored when the panel lies left of B (``sgn`` -1):
     (u_B, the other border or NaN, blur, rms, B's step, the hidden red's width or NaN, the
-    bands' colours (:func:`_band_colours`)).
+    bands' colours (:func:`_residual`'s, at the fit)).
 
     First the silhouette itself (``mode`` 1).  Then its black and white bands' near end is
     fitted apart from the colour's border (``mode`` 2, from the estimates at that blur): where
@@ -386,10 +394,9 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
     for i in range(n):
         u[i] = (c0 + i) if sgn > 0 else -(c1 - 1 - i)
     ub0 = sgn * u_b
-    p, rms, step = _fit(1, u, ys, np.array([ub0, ub0 + s, 1.0]), ratio, 20, True)
+    p, rms, step, colours = _fit(1, u, ys, np.array([ub0, ub0 + s, 1.0]), ratio, 20, True)
     hidden = np.nan
-    fit_mode, fitted = 1, p.copy()
-    q, _, _ = _fit(2, u, ys, np.array([p[0], p[1], p[0], p[2]]), ratio, 20, False)
+    q, _, _, _ = _fit(2, u, ys, np.array([p[0], p[1], p[0], p[2]]), ratio, 20, False)
     if q[0] - q[2] > HIDDEN_PANEL_PX:
         # started where the run-on says (the bands end at the hidden panel's end, ratio x its red
         # out from B, which lies that far from the bands' end), and a third narrower and wider,
@@ -405,11 +412,9 @@ def _silhouette_in(img, tone, rows, c0, c1, sgn, u_b, s, ratio):
                 c, _ = _residual(3, u, ys, t, ratio, scratch, ws)
                 if best < 0 or c < best:
                     best, start = c, t
-        h3, rms3, step3 = _fit(3, u, ys, start, ratio, 20, False)
+        h3, rms3, step3, colours3 = _fit(3, u, ys, start, ratio, 20, False)
         if _valid(3, h3) and h3[0] >= HIDDEN_RED_MIN_PX:  # (narrower, its pieces only lend the fit freedom at B)
-            fit_mode, fitted = 3, h3
-            p[0], p[1], p[2], rms, step, hidden = h3[1], h3[2], h3[3], rms3, step3, h3[0]
-    colours = _band_colours(fit_mode, u, ys, fitted, ratio)
+            p[0], p[1], p[2], rms, step, hidden, colours = h3[1], h3[2], h3[3], rms3, step3, h3[0], colours3
     inside = u[0] + 0.5 * p[2] + 1.0 <= p[1] <= u[n - 1] - 0.5 * p[2] - 1.0
     return sgn * p[0], (sgn * p[1] if inside else np.nan), p[2], rms, step, hidden, colours
 

@@ -37,7 +37,7 @@ from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, PANEL_OVER_SE
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 from vdock.vision.kernels import (band_class, band_steps, banded_runs, class_beside, colour_beside, column_band_class,
-                                  columns_class, grow_piece, warm_up)
+                                  columns_class, grow_piece, levels_of, segment_boxes, warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -74,23 +74,6 @@ class Detection:
 def _hue_lut(cfg) -> np.ndarray:
     """The class (1-4, 0 none) of each OpenCV hue 0-180 under the configured hue ranges."""
     return lut_of(configured_ranges(cfg))
-
-
-def _without_spurs(sub: np.ndarray, y: int, bh: int, width_max: int = 2, share: float = 0.15) -> tuple[int, int]:
-    """A segment's box rows (top, height) without the spurs at its top and bottom: rows of at most
-    ``width_max`` coarse pixels and under ``share`` of its widest row.  Where a dark line crosses
-    the black band, a column or two of it can pass for the colour and reach up from the segment,
-    and its box then held too little of the colour to count as a segment."""
-    if bh < 2 or (cv2.countNonZero(sub[:1]) > width_max and cv2.countNonZero(sub[-1:]) > width_max):
-        return y, bh  # (the usual case, told cheaply)
-    rows = np.count_nonzero(sub, axis=1)
-    thin = (rows <= width_max) & (rows < share * rows.max())
-    t, b = 0, bh
-    while t < b and thin[t]:
-        t += 1
-    while b > t and thin[b - 1]:
-        b -= 1
-    return y + t, b - t
 
 
 def _mids(names: list, res: list) -> dict:
@@ -227,18 +210,13 @@ class MarkerDetector:
             # a column lost to noise must not cut a segment in two (a piece's edge is no border)
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            for c in contours:
-                x, y, bw, bh = cv2.boundingRect(c)
-                y, bh = _without_spurs(mask[y:y + bh, x:x + bw], y, bh)
-                # a colour segment: at most ~1.4 times wider than tall face-on
-                # (one coarse column is enough: a panel seen near edge-on is a thin strip)
-                if bh < 3 or bw * bh < d.min_area_px or bw > 3 * bh + 2:
-                    continue
-                sub = mask[y:y + bh, x:x + bw]
-                seg = self._segment(name, sub, x, y, bw, bh, ds, ox, oy)
-                if seg is not None:
-                    seg.coarse = (x, y, bw, bh, cid)
-                    segs.append(seg)
+            if not contours:
+                continue
+            boxes = np.array([cv2.boundingRect(c) for c in contours], np.int64)
+            for x, y, bw, bh, l0, l1, r0, r1 in segment_boxes(mask, boxes, d.min_area_px).tolist():
+                seg = self._segment(name, x, y, bw, bh, (l0, l1, r0, r1), ds, ox, oy)
+                seg.coarse = (x, y, bw, bh, cid)
+                segs.append(seg)
         return self._whole_panels(segs, small, lab, kref, wref, ox, oy), small, lab
 
     def _whole_panels(self, segs: list[Segment], small: np.ndarray, lab: np.ndarray, kref: np.ndarray,
@@ -311,18 +289,11 @@ class MarkerDetector:
         return None if seg.kref is None else (seg.kref, seg.wref)
 
     @staticmethod
-    def _segment(name, sub, x, y, bw, bh, ds, ox, oy) -> Optional[Segment]:
-        """A coarse box -> Segment with the band's top/bottom rows at its two end columns."""
-        if cv2.countNonZero(sub) < 0.5 * bw * bh:
-            return None
-        # band top/bottom near the two ends; one column in, since the end column is often
-        # a partly covered (anti-aliased) one
-        li, ri = (1, bw - 2) if bw >= 4 else (0, bw - 1)
-        lc, rc = sub[:, li], sub[:, ri]
-        if not lc.any() or not rc.any():
-            return None
-        l0, l1 = int(lc.argmax()), bh - 1 - int(lc[::-1].argmax())
-        r0, r1 = int(rc.argmax()), bh - 1 - int(rc[::-1].argmax())
+    def _segment(name: str, x: int, y: int, bw: int, bh: int, rows: tuple, ds: int, ox: int, oy: int) -> Segment:
+        """A coarse box (:func:`vdock.vision.kernels.segment_boxes`) -> Segment, with the band's top
+        and bottom rows at its two ends from ``rows`` (the first and last rows of the colour at
+        its left end, then its right end, relative to the box's top)."""
+        l0, l1, r0, r1 = rows
         # the band's top edge lies within a coarse row of the top boundary of the first coarse
         # row in the mask (that row is more than half covered, the one above less), the bottom
         # edge likewise of the bottom boundary of the last
@@ -780,10 +751,8 @@ class MarkerDetector:
         any colour (real light, seed 0 view 138: under a 17-px blur black 0, the blue's green
         and red channels 255, and B 8 px off)."""
         tone = self._refiner.tone
-        slack = 0.02 * (tone[-1] - tone[0])
-        if not (np.all(light >= tone[0] - slack) and np.all(light <= tone[-1] + slack)):
-            return None
-        return np.interp(np.clip(light, tone[0], tone[-1]), tone, np.arange(len(tone), dtype=np.float64))
+        out = levels_of(light, tone, 0.02 * (tone[-1] - tone[0]))
+        return None if math.isnan(out[0, 0]) else out
 
     def _model_bands_ok(self, kind: str, f: VertexFit, bands: Optional[tuple[np.ndarray, float]]) -> bool:
         """B's banding judged on the colours of a silhouette's model (:meth:`_modelled_silhouette`)

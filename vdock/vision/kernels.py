@@ -543,6 +543,100 @@ def colour_rows(small, c, r, r_lo, r_hi, cid, k, w, lut, sat_min):
 
 
 @njit(cache=True)
+def _without_spurs(mask, x, y, bw, bh, width_max, share):
+    """The box's rows (top, height) without the spurs at its top and bottom: rows of at most
+    ``width_max`` pixels of ``mask`` and under ``share`` of its widest row.  Where a dark line
+    crosses the black band, a column or two of it can pass for the colour and reach up from the
+    segment, and its box then held too little of the colour to count as a segment."""
+    if bh < 2:
+        return y, bh
+    rows = np.zeros(bh, np.int64)
+    for r in range(bh):
+        n = 0
+        for c in range(x, x + bw):
+            if mask[y + r, c]:
+                n += 1
+        rows[r] = n
+    if rows[0] > width_max and rows[bh - 1] > width_max:
+        return y, bh  # (the usual case)
+    limit = share * rows.max()
+    t, b = 0, bh
+    while t < b and rows[t] <= width_max and rows[t] < limit:
+        t += 1
+    while b > t and rows[b - 1] <= width_max and rows[b - 1] < limit:
+        b -= 1
+    return y + t, b - t
+
+
+@njit(cache=True)
+def _column_span(mask, c, y, bh):
+    """The first and last row of ``mask``'s column ``c`` within rows ``y..y+bh-1`` that are set
+    (relative to ``y``), or (-1, -1)."""
+    first, last = -1, -1
+    for r in range(bh):
+        if mask[y + r, c]:
+            if first < 0:
+                first = r
+            last = r
+    return first, last
+
+
+@njit(cache=True)
+def segment_boxes(mask, boxes, min_area, width_max=2, share=0.15):
+    """The colour segments among the bounding ``boxes`` (x, y, w, h per row) of ``mask``'s
+    regions: each box without its spurs (:func:`_without_spurs`), kept when it is 3 rows or
+    more, ``min_area`` pixels or more, at most ~1.4 times wider than tall face-on (3h + 2; one
+    column is enough: a panel seen near edge-on is a thin strip) and at least half set.
+    Returns one row per kept box: x, y, w, h and the first and last set rows of the columns
+    one in from each end (the end column is often a partly covered, anti-aliased one; the end
+    columns themselves below 4 columns), relative to the box's top."""
+    out = np.empty((boxes.shape[0], 8), np.int64)
+    n = 0
+    for i in range(boxes.shape[0]):
+        x, y, bw, bh = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
+        y, bh = _without_spurs(mask, x, y, bw, bh, width_max, share)
+        if bh < 3 or bw * bh < min_area or bw > 3 * bh + 2:
+            continue
+        cnt = 0
+        for r in range(y, y + bh):
+            for c in range(x, x + bw):
+                if mask[r, c]:
+                    cnt += 1
+        if cnt < 0.5 * bw * bh:
+            continue
+        li, ri = (1, bw - 2) if bw >= 4 else (0, bw - 1)
+        l0, l1 = _column_span(mask, x + li, y, bh)
+        r0, r1 = _column_span(mask, x + ri, y, bh)
+        if l0 < 0 or r0 < 0:
+            continue
+        out[n, 0], out[n, 1], out[n, 2], out[n, 3] = x, y, bw, bh
+        out[n, 4], out[n, 5], out[n, 6], out[n, 7] = l0, l1, r0, r1
+        n += 1
+    return out[:n]
+
+
+@njit(cache=True)
+def levels_of(light, tone, slack):
+    """Colours in linear light (n x 3) as levels, under the camera's response ``tone`` (the light
+    of each level, rising); all NaN where one lies more than ``slack`` off its scale, or is NaN."""
+    out = np.empty(light.shape)
+    lo, hi = tone[0], tone[tone.shape[0] - 1]
+    for i in range(light.shape[0]):
+        for ch in range(light.shape[1]):
+            x = light[i, ch]
+            if not (lo - slack <= x <= hi + slack):
+                out[:] = np.nan
+                return out
+            x = min(max(x, lo), hi)
+            j = np.searchsorted(tone, x, "right")  # tone[j - 1] <= x < tone[j]
+            if j >= tone.shape[0]:
+                out[i, ch] = tone.shape[0] - 1
+            else:
+                out[i, ch] = j - 1 + (x - tone[j - 1]) / (tone[j] - tone[j - 1])
+    return out
+
+
+@njit(cache=True)
 def grow_piece(small, lab, kref, wref, x, y, bw, bh, cid, lut, sat_min):
     """A segment (coarse box x, y, bw, bh of class ``cid`` in ``lab``) grown to its panel, in one
     call: its black and white references (the medians of ``kref`` and ``wref``, what the banded
@@ -1004,6 +1098,9 @@ def warm_up() -> None:
     class_beside(np.ones((8, 8), np.uint8), 0, 2, 0, 2, 1, True, True)
     colour_beside(u8, 0, 2, 0, 2, 1, True, True, np.zeros(3), np.ones(3), lut, 0.3)
     grow_piece(u8, np.ones((8, 8), np.uint8), u8, u8, 2, 1, 2, 3, 1, lut, 0.3)
+    segment_boxes(np.ones((8, 8), np.uint8), np.array([[0, 0, 4, 4]], np.int64), 5)
+    levels_of(np.zeros((3, 3)), np.arange(256, dtype=np.float64), 5.0)
+    levels_of(np.zeros((4, 3))[3:], np.arange(256, dtype=np.float64), 5.0)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
     column_band_class(u8, 1, 0, 2, 3, 5, 6, 8, lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
     columns_class(u8, 1, 4, 0, 3, np.zeros(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5)
