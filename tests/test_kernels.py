@@ -142,11 +142,11 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     from vdock.vision import junction_kernels
     names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "band_steps", "column_band_class", "columns_class", "segment_boxes",
-                                    "levels_of")]
+                                    "levels_of", "closed_class_mask")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     from vdock.vision import blurred_border
-    names += [(blurred_border, k) for k in ("fit_pair", "_residual", "band_profile", "_silhouette_in",
-                                                          "_pair_in")]
+    # (its fits, residual and band profiles are compiled into these two, called only from them)
+    names += [(blurred_border, k) for k in ("_silhouette_in", "_pair_in")]
     before = {k: list(getattr(m, k).signatures) for m, k in names}
     assert all(before.values())
     det.detect(Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0))
@@ -266,3 +266,23 @@ def test_a_panel_grows_past_no_column_of_the_other_panels_ink():
     for gap, end in ((clipped, 5), (blue, 2)):
         img = np.ascontiguousarray(np.hstack([red] * 3 + [gap] + [red] * 2))
         assert grow_segment(img, 0, 2, 8, 12, 14, 17, 1, _WARM_K, _WARM_W, pc, lut, 0.25, 20, 1) == end
+
+
+def test_a_class_mask_is_closed_along_rows_as_opencvs_closing_with_a_1x3_kernel():
+    """The coarse stage's class masks, closed in one compiled pass: the same pixels as
+    cv2.morphologyEx(MORPH_CLOSE, 1 x 3) gives on random class images (gaps of 1-2 pixels
+    filled, the row's end pixel beside a set one too), and the class's count before it."""
+    import cv2
+
+    from vdock.vision.kernels import closed_class_mask
+
+    rng = np.random.default_rng(5)
+    for t in range(400):
+        h, w = (int(x) for x in rng.integers(1, 25, 2))
+        lab = rng.integers(0, 5, (h, w)).astype(np.uint8)
+        if t % 2:
+            lab = np.where(rng.random((h, w)) < rng.random(), 4, 0).astype(np.uint8)
+        for cid in (1, 4):
+            want = cv2.morphologyEx((lab == cid).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((1, 3), np.uint8))
+            got, n = closed_class_mask(lab, cid)
+            assert np.array_equal(got, want) and n == int((lab == cid).sum())

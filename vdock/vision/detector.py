@@ -37,7 +37,8 @@ from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, PANEL_OVER_SE
 from vdock.vision.colour_adapt import configured_ranges, lut_of
 from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
 from vdock.vision.kernels import (band_class, band_steps, banded_runs, class_beside, colour_beside, column_band_class,
-                                  columns_class, grow_piece, levels_of, segment_boxes, warm_up)
+                                  closed_class_mask, columns_class, grow_piece, levels_of,
+                                  segment_boxes, warm_up)
 
 _CLASSES = ("red", "yellow", "green", "blue")
 _SAT_MIN = 5  # norm_sat_min's place in MarkerDetector._model (the kernels' argument order)
@@ -96,7 +97,6 @@ class MarkerDetector:
         self.cam = cfg.camera
         self._lut = _hue_lut(self.d)
         self._why: Optional[list] = None
-        self._close = np.ones((1, 3), np.uint8)
         self.last_masks = None
         d = self.d
         # the colour model's parameters, in the kernels' order (chroma_min and run_jump first)
@@ -204,11 +204,10 @@ class MarkerDetector:
         # classifies it against its own bands, whatever the light
         lab, kref, wref = banded_runs(small, self._lut, *self._model)
         for cid, name in ((1, "red"), (4, "blue")):
-            mask = (lab == cid).view(np.uint8)
-            if not cv2.countNonZero(mask):
-                continue
             # a column lost to noise must not cut a segment in two (a piece's edge is no border)
-            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
+            mask, count = closed_class_mask(lab, cid)
+            if not count:
+                continue
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             if not contours:
                 continue

@@ -543,6 +543,38 @@ def colour_rows(small, c, r, r_lo, r_hi, cid, k, w, lut, sat_min):
 
 
 @njit(cache=True)
+def closed_class_mask(lab, cid):
+    """The pixels of class ``cid`` in ``lab`` (0/1, uint8), closed along each row by 3 pixels (a
+    gap of up to 2 pixels between two of them filled: a column lost to noise must not cut a
+    segment in two), as OpenCV's MORPH_CLOSE with a 1 x 3 kernel gives it; and their number
+    before the closing."""
+    H, W = lab.shape
+    out = np.zeros((H, W), np.uint8)
+    n = 0
+    for y in range(H):
+        for x in range(W):
+            if lab[y, x] == cid:
+                out[y, x] = 1
+                n += 1
+        # a pixel is set after the closing when it is set, or lies in a gap of 1 or 2 pixels
+        # between two set pixels of its row (its dilation and erosion by 3 pixels), or is the
+        # row's end pixel next to a set one (outside the image the erosion sees no gap)
+        last = -1
+        for x in range(W):
+            if lab[y, x] == cid:
+                if last >= 0 and 1 < x - last <= 3:
+                    for k in range(last + 1, x):
+                        out[y, k] = 1
+                last = x
+        if W >= 2:
+            if lab[y, 1] == cid:
+                out[y, 0] = 1
+            if lab[y, W - 2] == cid:
+                out[y, W - 1] = 1
+    return out, n
+
+
+@njit(cache=True)
 def _without_spurs(mask, x, y, bw, bh, width_max, share):
     """The box's rows (top, height) without the spurs at its top and bottom: rows of at most
     ``width_max`` pixels of ``mask`` and under ``share`` of its widest row.  Where a dark line
@@ -1099,6 +1131,7 @@ def warm_up() -> None:
     colour_beside(u8, 0, 2, 0, 2, 1, True, True, np.zeros(3), np.ones(3), lut, 0.3)
     grow_piece(u8, np.ones((8, 8), np.uint8), u8, u8, 2, 1, 2, 3, 1, lut, 0.3)
     segment_boxes(np.ones((8, 8), np.uint8), np.array([[0, 0, 4, 4]], np.int64), 5)
+    closed_class_mask(np.ones((8, 8), np.uint8), 1)
     levels_of(np.zeros((3, 3)), np.arange(256, dtype=np.float64), 5.0)
     levels_of(np.zeros((4, 3))[3:], np.arange(256, dtype=np.float64), 5.0)
     band_class(np.zeros(3), np.ones(3), np.ones(3), lut, 0.9, 0.55, 0.85, 0.3, 0.15, 0.5, 0.6)
