@@ -103,3 +103,61 @@ def test_a_video_file_ignores_every_control(cfg, tmp_path):
         assert "exposure 100 ignored" in cam.describe()
     finally:
         cam.close()
+
+
+class FormatLike:
+    """A capture's pixel-format property as a UVC webcam on V4L2 answers it: MJPG by default,
+    YUYV taken, any other format said yes to and not taken."""
+
+    def __init__(self, takes=("MJPG", "YUYV"), refuses=False):
+        import cv2
+        self.cv2, self.takes, self.refuses = cv2, takes, refuses
+        self.fourcc = float(cv2.VideoWriter_fourcc(*"MJPG"))
+
+    def set(self, prop, value):
+        if prop != self.cv2.CAP_PROP_FOURCC or self.refuses:
+            return False
+        n = int(value)
+        if "".join(chr((n >> (8 * k)) & 0xFF) for k in range(4)) in self.takes:
+            self.fourcc = value
+        return True
+
+    def get(self, prop):
+        return self.fourcc if prop == self.cv2.CAP_PROP_FOURCC else -1.0
+
+
+def test_the_pixel_format_is_asked_for_and_reported(cfg):
+    """``camera.pixel_format``: YUYV taken is accepted, a format the camera keeps its MJPG for is
+    reported adjusted, one a backend refuses ignored; unset, the camera is not asked."""
+    from vdock.drivers.camera.controls import apply_format, fourcc_text, report
+
+    cfg.camera.pixel_format = "YUYV"
+    cam = FormatLike()
+    assert report(apply_format(cam, cfg.camera)) == "pixel format YUYV accepted"
+    assert fourcc_text(cam.fourcc) == "YUYV"
+    cfg.camera.pixel_format = "NV12"
+    assert report(apply_format(FormatLike(), cfg.camera)) == "pixel format NV12 adjusted to MJPG"
+    assert report(apply_format(FormatLike(refuses=True), cfg.camera)) == "pixel format NV12 ignored"
+    cfg.camera.pixel_format = None
+    assert apply_format(FormatLike(), cfg.camera) == []
+    assert fourcc_text(0.0) == "" and fourcc_text(-1.0) == "" and fourcc_text(float("nan")) == ""
+
+
+def test_a_video_file_ignores_the_pixel_format(cfg, tmp_path):
+    """A recorded video's format is its own: asking for YUYV is reported ignored (or adjusted to
+    the file's codec), and the frames still come."""
+    import cv2
+    import numpy as np
+
+    p = tmp_path / "w.avi"
+    w = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480))
+    for k in range(3):
+        w.write(np.full((480, 640, 3), 60 * k, np.uint8))
+    w.release()
+    cfg.camera.pixel_format = "YUYV"
+    cam = OpenCVCamera(cfg.camera, str(p), realtime_file=False)
+    try:
+        assert cam.controls[0].name == "pixel format YUYV" and cam.controls[0].outcome != "accepted"
+        assert "pixel format YUYV" in cam.describe() and cam.wait_first().image.shape == (480, 640, 3)
+    finally:
+        cam.close()

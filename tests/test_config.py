@@ -108,6 +108,8 @@ def test_every_number_has_an_upper_bound():
     ("decision: {w_self_rad_s: .inf}\n", "decision.w_self_rad_s", "must be finite, got inf"),
     ("camera: {gain: .nan}\n", "camera.gain", "must be finite, got nan"),
     ("serve: {deadman_s: -.inf}\n", "serve.deadman_s", "must be finite, got -inf"),
+    ("camera: {pixel_format: XVID}\n", "camera.pixel_format", "must be one of YUYV, UYVY"),
+    ("camera: {pixel_format: yuyv}\n", "camera.pixel_format", "got 'yuyv'"),
 ])
 def test_absurd_values_refused_naming_the_key(tmp_path, text, key, needle):
     p = tmp_path / "absurd.yaml"

@@ -52,6 +52,7 @@ MAX_RATE_RAD_S = 20.0  # about 3 turns a second
 MAX_RATE_DEG_S = 10000.0
 MAX_DISTORTION = 1000.0  # |coefficient| of OpenCV's plumb-bob model
 MAX_BACKEND_UNITS = 1e6  # exposure and gain in the capture backend's own units
+PIXEL_FORMATS = ("YUYV", "UYVY", "NV12", "YU12", "BGR3", "RGB3", "MJPG")  # colour FOURCCs a capture may ask
 
 
 # --------------------------------------------------------------------------- camera
@@ -84,6 +85,10 @@ class CameraConfig:
     gain: Optional[float] = _f(None, lo=-MAX_BACKEND_UNITS, hi=MAX_BACKEND_UNITS)
     white_balance_k: Optional[float] = _f(None, gt=0, hi=20000)  # manual white balance (auto white balance off)
     lock_auto: bool = _f(False)  # auto exposure and white balance off, keeping the values they settled on
+    # the stream's pixel format (a V4L2 FOURCC), null: the camera's default, often MJPG.  A JPEG's
+    # coarse chroma costs the detector accuracy (README, "Light and print"): YUYV where the USB
+    # bandwidth allows it (640x480 at 30 fps: 18 MB/s)
+    pixel_format: Optional[str] = _f(None, choices=PIXEL_FORMATS)
     # how the camera's levels follow the light: "srgb" (webcams, a tone curve: undone before a
     # border is located, since a motion blur mixes light, not levels) or "linear" (a raw sensor)
     response: str = _f("srgb", choices=("srgb", "linear"))

@@ -195,7 +195,9 @@ class MarkerDetector:
         d = self.d
         ds = d.downsample
         h, w = roi.shape[0] // ds, roi.shape[1] // ds
-        small = roi if ds == 1 else cv2.resize(roi, (w, h), interpolation=cv2.INTER_AREA)
+        # (a window's rows are strided: OpenCV's area resize takes 29 us on such a view of a tracked
+        # window, 11 us on a contiguous copy, which costs a few)
+        small = roi if ds == 1 else cv2.resize(np.ascontiguousarray(roi), (w, h), interpolation=cv2.INTER_AREA)
         small = np.ascontiguousarray(small)
         segs: list[Segment] = []
         # per column, a run of one colour counts when the pixel above it is the marker's black

@@ -6,6 +6,8 @@ or re-balances as the robot turns moves them.  ``camera.exposure``, ``camera.gai
 exposure and auto white balance off keeping the values the camera settled on.  Cameras differ in
 what they allow: each request is set, read back and reported as accepted, adjusted (the camera
 took another value) or ignored (refused, or not read back: a video file ignores them all).
+``camera.pixel_format`` asks for the stream's format (YUYV rather than a webcam's default MJPG,
+whose coarse chroma costs the detector accuracy), reported the same way.
 """
 
 from __future__ import annotations
@@ -51,6 +53,25 @@ def _set(cap: Capture, prop: int, value: float, name: str) -> ControlResult:
 def _current(cap: Capture, prop: int) -> Optional[float]:
     v = cap.get(prop)
     return None if v == -1.0 else v
+
+
+def fourcc_text(code: float) -> str:
+    """A FOURCC property's value as its four characters ("YUYV"); "" for none."""
+    n = int(code) if code == code and code > 0 else 0
+    return "".join(chr((n >> (8 * k)) & 0xFF) for k in range(4)).strip("\0 ") if n else ""
+
+
+def apply_format(cap: Capture, cfg: CameraConfig) -> list[ControlResult]:
+    """Ask for ``cfg.pixel_format`` (before the frame size: a V4L2 driver fits the size to the
+    format), read it back and report it."""
+    if cfg.pixel_format is None:
+        return []
+    name = f"pixel format {cfg.pixel_format}"
+    ok = cap.set(cv2.CAP_PROP_FOURCC, float(cv2.VideoWriter_fourcc(*cfg.pixel_format)))
+    got = fourcc_text(cap.get(cv2.CAP_PROP_FOURCC))
+    if not ok or not got:
+        return [ControlResult(name, "ignored")]
+    return [ControlResult(name, "accepted" if got == cfg.pixel_format else f"adjusted to {got}")]
 
 
 def apply_controls(cap: Capture, cfg: CameraConfig, backend: str) -> list[ControlResult]:

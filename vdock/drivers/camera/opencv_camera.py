@@ -2,8 +2,8 @@
 
 A capture thread keeps only the newest frame, so latency does not pile up;
 each frame carries its capture time and a sequence number, and the source
-says when frames stop coming (missing) or stop changing (frozen).  Exposure,
-gain and white balance are locked as the config asks (controls.py);
+says when frames stop coming (missing) or stop changing (frozen).  The pixel format,
+exposure, gain and white balance are set as the config asks (controls.py);
 ``controls`` says what the camera accepted and ignored.
 """
 
@@ -15,11 +15,12 @@ from typing import Optional
 
 import cv2
 from vdock.config import CameraConfig
-from vdock.drivers.camera.controls import apply_controls, report
+from vdock.drivers.camera.controls import apply_controls, apply_format, report
 from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
 
 
-def _open(source: str, cfg: CameraConfig) -> cv2.VideoCapture:
+def _open(source: str, cfg: CameraConfig) -> tuple[cv2.VideoCapture, list]:
+    """The capture, its pixel format asked for first (controls.apply_format), then its size and rate."""
     if source.isdigit():
         cap = cv2.VideoCapture(int(source))
     elif "!" in source:  # a GStreamer pipeline
@@ -28,10 +29,11 @@ def _open(source: str, cfg: CameraConfig) -> cv2.VideoCapture:
         cap = cv2.VideoCapture(source)
     if not cap.isOpened():
         raise DeviceError(f"camera {source}", "cannot open")
+    fmt = apply_format(cap, cfg)
     cap.set(cv2.CAP_PROP_FRAME_WIDTH, cfg.width_px)
     cap.set(cv2.CAP_PROP_FRAME_HEIGHT, cfg.height_px)
     cap.set(cv2.CAP_PROP_FPS, cfg.fps)
-    return cap
+    return cap, fmt
 
 
 class OpenCVCamera(CameraSource):
@@ -39,8 +41,8 @@ class OpenCVCamera(CameraSource):
         self.cfg = cfg
         self.source = source if source is not None else cfg.source
         self.name = f"camera {self.source}"
-        self.cap = _open(self.source, cfg)
-        self.controls = apply_controls(self.cap, cfg, self.cap.getBackendName())
+        self.cap, fmt = _open(self.source, cfg)
+        self.controls = fmt + apply_controls(self.cap, cfg, self.cap.getBackendName())
         self.is_file = not self.source.isdigit() and "!" not in self.source
         self._pace = 1.0 / (self.cap.get(cv2.CAP_PROP_FPS) or cfg.fps) if (self.is_file and realtime_file) else 0.0
         self._lock = threading.Lock()
