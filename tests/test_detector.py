@@ -790,3 +790,40 @@ def test_an_edge_on_strip_with_the_other_panels_colours_on_its_wrong_side_is_a_b
     assert any("on the wrong side of it" in line for line in det.explain)
     f = MarkerDetector(cfg).detect(_crop_in_frame("s1_far_with_a_red_blend_at_r.png", (480, 180))).features
     assert f.B_f and abs(f.u_B - 526.60) < 0.3
+
+
+def test_what_is_no_bgr_image_or_window_is_refused_up_front(cfg):
+    """detect() and track() take H x W x 3 uint8 frames: anything else is a ValueError saying what
+    it got, before any kernel is compiled for its type (a float frame compiled them for 2.7 s and
+    then failed inside numba; track() took int16 frames and found B in them).  A window must be
+    four finite numbers; a non-finite predicted shift tracks nothing."""
+    img = Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0)
+    det = MarkerDetector(cfg)
+    prev = det.detect(img)
+    assert prev.features.B_f
+    for bad in (img.astype(np.float32), img[..., 0], img[..., :2], img.astype(np.int16), None, img.tolist()):
+        for call in (lambda x: det.detect(x), lambda x: det.track(x, prev, 0.0)):
+            with pytest.raises(ValueError, match="expected a BGR image"):
+                call(bad)
+    for window in ((0, 0, float("nan"), 480), (0, 0, float("inf"), 480), (0, 0, 10 ** 400, 480), (1, 2, 3), "abcd"):
+        with pytest.raises(ValueError, match="window must be four finite numbers"):
+            det.detect(img, window=window)
+    assert det.detect(img, window=(-50, -50, 10 ** 30, 10 ** 30)).features.B_f  # huge but finite: clipped
+    assert det.track(img, prev, float("nan")) is None and det.track(img, prev, 0.0) is not None
+
+
+def test_tracking_onto_a_frame_narrower_than_the_panel_compiles_nothing(cfg):
+    """A frame narrower than a panel clamps the model's segment widths to the frame's width: they
+    stay floats, so the compiled band models are not compiled anew for an int (10.9 s in one
+    track() call, found by fuzzing)."""
+    from vdock.vision import blurred_border
+
+    img = Renderer(cfg).render(0.0, -100.0, 1.5708, 0.0)
+    det = MarkerDetector(cfg)
+    prev = det.detect(img)
+    before = {k: list(getattr(blurred_border, k).signatures) for k in ("_pair_in", "_silhouette_in")}
+    for x0 in range(250, 380, 10):
+        for shift in (-300.0, -9.1, 0.0, 9.1):
+            det.track(img[:, x0:x0 + 30], prev, shift)
+            det.detect(img[:, x0:x0 + 30])
+    assert {k: list(getattr(blurred_border, k).signatures) for k in before} == before

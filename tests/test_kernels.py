@@ -142,7 +142,7 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     from vdock.vision import junction_kernels
     names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "band_steps", "column_band_class", "columns_class", "segment_boxes",
-                                    "levels_of", "closed_class_mask")]
+                                    "levels_of", "closed_class_mask", "_extremes_t")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     from vdock.vision import blurred_border
     # (its fits, residual and band profiles are compiled into these two, called only from them)
@@ -286,3 +286,33 @@ def test_a_class_mask_is_closed_along_rows_as_opencvs_closing_with_a_1x3_kernel(
             want = cv2.morphologyEx((lab == cid).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((1, 3), np.uint8))
             got, n = closed_class_mask(lab, cid)
             assert np.array_equal(got, want) and n == int((lab == cid).sum())
+
+
+def test_a_small_images_extremes_are_opencvs():
+    """Below ``SMALL_PX`` (a tracked window) each pixel's brightest and darkest channel come from
+    one compiled call, not OpenCV's seven: the same planes, transposed, as cv2 gives them."""
+    import cv2
+
+    from vdock.vision.kernels import SMALL_PX, _extremes_t
+
+    rng = np.random.default_rng(2)
+    for h, w in ((1, 1), (3, 7), (58, 62), (64, SMALL_PX // 64)):
+        img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        b, g, r = cv2.split(img)
+        mx, mn = _extremes_t(img)
+        assert np.array_equal(mx, cv2.transpose(cv2.max(b, cv2.max(g, r))))
+        assert np.array_equal(mn, cv2.transpose(cv2.min(b, cv2.min(g, r))))
+
+
+def test_a_colour_band_whose_bottom_third_is_black_is_no_shade():
+    """A column's colour rows lit in their top third and black (0, 0, 0) in their bottom third
+    have no shade factor to take the white back by: no class, not a division by zero (found by
+    fuzzing the detector with noise images: a ZeroDivisionError out of detect())."""
+    from vdock.config import Config
+    from vdock.vision.detector import MarkerDetector
+    from vdock.vision.kernels import column_band_class
+
+    det = MarkerDetector(Config())
+    img = np.zeros((40, 1, 3), np.uint8)
+    img[10:14] = (60, 160, 40)
+    assert column_band_class(img, 0, 0, 8, 10, 22, 24, 32, det._lut, *det._model[2:]) == 0

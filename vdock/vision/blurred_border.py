@@ -356,7 +356,7 @@ def blurred_pair(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom: floa
     r0, r1 = int(round(v_top + 0.3 * h)), int(round(v_top + 0.7 * h)) + 1
     if r0 < 0 or r1 > H:
         return None
-    s_l, s_r = min(max(u_b - u_l, 1.0), W), min(max(u_r - u_b, 1.0), W)
+    s_l, s_r = min(max(u_b - u_l, 1.0), float(W)), min(max(u_r - u_b, 1.0), float(W))  # (floats: one compilation)
     c0 = int(math.floor(u_b - min(1.75 * s_l + 10.0, reach_px)))
     c1 = int(math.ceil(u_b + min(1.75 * s_r + 10.0, reach_px))) + 1
     c0, c1 = max(c0, 0), min(c1, W)
@@ -446,7 +446,7 @@ def blurred_silhouette(img: np.ndarray, tone: np.ndarray, v_top: float, v_bottom
     if rows[:, 0].min() < 0 or rows[:, 1].max() > H:
         return None
     sgn = 1.0 if u_far > u_b else -1.0
-    s = min(max(sgn * (u_far - u_b), 1.0), W)
+    s = min(max(sgn * (u_far - u_b), 1.0), float(W))  # (a float: one compilation)
     near, far = BACKGROUND_REACH_PX, min(1.75 * s + 10.0, reach_px)
     c0 = int(math.floor(u_b - (near if sgn > 0 else far)))
     c1 = int(math.ceil(u_b + (far if sgn > 0 else near))) + 1

@@ -77,6 +77,24 @@ def _hue_lut(cfg) -> np.ndarray:
     return lut_of(configured_ranges(cfg))
 
 
+def _finite(v) -> bool:
+    """A finite real number (an int too large for a float is none)."""
+    try:
+        return not isinstance(v, (bool, np.bool_)) and math.isfinite(v)
+    except (TypeError, OverflowError):
+        return False
+
+
+def _bgr(img) -> np.ndarray:
+    """``img`` as the kernels take it: a C-ordered H x W x 3 uint8 array (a cropped view would
+    compile them anew for its layout in the first frame: 4.9 s, 46 ms from the disk cache), or a
+    ValueError saying what it was (any other type would compile them for it, then fail)."""
+    if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        got = (f"{img.dtype} array of shape {img.shape}" if isinstance(img, np.ndarray) else type(img).__name__)
+        raise ValueError(f"expected a BGR image (H x W x 3, uint8), got {got}")
+    return np.ascontiguousarray(img)
+
+
 def _mids(names: list, res: list) -> dict:
     """Each found vertex's border at its mid-row (the mean of its ends), by name."""
     return {n: 0.5 * (f.u + f.u_bottom) for n, f in zip(names, res) if f is not None}
@@ -140,12 +158,12 @@ class MarkerDetector:
 
         ``explain``: record why each candidate was rejected (``Detection.explain``) and keep the
         coarse class images (``last_masks``) for ``vdock detect --explain``."""
+        img = _bgr(img)
+        if window is not None:
+            window = tuple(window)
+            if len(window) != 4 or not all(map(_finite, window)):
+                raise ValueError(f"window must be four finite numbers (x0, y0, x1, y1), got {window!r}")
         self._why = [] if explain else None
-        if img is None or img.ndim != 3 or img.shape[2] != 3:
-            raise ValueError("expected a BGR image")
-        # the kernels are compiled for C-ordered frames: a cropped view would compile them anew
-        # for its layout in the first frame (4.9 s, 46 ms from the disk cache)
-        img = np.ascontiguousarray(img)
         H, W = img.shape[:2]
         ds = self.d.downsample
         if H < 8 * ds or W < 8 * ds:  # too small to hold the marker's bands: nothing to find
@@ -776,10 +794,12 @@ class MarkerDetector:
         with no coarse search: the same vertices as ``prev``, or None when they do not hold
         (the caller searches then).  It holds when B refines with its banding, within
         max(3 px, dl / 4) of where it is predicted, with dl within 25 % of the last."""
+        img = _bgr(img)
+        if not math.isfinite(shift_px):
+            return None
         seeds = prev.seeds
         if seeds is None:
             return None
-        img = np.ascontiguousarray(img)  # (as in detect)
         r, b = (None if s is None else shifted(s, shift_px) for s in seeds)
         det = self._refine_candidate(img, prev.kind, r, b, "L" in prev.raw, "R" in prev.raw, prev.edge_on)
         if det is None or sorted(det.raw) != sorted(prev.raw):
@@ -1004,19 +1024,14 @@ class MarkerDetector:
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:
         names = list(fits)
-        pts = []
-        for n in names:
-            f = fits[n]
-            pts.append((f.u, f.v))
-        pts.append((fits["B"].u_bottom, fits["B"].v_bottom))
-        arr = np.array(pts, np.float64).reshape(-1, 1, 2)
+        pts = [(fits[n].u, fits[n].v) for n in names] + [(fits["B"].u_bottom, fits["B"].v_bottom)]
         if self._undistort:
-            arr = cv2.undistortPoints(arr, self._K, self._dist, P=self._K)
-        arr = arr.reshape(-1, 2)
+            arr = cv2.undistortPoints(np.array(pts, np.float64).reshape(-1, 1, 2), self._K, self._dist, P=self._K)
+            pts = arr.reshape(-1, 2).tolist()
         verts = {k: None for k in ("L", "B", "R")}
         for i, n in enumerate(names):
-            verts[n] = Vertex(float(arr[i, 0]), float(arr[i, 1]))
-        b_top, b_bot = arr[names.index("B")], arr[-1]
-        dl = float(np.hypot(*(b_bot - b_top)))
+            verts[n] = Vertex(float(pts[i][0]), float(pts[i][1]))
+        b_top, b_bot = pts[names.index("B")], pts[-1]
+        dl = math.hypot(b_bot[0] - b_top[0], b_bot[1] - b_top[1])
         return Features(True, verts["L"].u if verts["L"] else None, verts["B"].u,
                         verts["R"].u if verts["R"] else None, dl, verts)

@@ -124,7 +124,7 @@ def _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, w
             top[ch] += bgr[i0 + i, col, ch]
             bot[ch] += bgr[i1 - 1 - i, col, ch]
     st, sb = top[0] + top[1] + top[2], bot[0] + bot[1] + bot[2]
-    if st <= 0.0 or abs(sb - st) < max(SHADE_MIN * st, SHADE_MIN_LEVELS * q):
+    if st <= 0.0 or sb <= 0.0 or abs(sb - st) < max(SHADE_MIN * st, SHADE_MIN_LEVELS * q):
         return 0
     rho = sb / st
     for ch in range(3):
@@ -151,6 +151,22 @@ def _differs(smx, smn, n, mx, mn, jump, slack):
             or n * ch > jump * sch + slack * n or sch > n * (jump * ch + slack))
 
 
+SMALL_PX = 16384  # coarse images up to this size take their extremes in one compiled call
+
+
+@njit(cache=True)
+def _extremes_t(bgr):
+    """Each pixel's brightest and darkest channel of ``bgr``, transposed (column-major walk)."""
+    h, w = bgr.shape[0], bgr.shape[1]
+    mx, mn = np.empty((w, h), np.uint8), np.empty((w, h), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            b, g, r = bgr[y, x, 0], bgr[y, x, 1], bgr[y, x, 2]
+            mx[x, y] = max(b, max(g, r))
+            mn[x, y] = min(b, min(g, r))
+    return mx, mn
+
+
 def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
                 white_cast_sat_max):
     """:func:`_banded_runs` of ``bgr`` (uint8 BGR), with each pixel's brightest and darkest
@@ -158,6 +174,8 @@ def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat
     which is bound by the run test's arithmetic, not by memory)."""
     if bgr.shape[0] == 0 or bgr.shape[1] == 0:  # nothing to walk (OpenCV has no planes of it)
         mx = mn = np.zeros((bgr.shape[1], bgr.shape[0]), np.uint8)
+    elif bgr.shape[0] * bgr.shape[1] <= SMALL_PX:  # (a window: OpenCV's seven calls cost more than the work)
+        mx, mn = _extremes_t(bgr)
     else:
         b, g, r = cv2.split(bgr)
         mx = cv2.transpose(cv2.max(b, cv2.max(g, r)))
@@ -291,7 +309,8 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
         _column_median(img, c, v0, v0 + q, top)
         _column_median(img, c, v1 - q, v1, bot)
         st, sb = top[0] + top[1] + top[2], bot[0] + bot[1] + bot[2]
-        if st > 0.0 and abs(sb - st) >= max(SHADE_MIN * st, SHADE_MIN_LEVELS):
+        # (no light at all in one third is no shade: a black there, and no factor to take back)
+        if st > 0.0 and sb > 0.0 and abs(sb - st) >= max(SHADE_MIN * st, SHADE_MIN_LEVELS):
             for ch in range(3):
                 w[ch] *= st / sb
             cid = band_class(k, top, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
