@@ -404,3 +404,24 @@ def test_a_silhouettes_bands_are_judged_to_end_past_the_other_panel_the_model_fo
     f = MarkerDetector(Config()).detect(_crop_in_frame("s2_with_an_edge_on_blue_strip_whose_bands_end_past_its_yellow.png",
                                                        (420, 185))).features
     assert f.B_f and abs(f.u_B - 469.23) < 0.4 and abs(f.u_R - 477.75) < 0.5
+
+
+def test_the_fits_small_solver_is_numpys_and_says_when_it_cannot():
+    """The Levenberg-Marquardt step's 3-4 parameter system is solved by plain elimination (BLAS
+    and LAPACK cost more than the work at that size): numpy's answers on random well-posed
+    systems, and False for a singular or non-finite one."""
+    from vdock.vision.blurred_border import _solve_small
+
+    rng = np.random.default_rng(4)
+    for n in (3, 4):
+        for _ in range(200):
+            a = rng.normal(size=(n, n)) + n * np.eye(n) * rng.uniform(0.1, 2)
+            b = rng.normal(size=n)
+            x = np.zeros(n)
+            assert _solve_small(np.hstack([a, b[:, None]]), n, x)
+            assert np.allclose(x, np.linalg.solve(a, b), rtol=1e-9, atol=1e-12)
+        x = np.zeros(n)
+        assert not _solve_small(np.zeros((n, n + 1)), n, x)
+        bad = np.hstack([np.eye(n), np.ones((n, 1))])
+        bad[0, 0] = np.nan
+        assert not _solve_small(bad, n, x)

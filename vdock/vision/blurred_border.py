@@ -226,6 +226,32 @@ def _workspace(n):
 
 
 @njit(cache=True)
+def _solve_small(M, n, x):
+    """Solve the n x n system in ``M``'s first n columns for its last (Gaussian elimination with
+    partial pivoting, in place) into ``x``; False when it is singular."""
+    for c in range(n):
+        piv = c
+        for r_ in range(c + 1, n):
+            if abs(M[r_, c]) > abs(M[piv, c]):
+                piv = r_
+        if M[piv, c] == 0.0 or not math.isfinite(M[piv, c]):
+            return False
+        if piv != c:
+            for k in range(c, n + 1):
+                M[c, k], M[piv, k] = M[piv, k], M[c, k]
+        for r_ in range(c + 1, n):
+            f = M[r_, c] / M[c, c]
+            for k in range(c, n + 1):
+                M[r_, k] -= f * M[c, k]
+    for c in range(n - 1, -1, -1):
+        s = M[c, n]
+        for k in range(c + 1, n):
+            s -= M[c, k] * x[k]
+        x[c] = s / M[c, c]
+    return True
+
+
+@njit(cache=True)
 def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     """Levenberg-Marquardt on the residual the best colours leave (its Jacobian by forward
     differences), from the estimates ``p0``: with ``grid``, the blur (last) tried at each of
@@ -247,22 +273,38 @@ def _fit(mode, u, ys, p0, ratio, iters=20, grid=True):
     c, step_b = _residual(mode, u, ys, p, ratio, r, ws)
     colours = ws[7].copy()
     lam = 1e-2
-    J = np.zeros((m, npar))
+    # the normal equations by plain loops (a 3-4 parameter system: BLAS's and LAPACK's calls
+    # cost more than their work)
+    J = np.zeros((npar, m))
+    Hs, g, M, step = np.zeros((npar, npar)), np.zeros(npar), np.zeros((npar, npar + 1)), np.zeros(npar)
     for _ in range(iters):
         for k in range(npar):
             q = p.copy()
             q[k] += 1e-3
             _residual(mode, u, ys, q, ratio, rq, ws)
-            J[:, k] = (rq - r) / 1e-3
-        Hs = J.T @ J
-        g = J.T @ r
+            for i in range(m):
+                J[k, i] = (rq[i] - r[i]) / 1e-3
+        for a in range(npar):
+            s = 0.0
+            for i in range(m):
+                s += J[a, i] * r[i]
+            g[a] = s
+            for b in range(a, npar):
+                s = 0.0
+                for i in range(m):
+                    s += J[a, i] * J[b, i]
+                Hs[a, b] = s
+                Hs[b, a] = s
         moved = False
-        step = np.zeros(npar)
         while lam < 1e6:
-            M = Hs.copy()
-            for k in range(npar):
-                M[k, k] += lam * (Hs[k, k] + 1e-9)
-            step = -np.linalg.solve(M, g)
+            for a in range(npar):
+                for b in range(npar):
+                    M[a, b] = Hs[a, b]
+                M[a, a] += lam * (Hs[a, a] + 1e-9)
+                M[a, npar] = -g[a]
+            if not _solve_small(M, npar, step):
+                lam *= 10.0
+                continue
             q = p + step
             q[npar - 1] = min(max(q[npar - 1], 0.0), W_MAX_PX)
             if mode == 3:
