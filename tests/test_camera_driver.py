@@ -161,3 +161,47 @@ def test_a_video_file_ignores_the_pixel_format(cfg, tmp_path):
         assert "pixel format YUYV" in cam.describe() and cam.wait_first().image.shape == (480, 640, 3)
     finally:
         cam.close()
+
+
+def _grey_sequence(tmp_path, n=5):
+    """A real capture of grey frames: a PNG sequence read with OpenCV's RGB conversion off, as a
+    monochrome camera or a GREY / Y16 pixel format delivers them."""
+    import cv2
+    import numpy as np
+    for k in range(n):
+        cv2.imwrite(str(tmp_path / f"g_{k:03d}.png"), np.full((48, 64), 100 + k, np.uint8))
+    cap = cv2.VideoCapture(str(tmp_path / "g_%03d.png"))
+    cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+    return cap
+
+
+def test_frames_that_cannot_show_colour_are_refused_by_name(tmp_path):
+    import numpy as np
+
+    from vdock.drivers.camera.opencv_camera import as_bgr
+    ok, grey = _grey_sequence(tmp_path).read()
+    assert ok and grey.shape == (48, 64)
+    img, why = as_bgr(grey)
+    assert img is None and "frames are 48x64, not colour" in why
+    img, why = as_bgr(np.zeros((48, 64, 3), np.uint16))
+    assert img is None and "uint16" in why
+    bgra = np.dstack([np.full((48, 64), c, np.uint8) for c in (10, 20, 30, 255)])
+    img, why = as_bgr(bgra)
+    assert why == "" and img.shape == (48, 64, 3) and img[0, 0].tolist() == [10, 20, 30]
+    bgr = np.zeros((48, 64, 3), np.uint8)
+    assert as_bgr(bgr)[0] is bgr
+
+
+def test_a_grey_camera_ends_its_stream_with_the_reason(cfg, tmp_path, monkeypatch):
+    """The capture thread stops at the first grey frame; wait_first and the runtime's health say why
+    (the detector would otherwise fail on the frame inside the loop)."""
+    import pytest
+
+    import vdock.drivers.camera.opencv_camera as oc
+    from vdock.drivers.interfaces import DeviceError
+    monkeypatch.setattr(oc, "_open", lambda source, c: (_grey_sequence(tmp_path), []))
+    cam = oc.OpenCVCamera(cfg.camera, str(tmp_path / "g_%03d.png"), realtime_file=False)
+    with pytest.raises(DeviceError, match="frames are 48x64, not colour"):
+        cam.wait_first(2.0)
+    assert cam.ended and cam.latest() is None
+    cam.close()

@@ -64,11 +64,14 @@ FAULTS = {
     "base standby": lambda r: (setattr(r.agx, "accept_mode_set", False), setattr(r.agx, "mode", 0)),
     "camera freezes": lambda r: setattr(r.cam, "frozen", True),
     "camera ends": lambda r: setattr(r.cam, "ended", True),
+    "camera turns grey": lambda r: (setattr(r.cam, "error", "frames are 480x640, not colour"),
+                                    setattr(r.cam, "ended", True)),  # as OpenCVCamera reports it
 }
 CAUSE = {"servo": "servo", "serial": "servo", "base feedback": "feedback silent", "base e-stop": "e-stop",
          "base fault bit": "base: fault exception; under-voltage fault", "base RC": "RC has priority",
          "base standby": "standby (control mode 0",
-         "camera freezes": "no fresh frame", "camera ends": "stream ended"}
+         "camera freezes": "no fresh frame", "camera ends": "stream ended",
+         "camera turns grey": "camera: frames are 480x640, not colour"}
 
 
 @pytest.mark.parametrize("name", list(FAULTS))

@@ -229,7 +229,7 @@ class RuntimeLoop:
                 now: float) -> str:
         rt = self.cfg.runtime
         if getattr(self.camera, "ended", False) and (frame is None or frame.seq == last_seq):
-            return "camera: stream ended"
+            return f"camera: {getattr(self.camera, 'error', '') or 'stream ended'}"
         if frame is None or now - last_fresh > rt.frame_timeout_s:
             return f"camera: no fresh frame for {1e3 * (now - last_fresh):.0f} ms"
         if getattr(self.camera, "frozen_count", 0) >= max(2, int(rt.frame_timeout_s * self.cfg.camera.fps)):

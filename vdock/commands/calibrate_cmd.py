@@ -115,20 +115,26 @@ def frames(args, cfg) -> Iterator[tuple[str, np.ndarray]]:
     from vdock.drivers.interfaces import DeviceError
     try:
         cam = OpenCVCamera(cfg.camera, str(args.camera))
+    except DeviceError as exc:
+        raise InputError(str(exc)) from None
+    try:
         last = -1
         n = 0
         t_end = time.monotonic() + 60
         while n < args.frames and time.monotonic() < t_end:
             f = cam.latest()
+            if cam.ended and (f is None or f.seq == last):
+                if cam.error:
+                    raise InputError(f"{cam.name}: {cam.error}")
+                break
             if f is not None and f.seq != last:
                 last = f.seq
                 yield f"cam{f.seq:05d}", f.image
                 n += 1
                 time.sleep(0.3)  # move the board between views
             time.sleep(0.01)
+    finally:
         cam.close()
-    except DeviceError as exc:
-        raise InputError(str(exc)) from None
 
 
 def source_files(args) -> list:

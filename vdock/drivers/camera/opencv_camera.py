@@ -14,6 +14,7 @@ import time
 from typing import Optional
 
 import cv2
+import numpy as np
 from vdock.config import CameraConfig
 from vdock.drivers.camera.controls import apply_controls, apply_format, report
 from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
@@ -36,6 +37,23 @@ def _open(source: str, cfg: CameraConfig) -> tuple[cv2.VideoCapture, list]:
     return cap, fmt
 
 
+def as_bgr(img: np.ndarray) -> tuple[Optional[np.ndarray], str]:
+    """The frame as H x W x 3 uint8 BGR, or None and why not.
+
+    A 4-channel frame (BGRA / BGRx from some pipelines) loses its alpha; a grey, 16-bit or
+    raw Bayer frame cannot show the marker's colours and is refused rather than passed on
+    for the detector to fail on.
+    """
+    if img.dtype != np.uint8:
+        return None, f"frames are {img.dtype}, not 8-bit (set the camera's pixel_format)"
+    if img.ndim == 3 and img.shape[2] == 3:
+        return img, ""
+    if img.ndim == 3 and img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2BGR), ""
+    shape = "x".join(str(n) for n in img.shape)
+    return None, f"frames are {shape}, not colour (H x W x 3 BGR; set the camera's pixel_format)"
+
+
 class OpenCVCamera(CameraSource):
     def __init__(self, cfg: CameraConfig, source: Optional[str] = None, realtime_file: bool = True):
         self.cfg = cfg
@@ -49,6 +67,7 @@ class OpenCVCamera(CameraSource):
         self._frame: Optional[StampedFrame] = None
         self._seq = 0
         self.ended = False
+        self.error = ""  # why the stream ended, where it was not the end of a file
         self.frozen_count = 0  # consecutive identical frames
         self._prev_sig: Optional[bytes] = None
         self._stop = threading.Event()
@@ -61,6 +80,10 @@ class OpenCVCamera(CameraSource):
             ok, img = self.cap.read()
             if not ok or img is None:
                 self.ended = True
+                return
+            img, why = as_bgr(img)
+            if img is None:
+                self.error, self.ended = why, True
                 return
             sig = img[::16, ::16].tobytes()
             with self._lock:
@@ -84,7 +107,7 @@ class OpenCVCamera(CameraSource):
             if self.ended:
                 break
             time.sleep(0.005)
-        raise DeviceError(self.name, "no frame")
+        raise DeviceError(self.name, self.error or "no frame")
 
     def describe(self) -> str:
         f = self.latest()
