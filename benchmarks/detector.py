@@ -66,7 +66,7 @@ def sequences(cfg: Config, n: int, length: int = 10, seed: int = 2) -> list[list
 
 def accuracy(cfg: Config, seeds: list[int]) -> None:
     """The accuracy report per seed, ideal colours and full real light; the effects one at a time."""
-    from vdock.sim.accuracy import evaluate
+    from vdock.sim.accuracy import evaluate, recall_by_size
     from vdock.sim.real_light import EFFECTS
 
     keys = ("B_rate", "L_rate", "R_rate", "u_B_err_median_px", "u_B_err_p95_px", "dl_rel_err_median", "swaps",
@@ -74,10 +74,16 @@ def accuracy(cfg: Config, seeds: list[int]) -> None:
     print("accuracy, 300 seeded views per seed (targets: B 0.98, L/R 0.95, u_B 0.2/0.6 px, dl 0.01, 0 swaps, "
           "false B 0.01)")
     print("  light  seed   " + "  ".join(f"{k:>17s}" for k in keys))
+    real = []
     for light in (0.0, 1.0):
         for sd in seeds:
-            r = evaluate(cfg, 300, sd, light=light).report()
+            sc = evaluate(cfg, 300, sd, light=light)
+            r = sc.report()
             print(f"  {light:4.1f}  {sd:4d}   " + "  ".join(f"{r[k]:17.4g}" for k in keys))
+            if light > 0:
+                real.append(sc)
+    print("  real light, B found / visible by apparent size (the border line's length down, the wider panel across):")
+    print(recall_by_size(real))
     print("  real light one group of effects at a time, seed 0:")
     for eff in sorted(EFFECTS):
         r = evaluate(cfg, 300, 0, light=1.0, effects=frozenset([eff])).report()

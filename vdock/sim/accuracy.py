@@ -111,6 +111,7 @@ class Score:
     u_lr_err: list = field(default_factory=list)
     dl_rel_err: list = field(default_factory=list)
     misses: list = field(default_factory=list)  # (index, what) for inspection
+    b_sizes: list = field(default_factory=list)  # (dl px, widest panel px, found) of each visible B
 
     def add(self, i: int, v: View, f: Features) -> None:
         self.views += 1
@@ -121,6 +122,8 @@ class Score:
         t = v.truth
         if v.b_visible:
             self.b_visible += 1
+            widths = [abs(p.u - t.u_B) for p in (t.vertices.get("L"), t.vertices.get("R")) if p is not None]
+            self.b_sizes.append((float(t.dl), max(widths, default=0.0), bool(f.B_f)))
             if f.B_f:
                 self.b_found += 1
                 self.u_b_err.append(abs(f.u_B - t.u_B))
@@ -169,3 +172,34 @@ def evaluate(cfg: Config, n: int = 300, seed: int = 0, detector=None, light: flo
     for i, v in enumerate(sample_views(cfg, n, seed, light=light, effects=effects)):
         sc.add(i, v, det.detect(v.image).features)
     return sc
+
+
+DL_BINS_PX = (8.0, 12.0, 16.0, 24.0, 48.0)
+PANEL_BINS_PX = (0.0, 3.0, 6.0, 12.0, 24.0)
+
+
+def recall_by_size(scores: list[Score]) -> str:
+    """B found / visible by the marker's apparent size: the border line's length (dl) down the
+    rows, the wider panel's width (B to L or R) across, over ``scores`` together. Where the misses
+    lie says what kind they are: far views, or a panel seen nearly edge-on, or neither."""
+    def label(bins: tuple, k: int) -> str:
+        return f"{bins[k]:g}-{bins[k + 1]:g}" if k + 1 < len(bins) else f">={bins[k]:g}"
+
+    def index(bins: tuple, x: float) -> int:
+        return max(k for k in range(len(bins)) if x >= bins[k])
+
+    cells: dict = {}
+    for sc in scores:
+        for dl, wide, found in sc.b_sizes:
+            c = cells.setdefault((index(DL_BINS_PX, dl), index(PANEL_BINS_PX, wide)), [0, 0])
+            c[0] += found
+            c[1] += 1
+    head = "  dl px \\ panel px " + "".join(f"{label(PANEL_BINS_PX, j):>12s}" for j in range(len(PANEL_BINS_PX)))
+    lines = [head]
+    for i in range(len(DL_BINS_PX)):
+        row = []
+        for j in range(len(PANEL_BINS_PX)):
+            found, seen = cells.get((i, j), (0, 0))
+            row.append(f"{f'{found}/{seen}' if seen else '-':>12s}")
+        lines.append(f"  {label(DL_BINS_PX, i):>18s} " + "".join(row))
+    return "\n".join(lines)
