@@ -1,6 +1,34 @@
+import os
+import sys
+from pathlib import Path
+
 import pytest
 
 from vdock.config import Config
+
+
+def _numba_cache_per_worker() -> None:
+    """Under pytest-xdist, numba's on-disk cache in a folder of each worker's own (below
+    ``.pytest_cache/numba/``, or below NUMBA_CACHE_DIR if that is set), for the worker and the
+    vdock processes its tests start (they inherit the environment).  Numba writes an entry as
+    two files, the index (signature -> data file) and the data, each replaced atomically but
+    not together: two processes saving overloads of one function for different signatures at
+    once can leave the index naming a data file that holds the other signature's code, which a
+    later load takes without checking (numba 0.68's IndexDataCacheFile.save and load).  One
+    worker's tests run one at a time, as a serial run's do.  A cold cache costs no more so
+    (the suite on 2 cores: 310 s, 306 s with one shared cache).  Set before any kernel module
+    is imported: numba picks the cache's place when a function is decorated."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if not worker:
+        return
+    base = os.environ.get("NUMBA_CACHE_DIR") or Path(__file__).resolve().parents[1] / ".pytest_cache" / "numba"
+    os.environ["NUMBA_CACHE_DIR"] = str(Path(base) / worker)
+    if "numba" in sys.modules:  # imported by a plugin already: read the environment again
+        from numba.core import config as numba_config
+        numba_config.reload_config()
+
+
+_numba_cache_per_worker()
 
 
 @pytest.fixture
