@@ -22,12 +22,35 @@ def _png(data: bytes) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
 
 
-def _zero_within(world, t0: float, limit_s: float = 1.0):
-    while time.monotonic() - t0 < limit_s:
+def _stop_latency(page, world, button: str, wait_s: float = 10.0):
+    """Click ``button`` and return the seconds from its press (the click event in the page,
+    Date.now) to the base's command first being (0, 0) in the world after it (stamped by
+    time.time() when the command is set: the same clock), or None if no zero command came within
+    ``wait_s``.  What Playwright spends driving the click (actionability checks, round trips to
+    the browser) is not the console's: timed from before ``page.click``, the stop took 223 ms
+    once with the suite on both cores (pytest-xdist)."""
+    zeros = []
+
+    def command(v_cm_s, w_rad_s, _command=world.command):
+        _command(v_cm_s, w_rad_s)
         if world.cmd_v == 0.0 and world.cmd_w == 0.0:
-            return time.monotonic() - t0
-        time.sleep(0.0005)
-    return None
+            zeros.append(time.time())
+
+    page.evaluate("""(id) => document.addEventListener("click", (e) => {
+        if (e.target.id === id) window.pressedAt = Date.now(); }, {capture: true})""", button.lstrip("#"))
+    world.command = command
+    try:
+        page.click(button)
+        pressed = page.evaluate("window.pressedAt") / 1000.0  # whole ms, at or before the press
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            after = [z for z in zeros if z >= pressed]
+            if after:
+                return after[0] - pressed
+            time.sleep(0.01)
+        return None
+    finally:
+        del world.command  # the World's own method again
 
 
 def test_console_docks_and_stops_in_headless_chromium():
@@ -58,9 +81,7 @@ def test_console_docks_and_stops_in_headless_chromium():
             expect(state).to_have_text("Adistance", timeout=30000)
             expect(page.locator("#btn-cancel")).to_be_enabled()
             assert s.world.cmd_v > 0
-            t = time.monotonic()
-            page.click("#btn-stop")
-            dt = _zero_within(s.world, t)
+            dt = _stop_latency(page, s.world, "#btn-stop")
             assert dt is not None and dt <= 0.2, dt
             expect(state).to_have_text("Stopped", timeout=5000)
             expect(page.locator("#cmd-v")).to_have_text("0.0")
