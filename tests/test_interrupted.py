@@ -256,3 +256,19 @@ def test_ctrl_c_two_compiled_calls_deep_is_an_interrupt_too():
         raise SystemError("outer") from ValueError("not a Ctrl-C")
     except SystemError as exc:
         assert not is_ctrl_c(exc)
+
+
+def test_ctrl_c_any_number_of_compiled_calls_deep_is_an_interrupt():
+    """Under the suite's parallel load a Ctrl-C came out as 19 nested SystemErrors (numba boxing a
+    returned tuple), a traceback where 8 levels were followed; a chain that loops is no Ctrl-C."""
+    from vdock.errors import is_ctrl_c
+
+    exc: BaseException = KeyboardInterrupt()
+    for k in range(19):
+        outer = SystemError(f"CPUDispatcher(<function f{k}>) returned a result with an exception set")
+        outer.__cause__ = exc
+        exc = outer
+    assert is_ctrl_c(exc)
+    a, b = SystemError("a"), SystemError("b")
+    a.__cause__, b.__cause__ = b, a
+    assert not is_ctrl_c(a)

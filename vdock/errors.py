@@ -49,12 +49,15 @@ class Interrupted(VdockError):
 def is_ctrl_c(exc: Optional[BaseException]) -> bool:
     """Ctrl-C, also as the SystemError a compiled (numba) function returns when the signal
     arrives inside it ("returned a result with an exception set", caused by the KeyboardInterrupt),
-    however many compiled calls deep (each wraps the one inside it)."""
-    for _ in range(8):
+    however many compiled calls deep (each wraps the one inside it: a Ctrl-C while numba boxed a
+    returned tuple came out 19 deep under the test suite's load, past the 8 once followed)."""
+    seen: set = set()
+    while exc is not None and id(exc) not in seen:  # (a chain that loops back is no Ctrl-C)
         if isinstance(exc, KeyboardInterrupt):
             return True
         if not isinstance(exc, SystemError):
             return False
+        seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
     return False
 

@@ -127,6 +127,9 @@ def panorama(cfg: Config, seed: int, clutter: int = 60, distractors: bool = True
     return img
 
 
+_warm = False  # the raster kernels are loaded in this process
+
+
 class Renderer:
     """Renders frames of the marker from a robot pose.  One instance per scene (seed)."""
 
@@ -154,6 +157,13 @@ class Renderer:
                 Quad(p, 0, L, z_bot, z_col0, _bgr(c.white)),
             ])
             self._back[p.name] = Side([Quad(p, 0, L, z_bot, z_top, _bgr(c.back))])
+        global _warm
+        if not _warm:
+            # load the raster kernels now, by drawing the marker once, not when it first comes into
+            # view mid-run: a Ctrl-C that lands while llvmlite loads them from the cache (inside
+            # its C callback) killed `vdock sim` with SIGSEGV once, under the test suite's load
+            _warm = True
+            self._layers(0.0, -100.0, math.pi / 2, 0.0, True)
 
     # ------------------------------------------------------------------ geometry
     def _to_camera(self, pose: CameraPose, pts: np.ndarray) -> np.ndarray:
