@@ -32,10 +32,9 @@ from vdock.config import Config
 from vdock.features import Features, Vertex
 from vdock.geometry import distort_normalized
 from vdock.vision.blurred_border import (BLUR_MIN_PX, FIT_RMS_MAX, PANEL_OVER_SEGMENT, SILHOUETTE_BLUR_MAX_PX,
-                                          blurred_pair,
-                                          blurred_silhouette)
+                                          blurred_pair, blurred_silhouette)
 from vdock.vision.colour_adapt import configured_ranges, lut_of
-from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, median, seeds_from_fits, shifted
+from vdock.vision.junctions import JunctionJob, JunctionRefiner, Segment, VertexFit, seeds_from_fits, shifted
 from vdock.vision.kernels import (band_class, band_steps, banded_runs, class_beside, colour_beside, column_band_class,
                                   closed_class_mask, columns_class, grow_piece, levels_of,
                                   segment_boxes, warm_up)
