@@ -140,9 +140,9 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     cfg = Config()
     det = MarkerDetector(cfg)
     from vdock.vision import junction_kernels
-    names = [(kernels, k) for k in ("_banded_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
+    names = [(kernels, k) for k in ("_run_codes", "_judge_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "band_steps", "column_band_class", "columns_class", "segment_boxes",
-                                    "levels_of", "closed_class_mask", "_extremes_t")]
+                                    "levels_of", "closed_class_mask", "_extremes")]
     names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
     from vdock.vision import blurred_border
     # (its fits, residual and band profiles are compiled into these two, called only from them)
@@ -290,18 +290,18 @@ def test_a_class_mask_is_closed_along_rows_as_opencvs_closing_with_a_1x3_kernel(
 
 def test_a_small_images_extremes_are_opencvs():
     """Below ``SMALL_PX`` (a tracked window) each pixel's brightest and darkest channel come from
-    one compiled call, not OpenCV's seven: the same planes, transposed, as cv2 gives them."""
+    one compiled call, not OpenCV's seven: the same planes as cv2 gives them."""
     import cv2
 
-    from vdock.vision.kernels import SMALL_PX, _extremes_t
+    from vdock.vision.kernels import SMALL_PX, _extremes
 
     rng = np.random.default_rng(2)
     for h, w in ((1, 1), (3, 7), (58, 62), (64, SMALL_PX // 64)):
         img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
         b, g, r = cv2.split(img)
-        mx, mn = _extremes_t(img)
-        assert np.array_equal(mx, cv2.transpose(cv2.max(b, cv2.max(g, r))))
-        assert np.array_equal(mn, cv2.transpose(cv2.min(b, cv2.min(g, r))))
+        mx, mn = _extremes(img)
+        assert np.array_equal(mx, cv2.max(b, cv2.max(g, r)))
+        assert np.array_equal(mn, cv2.min(b, cv2.min(g, r)))
 
 
 def test_a_colour_band_whose_bottom_third_is_black_is_no_shade():
@@ -316,3 +316,53 @@ def test_a_colour_band_whose_bottom_third_is_black_is_no_shade():
     img = np.zeros((40, 1, 3), np.uint8)
     img[10:14] = (60, 160, 40)
     assert column_band_class(img, 0, 0, 8, 10, 22, 24, 32, det._lut, *det._model[2:]) == 0
+
+
+def _runs_by_column_walk(mx: np.ndarray, mn: np.ndarray, chroma_min: float, jump: float) -> np.ndarray:
+    """The run codes of kernels._run_codes, by the plain column walk it replaced (float64): down
+    each column, a run goes on while a pixel is chromatic and within ``jump`` of the run's mean."""
+    H, W = mx.shape
+    slack = 2.0 * chroma_min
+    codes = np.zeros((H, W), np.uint8)
+    for c in range(W):
+        n = 0
+        for r in range(H):
+            a, b = float(mx[r, c]), float(mn[r, c])
+            if a - b < chroma_min:
+                n = 0
+                continue
+            if n:
+                sa, sb = smx / n, smn / n
+                if not (a > jump * sa + 0.25 * slack or sa > jump * a + 0.25 * slack or b > jump * sb + slack
+                        or sb > jump * b + slack or a - b > jump * (sa - sb) + slack
+                        or sa - sb > jump * (a - b) + slack):
+                    codes[r, c] = 1
+                    smx, smn, n = smx + a, smn + b, n + 1
+                    continue
+            codes[r, c] = 2
+            smx, smn, n = a, b, 1
+    return codes
+
+
+def test_runs_split_where_the_column_walk_splits_them():
+    """The row-wise, branch-free run test (float32, eight columns an instruction) splits the
+    columns of a real-light frame where a plain float64 walk down each column does: a channel
+    extreme or the chroma leaving the run's mean by the jump factor, or a grey pixel."""
+    import cv2
+
+    from vdock.config import Config
+    from vdock.sim.real_light import SiteCamera
+    from vdock.sim.renderer import Renderer
+    from vdock.vision.kernels import _run_codes
+
+    cfg = Config()
+    site = SiteCamera.of(cfg, 3, 1.0)
+    img = Renderer(site.cfg, seed=3, clutter=180).render(20.0, -120.0, 1.75, 0.0, light=site.light)
+    small = cv2.resize(img, (157, 118), interpolation=cv2.INTER_AREA)  # (not a multiple of 8 wide)
+    mx, mn = small.max(axis=2), small.min(axis=2)
+    want = _runs_by_column_walk(mx, mn, 8.0, 1.35)
+    got = _run_codes(mx, mn, 8.0, 1.35, 16.0)
+    assert got.shape == (118, 160) and (got[:, 157:] == 1).all()  # rows padded with runs that go on
+    assert (want == 2).sum() > 500  # many runs, not a blank frame
+    # (float32 may round a product at a tie the other way: 2 pixels of 15 million on 200 frames)
+    assert (got[:, :157] != want).sum() <= 1

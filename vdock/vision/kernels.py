@@ -97,11 +97,11 @@ SHADE_MIN_LEVELS = 15.0  # ... and in levels, summed over the channels: above a 
 
 
 @njit(cache=True)
-def _ends_differ(mx_t, mn_t, col, i0, i1):
+def _ends_differ(mx, mn, col, i0, i1):
     """A cheap first look for :func:`_across_a_shade`: do the brightest plus darkest channels of
     the run's first two interior rows and its last two differ by half ``SHADE_MIN`` or more?"""
-    a = float(mx_t[col, i0]) + float(mx_t[col, i0 + 1]) + float(mn_t[col, i0]) + float(mn_t[col, i0 + 1])
-    b = float(mx_t[col, i1 - 1]) + float(mx_t[col, i1 - 2]) + float(mn_t[col, i1 - 1]) + float(mn_t[col, i1 - 2])
+    a = float(mx[i0, col]) + float(mx[i0 + 1, col]) + float(mn[i0, col]) + float(mn[i0 + 1, col])
+    b = float(mx[i1 - 1, col]) + float(mx[i1 - 2, col]) + float(mn[i1 - 1, col]) + float(mn[i1 - 2, col])
     return abs(a - b) >= 0.5 * SHADE_MIN * max(a, b)
 
 
@@ -138,66 +138,115 @@ def _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, w
     return cid
 
 
-@njit(cache=True)
-def _differs(smx, smn, n, mx, mn, jump, slack):
-    """Has a pixel's brightest (``mx``) or darkest (``mn``) channel, or its chroma (mx - mn), left
-    the run's mean (``smx`` / n, ``smn`` / n: the run's sums over its ``n`` pixels) by a factor
-    ``jump``, plus ``slack`` levels of noise on the small darkest channel of a saturated colour?
-    The chroma splits a tinted black ink from a dark, faded ink of about its brightness.  Tested
-    multiplied through by n: no division in the column walk's dependency chain."""
-    ch, sch = mx - mn, smx - smn
-    return (n * mx > jump * smx + 0.25 * slack * n or smx > n * (jump * mx + 0.25 * slack)
-            or n * mn > jump * smn + slack * n or smn > n * (jump * mn + slack)
-            or n * ch > jump * sch + slack * n or sch > n * (jump * ch + slack))
-
-
 SMALL_PX = 16384  # coarse images up to this size take their extremes in one compiled call
+_ONES = np.uint64(0x0101010101010101)  # eight run codes of 1 (the run goes on), read as one word
 
 
 @njit(cache=True)
-def _extremes_t(bgr):
-    """Each pixel's brightest and darkest channel of ``bgr``, transposed (column-major walk)."""
+def _extremes(bgr):
+    """Each pixel's brightest and darkest channel of ``bgr``."""
     h, w = bgr.shape[0], bgr.shape[1]
-    mx, mn = np.empty((w, h), np.uint8), np.empty((w, h), np.uint8)
+    mx, mn = np.empty((h, w), np.uint8), np.empty((h, w), np.uint8)
     for y in range(h):
         for x in range(w):
             b, g, r = bgr[y, x, 0], bgr[y, x, 1], bgr[y, x, 2]
-            mx[x, y] = max(b, max(g, r))
-            mn[x, y] = min(b, min(g, r))
+            mx[y, x] = max(b, max(g, r))
+            mn[y, x] = min(b, min(g, r))
     return mx, mn
 
 
 def banded_runs(bgr, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
                 white_cast_sat_max):
-    """:func:`_banded_runs` of ``bgr`` (uint8 BGR), with each pixel's brightest and darkest
-    channel taken first by OpenCV, column by column as the walk goes (a tenth of the walk's time,
-    which is bound by the run test's arithmetic, not by memory)."""
+    """The colour classes (1-4) of the pixels of ``bgr`` (uint8 BGR) whose vertical run has the
+    marker's banding, 0 elsewhere; with, at those pixels, the black (``kref``) and white
+    (``wref``) references the run was judged against.
+
+    A run is a vertical stretch of chromatic pixels (max - min channel >= ``chroma_min``) whose
+    brightest and darkest channels and chroma stay within a factor ``jump`` of the run's mean
+    (:func:`_run_codes`): black ink, the colour and a tinted white split there even when the
+    light makes all three chromatic.  Each run is then judged by :func:`_judge_runs`.  Each
+    pixel's brightest and darkest channel are taken first, by OpenCV on a frame, in one compiled
+    call on a tracked window (OpenCV's seven calls cost more than the work there)."""
+    bgr = np.ascontiguousarray(bgr)
     if bgr.shape[0] == 0 or bgr.shape[1] == 0:  # nothing to walk (OpenCV has no planes of it)
-        mx = mn = np.zeros((bgr.shape[1], bgr.shape[0]), np.uint8)
-    elif bgr.shape[0] * bgr.shape[1] <= SMALL_PX:  # (a window: OpenCV's seven calls cost more than the work)
-        mx, mn = _extremes_t(bgr)
+        mx = mn = np.zeros(bgr.shape[:2], np.uint8)
+    elif bgr.shape[0] * bgr.shape[1] <= SMALL_PX:
+        mx, mn = _extremes(bgr)
     else:
         b, g, r = cv2.split(bgr)
-        mx = cv2.transpose(cv2.max(b, cv2.max(g, r)))
-        mn = cv2.transpose(cv2.min(b, cv2.min(g, r)))
-    return _banded_runs(bgr, mx, mn, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
-                        white_cast_sat_max)
+        mx = cv2.max(b, cv2.max(g, r))
+        mn = cv2.min(b, cv2.min(g, r))
+    codes = _run_codes(mx, mn, chroma_min, jump, 2.0 * chroma_min)
+    return _judge_runs(bgr, mx, mn, codes, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                       white_cast_sat_max)
 
 
 @njit(cache=True)
-def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k, white_k, sat_min, white_sat_max,
-                 white_cast_sat_max):
-    """The colour classes (1-4) of the pixels whose vertical run has the marker's banding, 0
-    elsewhere; with, at those pixels, the black (``kref``) and white (``wref``) references the
-    run was judged against.
+def _run_codes(mx, mn, chroma_min, jump, slack):
+    """Each pixel's place in its column's run: 0 not in a run (grey), 1 the run above goes on
+    through it, 2 a run starts at it; ``mx`` and ``mn`` are each pixel's brightest and darkest
+    channel.  Rows padded to a multiple of 8 columns with 1.
 
-    A run is a vertical stretch of chromatic pixels (max - min channel >= ``chroma_min``)
-    whose brightest and darkest channels and chroma stay within a factor ``jump`` of the run's mean: black ink, the colour and a tinted white split there even when the light makes
-    all three chromatic.  A run of 2 rows or more, ending inside the image, is judged by
+    A pixel ends the run above it when it is grey or when its brightest or darkest channel, or
+    its chroma (mx - mn), has left the run's mean by a factor ``jump``, plus ``slack`` levels of
+    noise on the small darkest channel of a saturated colour (a quarter of it on the brightest):
+    the chroma splits a tinted black ink from a dark, faded ink of about its brightness.  Tested
+    multiplied through by the run's length n, no division.
+
+    Row by row, all columns at once with no branch, so that the compiler runs eight columns in
+    one instruction: each column's run sums are the state, carried down.  In float32, whose sums
+    of levels are exact up to 2^24 (65,000 rows) and whose products round at 2^-24: the column
+    walk in float64 this replaced (2.3x slower) gave the same runs in all but 2 of 15 million
+    pixels of 200 real-light frames, and the same classes in all."""
+    H, W = mx.shape
+    smx = np.zeros(W, np.float32)
+    smn = np.zeros(W, np.float32)
+    cnt = np.zeros(W, np.float32)
+    codes = np.ones((H, (W + 7) // 8 * 8), np.uint8)
+    jump = np.float32(jump)
+    slack = np.float32(slack)
+    slack4 = np.float32(0.25) * slack
+    cmin = np.float32(chroma_min)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    for r in range(H):
+        mxr = mx[r]
+        mnr = mn[r]
+        cr = codes[r]
+        for c in range(W):
+            a = np.float32(mxr[c])
+            b = np.float32(mnr[c])
+            n = cnt[c]
+            sa = smx[c]
+            sb = smn[c]
+            ch = a - b
+            sch = sa - sb
+            differs = ((n * a > jump * sa + slack4 * n) | (sa > n * (jump * a + slack4))
+                       | (n * b > jump * sb + slack * n) | (sb > n * (jump * b + slack))
+                       | (n * ch > jump * sch + slack * n) | (sch > n * (jump * ch + slack)))
+            chromatic = ch >= cmin
+            on = chromatic & (n > zero) & (~differs)
+            smx[c] = sa + a if on else a
+            smn[c] = sb + b if on else b
+            cnt[c] = n + one if on else (one if chromatic else zero)
+            cr[c] = 1 if on else (2 if chromatic else 0)
+    return codes
+
+
+@njit(cache=True)
+def _judge_runs(bgr, mx, mn, codes, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                white_cast_sat_max):
+    """The classes and references of :func:`banded_runs` from the run codes of
+    :func:`_run_codes`.  A run of 2 rows or more, ending inside the image, is judged by
     :func:`band_class` on its interior mean, the pixel above it and the pixel below it (one row
     further out for runs of 3 rows or more, past their anti-aliased ends); failing that, a run
     of ``SHADE_RUN_MIN`` interior rows or more whose black is darker than it and whose ends
-    differ in light is judged as under a shade's edge (:func:`_across_a_shade`)."""
+    differ in light is judged as under a shade's edge (:func:`_across_a_shade`).
+
+    Row by row, in step with the codes: a run is judged at the row that ends it, so a column's
+    runs in order from the top (a run's anti-aliased end row taken into the band may relabel the
+    run before it), and its channel sums are each column's running sums now less those at the
+    run's start (exact, in integers)."""
     H, W = bgr.shape[0], bgr.shape[1]
     lab = np.zeros((H, W), np.uint8)
     kref = np.zeros((H, W, 3), np.uint8)
@@ -205,80 +254,82 @@ def _banded_runs(bgr, mx_t, mn_t, lut, chroma_min, jump, black_k, black_white_k,
     kk = np.zeros(3)
     ww = np.zeros(3)
     cc = np.zeros(3)
-    slack = 2.0 * chroma_min
-    for col in range(W):
-        r = 0
-        while r < H:
-            mx0 = float(mx_t[col, r])  # the pixel's brightest and darkest channel (transposed)
-            mn0 = float(mn_t[col, r])
-            if mx0 - mn0 < chroma_min:
-                r += 1
+    start = np.full(W, -1, np.int64)  # the row each column's run started at, -1 none
+    words = codes.view(np.uint64)
+    flat = bgr.reshape(H, 3 * W)
+    acc = np.zeros(3 * W, np.int32)  # each column's channel sums over the rows above r
+    at_start = np.zeros(3 * W, np.int32)  # ... over the rows above its run's start
+    for r in range(H):
+        cr = codes[r]
+        wr = words[r]
+        for q in range(wr.shape[0]):
+            if wr[q] == _ONES:  # eight columns whose runs all go on
                 continue
-            s = r
-            # the run's channel sums, in integers (exact; a float sum's latency chain was a
-            # seventh of the kernel's time, where the walk itself is most of it)
-            sb, sg, sr = np.int64(bgr[r, col, 0]), np.int64(bgr[r, col, 1]), np.int64(bgr[r, col, 2])
-            r += 1
-            while r < H:
-                mx1 = float(mx_t[col, r])
-                mn1 = float(mn_t[col, r])
-                # the reference is the run's mean (mx0, mn0 are its sums over r - s pixels)
-                if mx1 - mn1 < chroma_min or _differs(mx0, mn0, float(r - s), mx1, mn1, jump, slack):
-                    break
-                mx0 += mx1
-                mn0 += mn1
-                sb += bgr[r, col, 0]
-                sg += bgr[r, col, 1]
-                sr += bgr[r, col, 2]
-                r += 1
-            e = r
-            ln = e - s
-            if ln < 2:
-                continue
-            k = 1 if ln >= 3 else 0
-            ra, rb = s - 1 - k, e + k
-            if ra < 0 or rb >= H:
-                continue
-            i0, i1 = s + k, e - k
-            # the references: two rows of each band where the image has them (one noisy pixel
-            # must not decide a column)
-            ra2 = ra - 1 if ra >= 1 else ra
-            rb2 = rb + 1 if rb + 1 < H else rb
-            if k == 1:  # the interior's sums: without the run's end rows
-                sb -= np.int64(bgr[s, col, 0]) + np.int64(bgr[e - 1, col, 0])
-                sg -= np.int64(bgr[s, col, 1]) + np.int64(bgr[e - 1, col, 1])
-                sr -= np.int64(bgr[s, col, 2]) + np.int64(bgr[e - 1, col, 2])
-            cc[0], cc[1], cc[2] = float(sb) / (i1 - i0), float(sg) / (i1 - i0), float(sr) / (i1 - i0)
-            for ch in range(3):
-                kk[ch] = 0.5 * (float(bgr[ra, col, ch]) + float(bgr[ra2, col, ch]))
-                ww[ch] = 0.5 * (float(bgr[rb, col, ch]) + float(bgr[rb2, col, ch]))
-            # (a 2-row run's black is its neighbour row, often mixed with the colour: no grey test)
-            cid = band_class(kk, cc, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
-                             white_cast_sat_max, 0.6 if k == 1 else 9.0)
-            if cid == 0 and i1 - i0 >= SHADE_RUN_MIN and max(kk[0], max(kk[1], kk[2])) < black_k * max(
-                    cc[0], max(cc[1], cc[2])) and _ends_differ(mx_t, mn_t, col, i0, i1):
-                cid = _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, white_k, sat_min,
-                                      white_sat_max, white_cast_sat_max)
-            if cid and k == 1:
-                # an anti-aliased end row that is mostly colour belongs to the band (as with a
-                # class image: the segment's first and last rows are the ones more than half
-                # covered): the brightest channel says how much black, the darkest how much white
-                kmx, cmx = max(kk[0], max(kk[1], kk[2])), max(cc[0], max(cc[1], cc[2]))
-                wmn, cmn = min(ww[0], min(ww[1], ww[2])), min(cc[0], min(cc[1], cc[2]))
-                pa = bgr[s - 1, col]
-                pb = bgr[e, col]
-                fa = (max(float(pa[0]), max(float(pa[1]), float(pa[2]))) - kmx) / max(cmx - kmx, 1.0)
-                fb = (wmn - min(float(pb[0]), min(float(pb[1]), float(pb[2])))) / max(wmn - cmn, 1.0)
-                if fa > 0.5:
-                    s -= 1
-                if fb > 0.5:
-                    e += 1
-            if cid:
-                for i in range(s, e):
-                    lab[i, col] = cid
-                    for ch in range(3):
-                        kref[i, col, ch] = np.uint8(kk[ch] + 0.5)
-                        wref[i, col, ch] = np.uint8(ww[ch] + 0.5)
+            for col in range(8 * q, min(8 * q + 8, W)):
+                code = cr[col]
+                if code == 1:
+                    continue
+                s = start[col]
+                j = 3 * col
+                s0, s1, s2 = at_start[j], at_start[j + 1], at_start[j + 2]
+                if code == 2:
+                    start[col] = r
+                    at_start[j], at_start[j + 1], at_start[j + 2] = acc[j], acc[j + 1], acc[j + 2]
+                else:
+                    start[col] = -1
+                e = r
+                if s < 0 or e - s < 2:
+                    continue
+                k = 1 if e - s >= 3 else 0
+                ra, rb = s - 1 - k, e + k
+                if ra < 0 or rb >= H:
+                    continue
+                i0, i1 = s + k, e - k
+                # the references: two rows of each band where the image has them (one noisy
+                # pixel must not decide a column)
+                ra2 = ra - 1 if ra >= 1 else ra
+                rb2 = rb + 1 if rb + 1 < H else rb
+                sb = np.int64(acc[j] - s0)
+                sg = np.int64(acc[j + 1] - s1)
+                sr = np.int64(acc[j + 2] - s2)
+                if k == 1:  # the interior's sums: without the run's end rows
+                    sb -= np.int64(bgr[s, col, 0]) + np.int64(bgr[e - 1, col, 0])
+                    sg -= np.int64(bgr[s, col, 1]) + np.int64(bgr[e - 1, col, 1])
+                    sr -= np.int64(bgr[s, col, 2]) + np.int64(bgr[e - 1, col, 2])
+                cc[0], cc[1], cc[2] = float(sb) / (i1 - i0), float(sg) / (i1 - i0), float(sr) / (i1 - i0)
+                for ch in range(3):
+                    kk[ch] = 0.5 * (float(bgr[ra, col, ch]) + float(bgr[ra2, col, ch]))
+                    ww[ch] = 0.5 * (float(bgr[rb, col, ch]) + float(bgr[rb2, col, ch]))
+                # (a 2-row run's black is its neighbour row, often mixed with the colour: no grey test)
+                cid = band_class(kk, cc, ww, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                                 white_cast_sat_max, 0.6 if k == 1 else 9.0)
+                if cid == 0 and i1 - i0 >= SHADE_RUN_MIN and max(kk[0], max(kk[1], kk[2])) < black_k * max(
+                        cc[0], max(cc[1], cc[2])) and _ends_differ(mx, mn, col, i0, i1):
+                    cid = _across_a_shade(bgr, col, i0, i1, kk, ww, cc, lut, black_k, black_white_k, white_k,
+                                          sat_min, white_sat_max, white_cast_sat_max)
+                if cid and k == 1:
+                    # an anti-aliased end row that is mostly colour belongs to the band (as with a
+                    # class image: the segment's first and last rows are the ones more than half
+                    # covered): the brightest channel says how much black, the darkest how much white
+                    kmx, cmx = max(kk[0], max(kk[1], kk[2])), max(cc[0], max(cc[1], cc[2]))
+                    wmn, cmn = min(ww[0], min(ww[1], ww[2])), min(cc[0], min(cc[1], cc[2]))
+                    pa = bgr[s - 1, col]
+                    pb = bgr[e, col]
+                    fa = (max(float(pa[0]), max(float(pa[1]), float(pa[2]))) - kmx) / max(cmx - kmx, 1.0)
+                    fb = (wmn - min(float(pb[0]), min(float(pb[1]), float(pb[2])))) / max(wmn - cmn, 1.0)
+                    if fa > 0.5:
+                        s -= 1
+                    if fb > 0.5:
+                        e += 1
+                if cid:
+                    for i in range(s, e):
+                        lab[i, col] = cid
+                        for ch in range(3):
+                            kref[i, col, ch] = np.uint8(kk[ch] + 0.5)
+                            wref[i, col, ch] = np.uint8(ww[ch] + 0.5)
+        row = flat[r]
+        for j in range(3 * W):
+            acc[j] += row[j]
     return lab, kref, wref
 
 
@@ -568,13 +619,19 @@ def closed_class_mask(lab, cid):
     segment in two), as OpenCV's MORPH_CLOSE with a 1 x 3 kernel gives it; and their number
     before the closing."""
     H, W = lab.shape
-    out = np.zeros((H, W), np.uint8)
+    out = np.empty((H, W), np.uint8)
     n = 0
     for y in range(H):
+        # (branch-free, so compiled to vector instructions: most rows have none of the class,
+        # and the closing below is then skipped; two class masks of a frame 130 -> 40 us)
+        m = 0
         for x in range(W):
-            if lab[y, x] == cid:
-                out[y, x] = 1
-                n += 1
+            v = np.uint8(1) if lab[y, x] == cid else np.uint8(0)
+            out[y, x] = v
+            m += v
+        if m == 0:
+            continue
+        n += m
         # a pixel is set after the closing when it is set, or lies in a gap of 1 or 2 pixels
         # between two set pixels of its row (its dilation and erosion by 3 pixels), or is the
         # row's end pixel next to a set one (outside the image the erosion sees no gap)
