@@ -92,3 +92,23 @@ def test_the_outcome_map_shows_the_runs_that_raised(cfg, tmp_path):
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
     other = outcome_groups([failed_run(0, 1, {}, "some_new_reason")])
     assert [label for label, _, _ in other] == ["other (1)"]
+
+
+def test_a_rendered_eval_loads_the_kernels_before_its_workers_fork():
+    """``--jobs N`` with a rendered camera renders and detects one frame in the parent first, so
+    the forked workers inherit the compiled kernels: a fresh process has the detector's, the
+    renderer's and the real light's loaded after it (with numba's cache cold, N workers would
+    otherwise compile and save the same functions at once)."""
+    code = (
+        "from vdock.config import Config\n"
+        "from vdock.sim import evaluation, light_kernels, raster\n"
+        "from vdock.vision import kernels\n"
+        "fs = (kernels._run_codes, kernels._judge_runs, raster.coverage, light_kernels.expose)\n"
+        "before = [len(f.signatures) for f in fs]\n"
+        "cfg = Config()\n"
+        "cfg.sim.real_light = 1.0\n"
+        "evaluation.load_kernels(cfg)\n"
+        "print(before, [len(f.signatures) for f in fs])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["[0,", "0,", "0,", "0]", "[1,", "1,", "1,", "1]"]

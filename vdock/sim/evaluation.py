@@ -141,6 +141,21 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def load_kernels(cfg: Config) -> None:
+    """Render and detect one frame of a rendered run here, before the workers fork: they then
+    inherit the compiled kernels instead of each loading them at once, or, with numba's disk
+    cache cold, compiling and saving them at once (numba writes an entry's index and its data
+    as two files without a lock, so two processes saving one function could pair them wrongly)."""
+    from vdock.sim.pose_refresher import RobotState
+    from vdock.sim.rendered_source import RenderedSource
+
+    source = RenderedSource(cfg, seed=0)
+    try:
+        source.features(RobotState(0.0, -100.0, math.pi / 2), 0.0, 0.0, cfg.sim.dt_s)
+    finally:
+        source.close()
+
+
 def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
              progress: Optional[Callable[[Iterable], Iterable]] = None,
              on_run: Callable[[RunResult], None] = lambda r: None) -> list[RunResult]:
@@ -155,6 +170,8 @@ def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs
         return _collect(wrap(map(run_one_recorded, work)), on_run)
     import multiprocessing as mp
 
+    if settings.camera == "rendered":
+        load_kernels(cfg)
     ctx = mp.get_context("fork") if hasattr(mp, "get_context") else mp
     with ctx.Pool(jobs, initializer=_worker_signals) as pool:
         chunk = max(1, min(16, runs // (8 * jobs) or 1))
