@@ -827,3 +827,29 @@ def test_tracking_onto_a_frame_narrower_than_the_panel_compiles_nothing(cfg):
             det.track(img[:, x0:x0 + 30], prev, shift)
             det.detect(img[:, x0:x0 + 30])
     assert {k: list(getattr(blurred_border, k).signatures) for k in before} == before
+
+
+def test_a_pairs_dl_from_the_side_whose_bottom_edge_fits_when_glare_washes_the_other(cfg):
+    """Rendered real-light view (seed 4, view 53 of the accuracy set: a pair 60 cm away, dl 58.4 px;
+    crop put back): a glossy print's highlight washes the lower part of the blue into the white
+    band, so the blue's bottom edge lies 22 px above the red's and fits worse (rms 0.69 against
+    0.09 px over 11-12 columns).  The sides disagreed and the pair was dropped; the blue alone
+    then gave an S1 with dl 36 px.  The red's clear fit is the band's bottom: a pair with dl and
+    L at their truths (58.43, 366.32 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("pair_whose_blue_is_washed_white_by_glare_below.png", (330, 120)))
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(396.88, abs=0.3)
+    assert d.features.dl == pytest.approx(58.43, rel=0.01) and d.features.u_L == pytest.approx(366.32, abs=0.5)
+
+
+def test_band_edges_that_disagree_by_the_clear_fit():
+    """junction_kernels._agree: two wide sides' edges 22 px apart are no edge, unless asked for the clear
+    fit; then the side with the lower rms over 4 columns or more, at most half the other's."""
+    from vdock.vision.junction_kernels import _agree
+    v, w = np.array([216.6, 194.2]), np.array([30.0, 72.0])
+    assert np.isnan(_agree(v, w, np.array([0.09, 0.69]), np.array([12.0, 11.0]), 2, 9.0, 6.0, False))
+    assert _agree(v, w, np.array([0.09, 0.69]), np.array([12.0, 11.0]), 2, 9.0, 6.0, True) == 216.6
+    assert _agree(v, w, np.array([0.69, 0.09]), np.array([12.0, 11.0]), 2, 9.0, 6.0, True) == 194.2
+    assert np.isnan(_agree(v, w, np.array([0.3, 0.4]), np.array([12.0, 11.0]), 2, 9.0, 6.0, True))  # not clear
+    assert _agree(v, w, np.array([0.5, 0.0]), np.array([12.0, 2.0]), 2, 9.0, 6.0, True) == 216.6  # 2 columns: no vote
+    assert np.isnan(_agree(v, w, np.array([0.0, 0.0]), np.array([3.0, 2.0]), 2, 9.0, 6.0, True))
+    assert _agree(np.array([216.6, 214.0]), w, np.zeros(2), np.zeros(2), 2, 9.0, 6.0, False) == pytest.approx(215.3)

@@ -153,11 +153,19 @@ def _plan(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, border_si
             ok, ju, jmid, jh, jr, jrmax)
 
 
+CLEAR_MIN_COLUMNS = 4  # a band edge's fit over this many columns or more can outvote another side's
+CLEAR_RMS_RATIO = 0.5  # ... when its rms is at most this share of the other's
+
+
 @njit(cache=True)
-def _agree(vals, ws, k, tol, wide_px):
+def _agree(vals, ws, rs, ns, k, tol, wide_px, clear):
     """The mean of the band-edge rows ``vals[:k]`` of a junction's sides if they agree (within
-    ``tol``), else of the sides whose segment is at least ``wide_px`` wide (some narrower);
-    NaN when all are wide and they disagree."""
+    ``tol``), else of the sides whose segment is at least ``wide_px`` wide (some narrower).
+    When all are wide and disagree: with ``clear``, the side whose edge fits best (its rms
+    ``rs``), over ``CLEAR_MIN_COLUMNS`` columns (``ns``) or more and at most ``CLEAR_RMS_RATIO``
+    of the rms of any other such side; NaN otherwise.  (A pair's bottom edge under glare: the
+    highlight on one panel washes the lower part of its colour into the white band, whose edge
+    then lies 20 px up and fits worse; its B was lost.)"""
     lo, hi = vals[0], vals[0]
     for i in range(1, k):
         lo, hi = min(lo, vals[i]), max(hi, vals[i])
@@ -172,7 +180,18 @@ def _agree(vals, ws, k, tol, wide_px):
             s += vals[i]
             c += 1
     if c == k:
-        return np.nan
+        if not clear:
+            return np.nan
+        best = -1
+        for i in range(k):
+            if ns[i] >= CLEAR_MIN_COLUMNS and (best < 0 or rs[i] < rs[best]):
+                best = i
+        if best < 0:
+            return np.nan
+        for i in range(k):
+            if i != best and ns[i] >= CLEAR_MIN_COLUMNS and rs[best] > CLEAR_RMS_RATIO * rs[i]:
+                return np.nan
+        return vals[best]
     if c == 0:
         s = 0.0
         for i in range(k):
@@ -187,7 +206,8 @@ def assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_botto
     silhouette border's colour, black and white rows.  The junction is where the border line
     meets the top edge (each side's band line evaluated at the border, one fixed-point step),
     dl its length to the bottom edge; a job without a border line, a top edge (or, for B, a
-    bottom edge), or with sides that disagree, is not found."""
+    bottom edge), or with sides that disagree (for the bottom edge, unless one fits clearly best:
+    _agree), is not found."""
     J = ok.shape[0]
     ng = gjob.shape[0]
     out = np.zeros((J, 9))
@@ -202,8 +222,8 @@ def assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_botto
         if bk < 0 or cnt[bk] < 1 or rms[bk] > max_rms_px:
             continue
         a_u, b_u = fa[bk], fb[bk]
-        tops, tws = np.zeros(2), np.zeros(2)
-        bots, bws = np.zeros(2), np.zeros(2)
+        tops, tws, trs, tns = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+        bots, bws, brs, bns = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
         nt = nb = 0
         for k in range(ng):
             if gjob[k] != j or gkind[k] < 0 or cnt[k] < 1:
@@ -212,19 +232,19 @@ def assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_botto
             v = fa[k] + fb[k] * ub
             v = fa[k] + fb[k] * (a_u + b_u * v)  # one fixed-point step onto the border
             if gkind[k] == 0 and nt < 2:
-                tops[nt], tws[nt] = v, gsw[k]
+                tops[nt], tws[nt], trs[nt], tns[nt] = v, gsw[k], rms[k], cnt[k]
                 nt += 1
             elif gkind[k] == 1 and nb < 2:
-                bots[nb], bws[nb] = v, gsw[k]
+                bots[nb], bws[nb], brs[nb], bns[nb] = v, gsw[k], rms[k], cnt[k]
                 nb += 1
         if nt == 0 or (need_bottom[j] and nb == 0):
             continue
         tol = max(2.5, 0.2 * jh[j])
-        v_top = _agree(tops, tws, nt, tol, 6.0)
+        v_top = _agree(tops, tws, trs, tns, nt, tol, 6.0, False)
         if np.isnan(v_top):
             continue
         if need_bottom[j]:
-            v_bot = _agree(bots, bws, nb, tol, 6.0)
+            v_bot = _agree(bots, bws, brs, bns, nb, tol, 6.0, True)
             if np.isnan(v_bot):
                 continue
         else:
