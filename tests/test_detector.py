@@ -853,3 +853,13 @@ def test_band_edges_that_disagree_by_the_clear_fit():
     assert _agree(v, w, np.array([0.5, 0.0]), np.array([12.0, 2.0]), 2, 9.0, 6.0, True) == 216.6  # 2 columns: no vote
     assert np.isnan(_agree(v, w, np.array([0.0, 0.0]), np.array([3.0, 2.0]), 2, 9.0, 6.0, True))
     assert _agree(np.array([216.6, 214.0]), w, np.zeros(2), np.zeros(2), 2, 9.0, 6.0, False) == pytest.approx(215.3)
+
+
+def test_a_pair_whose_red_box_reaches_three_columns_over_the_blue(cfg):
+    """Rendered real-light view (seed 2, view 218 of the accuracy set: a pair, dl 32.4 px; crop put
+    back): two red pixels in the black band over the blue, joined to the red by the row closing,
+    carry the red's box 3 coarse columns (6 px) past the spine.  It was not paired with the blue,
+    and the blue alone gave an S1 without L; as a pair, L is found at its truth (417.41 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("pair_whose_red_box_reaches_over_the_blue.png", (380, 160)))
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(456.54, abs=0.3)
+    assert d.features.u_L == pytest.approx(417.41, abs=0.5)

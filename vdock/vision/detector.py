@@ -371,8 +371,10 @@ class MarkerDetector:
                 gap = b.left - r.right
                 ov = min(r.y + r.h, b.y + b.h) - max(r.y, b.y)
                 # the spine between them; a horizontal motion blur mixes red and blue into a purple
-                # of neither class, as wide as the blur, which the band height bounds
-                if -2 * self.d.downsample <= gap <= 2 * self.d.downsample + 1 + 0.6 * min(r.h, b.h) \
+                # of neither class, as wide as the blur, which the band height bounds.  A box may
+                # reach 3 coarse columns into the other: a red pixel or two in the black band
+                # over the blue, joined to the red by the row closing (seed 2 view 218: S1, L lost)
+                if -3 * self.d.downsample <= gap <= 2 * self.d.downsample + 1 + 0.6 * min(r.h, b.h) \
                         and ov > 0.4 * min(r.h, b.h):
                     cands.append((r.score + b.score + 2.0, "pair", r, b))
         paired_r = {id(c[2]) for c in cands}
