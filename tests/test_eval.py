@@ -112,3 +112,16 @@ def test_a_rendered_eval_loads_the_kernels_before_its_workers_fork():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["[0,", "0,", "0,", "0]", "[1,", "1,", "1,", "1]"]
+
+
+def test_a_rendered_eval_whose_first_frame_fails_reports_it_per_run(cfg, monkeypatch):
+    """The parent's frame before the fork (load_kernels) failing does not end the eval with a
+    traceback: each run meets the fault again and records it as its failure."""
+    from vdock.sim import rendered_source
+
+    def boom(self, *a, **k):
+        raise RuntimeError("renderer fault")
+
+    monkeypatch.setattr(rendered_source.RenderedSource, "features", boom)
+    res = run_many(cfg, EvalSettings(camera="rendered"), 2, seed=0, jobs=2)
+    assert [r.reason for r in res] == ["error: RuntimeError: renderer fault"] * 2

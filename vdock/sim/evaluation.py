@@ -149,11 +149,15 @@ def load_kernels(cfg: Config) -> None:
     from vdock.sim.pose_refresher import RobotState
     from vdock.sim.rendered_source import RenderedSource
 
-    source = RenderedSource(cfg, seed=0)
     try:
-        source.features(RobotState(0.0, -100.0, math.pi / 2), 0.0, 0.0, cfg.sim.dt_s)
-    finally:
-        source.close()
+        source = RenderedSource(cfg, seed=0)
+        try:
+            source.features(RobotState(0.0, -100.0, math.pi / 2), 0.0, 0.0, cfg.sim.dt_s)
+        finally:
+            source.close()
+    except Exception as exc:  # noqa: BLE001 - each run meets it again and reports it as its failure
+        if is_ctrl_c(exc):
+            raise
 
 
 def run_many(cfg: Config, settings: EvalSettings, runs: int, seed: int = 0, jobs: int = 1,
