@@ -628,7 +628,7 @@ def closed_class_mask(lab, cid):
         for x in range(W):
             v = np.uint8(1) if lab[y, x] == cid else np.uint8(0)
             out[y, x] = v
-            m += v
+            m += np.int64(v)
         if m == 0:
             continue
         n += m
