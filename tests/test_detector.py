@@ -863,3 +863,14 @@ def test_a_pair_whose_red_box_reaches_three_columns_over_the_blue(cfg):
     d = MarkerDetector(cfg).detect(_crop_in_frame("pair_whose_red_box_reaches_over_the_blue.png", (380, 160)))
     assert d.kind == "pair" and d.features.u_B == pytest.approx(456.54, abs=0.3)
     assert d.features.u_L == pytest.approx(417.41, abs=0.5)
+
+
+def test_a_pairs_l_is_refined_a_column_out_when_the_reds_box_begins_inside_it(cfg):
+    """Rendered real-light view (seed 4, view 212 of the accuracy set: a pair 158 cm away, dl
+    22.8 px; crop put back): the coarse column at L mixes green and red into an orange of
+    neither class, and noise in the red's dark channels splits the next column's run, so the
+    red's box begins 3 px right of L and L's border window held one green pixel: no L.  Refined
+    again with the red's end a coarse column out, L is at its truth (512.60 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("pair_whose_red_box_begins_a_column_inside_l.png", (470, 180)))
+    assert d.kind == "pair" and d.features.u_B == pytest.approx(524.36, abs=0.3)
+    assert d.features.u_L == pytest.approx(512.60, abs=0.3)

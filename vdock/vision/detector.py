@@ -558,6 +558,8 @@ class MarkerDetector:
             jobs.append(JunctionJob(b, None, ("blue", "yellow"), need_bottom=False))
             names.append("R")
         res = self._refiner.refine(img, jobs)
+        if kind == "pair":
+            res = self._ends_one_column_out(img, jobs, res)
         seen = {"L": want_l, "R": want_r}  # a vertex found where its colour was seen counts for the rules
         fb = res[0]
         if fb is None:
@@ -629,6 +631,36 @@ class MarkerDetector:
         bbox = (int(min(s.x for s in segs)), int(min(s.y for s in segs)), int(np.ceil(max(s.x + s.w for s in segs))),
                 int(np.ceil(max(s.y + s.h for s in segs))))
         return Detection(self._features(fits), fits, kind, bbox, segments=(r, b), edge_on=edge_on)
+
+    def _ends_one_column_out(self, img: np.ndarray, jobs: list, res: list) -> list:
+        """A pair's L and R that the refinement did not find, refined once more with the red's
+        (blue's) outer end a coarse column further out.  The coarse class of a panel's column
+        at L (R) is often lost: that column mixes green and red into an orange of neither
+        class, and noise in the red's dark channels splits the next one's run (seed 4 view 212:
+        the red's box began 3 px right of L, and L's border window held one green pixel).
+        Pairs only: beside a silhouette, a border found so is evidence for the silhouette (it
+        let a clutter S1 through on an empty scene).  Seeds 0-5 under real light: L in 5 more
+        views (0.002-0.76 px off), seeds 6-17: 2 L and 4 R more (0.06-0.95 px), ideal colours 2 L
+        (0.5, 0.7 px); two columns out added an R where the truth has none."""
+        ds = self.d.downsample
+        again, where = [], []
+        for k, job in enumerate(jobs[1:], 1):
+            if res[k] is not None:
+                continue
+            if job.pair == ("green", "red") and job.right.x >= 2 * ds:
+                seg = job.right
+                again.append(JunctionJob(None, replace(seg, x=seg.x - ds, w=seg.w + ds), job.pair, need_bottom=False))
+            elif job.pair == ("blue", "yellow") and job.left.x + job.left.w <= img.shape[1] - 2 * ds:
+                again.append(JunctionJob(replace(job.left, w=job.left.w + ds), None, job.pair, need_bottom=False))
+            else:
+                continue
+            where.append(k)
+        if not again:
+            return res
+        out = list(res)
+        for k, f in zip(where, self._refiner.refine(img, again)):
+            out[k] = f
+        return out
 
     def _blurred_pair(self, img: np.ndarray, r: Segment, b: Segment, names: list, res: list) -> list:
         """The pair's B (and L and R where found) from the model of its blurred colour band
