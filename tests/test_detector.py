@@ -874,3 +874,15 @@ def test_a_pairs_l_is_refined_a_column_out_when_the_reds_box_begins_inside_it(cf
     d = MarkerDetector(cfg).detect(_crop_in_frame("pair_whose_red_box_begins_a_column_inside_l.png", (470, 180)))
     assert d.kind == "pair" and d.features.u_B == pytest.approx(524.36, abs=0.3)
     assert d.features.u_L == pytest.approx(512.60, abs=0.3)
+
+
+def test_an_s2_whose_white_band_a_shadow_darkens_below_the_red(cfg):
+    """Rendered real-light view (seed 2, view 286 of the accuracy set: an S2 near the dock, dl
+    69.3 px; crop put back): a soft shadow's edge crosses the white band, so over the band's
+    height its median has 0.79 of the red's red channel, where the rows next to the red have
+    0.95 of it, and the full-resolution band check refused B.  Its light falls by one factor in
+    all channels from the near third to the far: a shade, and the white is its near third.  B
+    at its truth (336.84 px)."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s2_whose_white_band_is_shaded_below.png", (200, 80)))
+    assert d.kind == "S2" and d.features.u_B == pytest.approx(336.84, abs=0.3)
+    assert d.features.dl == pytest.approx(69.33, rel=0.01)

@@ -345,7 +345,9 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
                       white_sat_max, white_cast_sat_max):
     """:func:`band_class` of column ``c``'s medians over rows t0..t1 (black), v0..v1 (colour) and
     b0..b1 (white) of ``img`` (BGR uint8), without the black's grey test; failing that, as under
-    a shade's edge across the colour rows, as the coarse runs are (:func:`_across_a_shade`)."""
+    a shade's edge across the colour rows, as the coarse runs are (:func:`_across_a_shade`), or
+    across the white band (seed 2 view 286: a soft shadow over the lower white band made its
+    median 0.79 of the red's red channel, where its rows next to the red are 0.95 of it)."""
     k, col, w = np.empty(3), np.empty(3), np.empty(3)
     _column_median(img, c, t0, t1, k)
     _column_median(img, c, v0, v1, col)
@@ -366,6 +368,25 @@ def column_band_class(img, c, t0, t1, v0, v1, b0, b1, lut, black_k, black_white_
                 w[ch] *= st / sb
             cid = band_class(k, top, w, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
                              white_cast_sat_max, 9.0)
+    if cid == 0:
+        # a shade's edge across the white band: the light falls by one factor in all channels
+        # from its near third to its far third, so the white is its near third, in the light
+        # of the colour above it
+        qb = max(3, (b1 - b0) // 3)
+        if b1 - b0 >= 3 * qb:
+            near, far = np.empty(3), np.empty(3)
+            _column_median(img, c, b0, b0 + qb, near)
+            _column_median(img, c, b1 - qb, b1, far)
+            sn, sf = near[0] + near[1] + near[2], far[0] + far[1] + far[2]
+            shade = sn > 0.0 and sf < (1.0 - SHADE_MIN) * sn
+            if shade:
+                rho = sf / sn
+                for ch in range(3):
+                    if abs(far[ch] - rho * near[ch]) > 0.1 * near[ch] + 4.0:
+                        shade = False
+            if shade:  # (k is the black's median still: the shade's branch above changes only w)
+                cid = band_class(k, col, near, lut, black_k, black_white_k, white_k, sat_min, white_sat_max,
+                                 white_cast_sat_max, 9.0)
     return cid
 
 
