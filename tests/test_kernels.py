@@ -366,3 +366,17 @@ def test_runs_split_where_the_column_walk_splits_them():
     assert (want == 2).sum() > 500  # many runs, not a blank frame
     # (float32 may round a product at a tie the other way: 2 pixels of 15 million on 200 frames)
     assert (got[:, :157] != want).sum() <= 1
+
+
+def test_banded_runs_takes_any_size_and_a_strided_view():
+    """Empty, one-pixel and narrow images (a window at the frame's edge) give empty classes of
+    their size, and a strided view (a window into a frame) the classes of its contiguous copy."""
+    for h, w in ((0, 5), (5, 0), (1, 1), (2, 3), (9, 13)):
+        lab, kref, wref = banded_runs(np.full((h, w, 3), 128, np.uint8), _lut(), 8.0, 1.35, 0.9, 0.55, 0.85, 0.3,
+                                      0.25, 0.5)
+        assert lab.shape == (h, w) and kref.shape == wref.shape == (h, w, 3) and not lab.any()
+    img = np.hstack([_column((3, 9), cid, H=14) for cid in (1, 2, 3, 4)] * 5)  # 14 x 20
+    view = np.repeat(img, 2, axis=1)[:, ::2]  # the same pixels, every other column of a wider frame
+    assert not view.flags.c_contiguous
+    got, want = _lab(view), _lab(np.ascontiguousarray(view))
+    assert np.array_equal(got, want) and (got[3:9] > 0).all()
