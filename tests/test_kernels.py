@@ -143,7 +143,7 @@ def test_the_warm_up_loads_the_kernels_for_the_types_the_detector_passes():
     names = [(kernels, k) for k in ("_run_codes", "_judge_runs", "refine_profiles", "class_beside", "colour_beside", "grow_piece",
                                     "band_steps", "column_band_class", "columns_class", "segment_boxes",
                                     "levels_of", "closed_class_mask", "_extremes")]
-    names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits")]
+    names += [(junction_kernels, k) for k in ("plan_profiles", "assemble_fits", "refine_jobs")]
     from vdock.vision import blurred_border
     # (its fits, residual and band profiles are compiled into these two, called only from them)
     names += [(blurred_border, k) for k in ("_silhouette_in", "_pair_in")]
@@ -380,3 +380,27 @@ def test_banded_runs_takes_any_size_and_a_strided_view():
     assert not view.flags.c_contiguous
     got, want = _lab(view), _lab(np.ascontiguousarray(view))
     assert np.array_equal(got, want) and (got[3:9] > 0).all()
+
+
+def test_the_one_call_refinement_is_the_three_calls_with_a_zero_slope_prior():
+    """Without lens distortion the junctions are refined in one compiled call (refine_jobs); it
+    gives what the plan, profile and assembly calls give around a lens model whose vertical
+    lines are vertical, on rendered real-light views of every kind."""
+    from vdock.config import Config
+    from vdock.sim.accuracy import sample_views
+    from vdock.sim.real_light import detector_config
+    from vdock.vision import junctions
+    from vdock.vision.detector import MarkerDetector
+
+    cfg = detector_config(Config(), 1.0)
+    one, three = MarkerDetector(cfg), MarkerDetector(cfg)
+    three._refiner = junctions.JunctionRefiner(
+        one._refiner.r_cfg, border_slope_sd=cfg.detector.border_slope_sd,
+        vertical_slope=lambda u, v: np.zeros(len(u)), response=cfg.camera.response,
+        strip_max_px=one._refiner.strip_max_px)
+    kinds = set()
+    for v in sample_views(Config(), 40, 1, light=1.0):
+        a, b = one.detect(v.image), three.detect(v.image)
+        assert a.kind == b.kind and a.features.as_dict() == b.features.as_dict()
+        kinds.add(a.kind)
+    assert {"pair", "S1", "S2"} <= kinds

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
+from vdock.vision.kernels import refine_profiles
+
 MAX_PROFILES_PER_JOB = 72  # 12 colour rows + 2 x 6 band rows (border), 2 sides x 2 edges x 12 columns
 # band-edge columns per side and edge at most: their noise averages out in the edge's line (the
 # real-light dl median, seeds 0-2: 6 columns 1.09 %, 12 0.93 %, 24 0.97 %)
@@ -318,3 +320,24 @@ def plan_profiles(segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, b
                 peer[k] = marker
     return (start, t, g, role, vertical, kn, half, pooled, sg, wts, min_contrast,
             gjob, gkind, gvb, gsw, is_border, mid, rad, rmax, peer, ridges, ok, ju, jmid, jh, toward)
+
+
+@njit(cache=True)
+def refine_jobs(img, segs, code, need_bottom, r_cfg, ramp_max_px, border_w, border_sign, side_w, side_bg, ridge,
+                strip_max_px, max_rms_px, tone):
+    """:func:`plan_profiles`, :func:`vdock.vision.kernels.refine_profiles` and
+    :func:`assemble_fits` in one call, for a camera without lens distortion (the border's slope
+    prior is then 0): the plan's 26 arrays never go out to Python and back (their boxing and
+    two more calls were a quarter of a refinement's time)."""
+    H, W = img.shape[0], img.shape[1]
+    (start, ti, g, role, vertical, kn, half, pooled, sg, wts, min_contrast, gjob, gkind, gvb, gsw, is_border, mid,
+     rad, rmax, peer, ridge_g, ok, ju, jmid, jh, toward) = plan_profiles(
+        segs, code, need_bottom, H, W, r_cfg, ramp_max_px, border_w, border_sign, side_w, side_bg, ridge,
+        strip_max_px)
+    if gjob.shape[0] == 0:
+        return np.zeros((segs.shape[0], 9))
+    mean = np.zeros(gjob.shape[0])
+    fa, fb, cnt, rms, nrows = refine_profiles(
+        img, start, ti, g, gjob.shape[0], vertical, kn, half, pooled, sg, wts, min_contrast, role, is_border, mid,
+        rad, rmax, peer, mean, ridge_g, 3.0, max_rms_px, tone, toward)
+    return assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_bottom, jmid, jh, max_rms_px)

@@ -20,7 +20,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from vdock.srgb import light_of_levels
-from vdock.vision.junction_kernels import assemble_fits, plan_profiles
+from vdock.vision.junction_kernels import assemble_fits, plan_profiles, refine_jobs
 from vdock.vision.kernels import refine_profiles
 
 # BGR channel weights of the scalar used across each kind of edge.
@@ -194,6 +194,11 @@ class JunctionRefiner:
                     segs[j, side] = (1.0, s.x - 0.5, s.w, s.top_l, s.top_r, s.bot_l, s.bot_r)
         code = np.array([PAIRS.index(job.pair) for job in jobs], np.int64)
         need_bottom = np.array([job.need_bottom for job in jobs], np.bool_)
+        if self.vertical_slope is None:  # (in one compiled call: refine_jobs)
+            res = refine_jobs(np.ascontiguousarray(img), segs, code, need_bottom, self.r_cfg, self.RAMP_MAX_PX,
+                              _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG, self.ridge, self.strip_max_px,
+                              self.max_rms_px, self.tone).tolist()
+            return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res]
         (start, ti, g, role, vertical, kn, half, pooled, sg, wts, min_contrast, gjob, gkind, gvb, gsw, is_border, mid,
          rad, rmax, peer, ridge, ok, ju, jmid, jh, toward) = plan_profiles(
             segs, code, need_bottom, H, W, self.r_cfg, self.RAMP_MAX_PX, _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG,

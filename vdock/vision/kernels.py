@@ -1252,6 +1252,10 @@ def warm_up() -> None:
     JunctionRefiner(5).refine(img, [JunctionJob(red, blue, ("red", "blue")),
                                     JunctionJob(None, red, ("green", "red"), need_bottom=False)])
     JunctionRefiner(5).refine(img, [JunctionJob(None, blue, ("bg", "blue"))])
+    # (a camera without distortion refines in one call, refine_jobs; with it, the three calls
+    # around the lens model's slopes)
+    JunctionRefiner(5, vertical_slope=lambda u, v: np.zeros(len(u))).refine(
+        img, [JunctionJob(red, blue, ("red", "blue")), JunctionJob(None, blue, ("bg", "blue"))])
     # the blurred band's model (vision/blurred_border), on a band that does look blurred
     # and a silhouette's (any silhouette's bands are modelled)
     from vdock.vision.blurred_border import blurred_pair, blurred_silhouette
