@@ -24,6 +24,12 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
                           cwd=cwd, env=env)
 
 
+def fresh_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``code`` run by a fresh interpreter (nothing compiled or loaded yet) on the vdock under test."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env)
+
+
 def cli_here(*args, cwd=None) -> subprocess.CompletedProcess:
     """``vdock args`` run in this process by ``vdock.cli.main``, answered as ``cli`` answers: for a
     refusal vdock makes before any work (an argument, a config or scenario file, an output

@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from clitools import cli_here
+from clitools import cli_here, fresh_python
 
 from vdock.config import Config
 from vdock.sim.evaluation import EvalSettings, errors_of, plan_run, report, run_many, wilson
@@ -109,7 +109,7 @@ def test_a_rendered_eval_loads_the_kernels_before_its_workers_fork():
         "cfg.sim.real_light = 1.0\n"
         "evaluation.load_kernels(cfg)\n"
         "print(before, [len(f.signatures) for f in fs])\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    r = fresh_python(code)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["[0,", "0,", "0,", "0]", "[1,", "1,", "1,", "1]"]
 
@@ -122,6 +122,11 @@ def test_a_rendered_eval_whose_first_frame_fails_reports_it_per_run(cfg, monkeyp
     def boom(self, *a, **k):
         raise RuntimeError("renderer fault")
 
+    from vdock.sim import evaluation
+
     monkeypatch.setattr(rendered_source.RenderedSource, "features", boom)
+    loads, load = [], evaluation.load_kernels
+    monkeypatch.setattr(evaluation, "load_kernels", lambda c: loads.append(c) or load(c))
     res = run_many(cfg, EvalSettings(camera="rendered"), 2, seed=0, jobs=2)
     assert [r.reason for r in res] == ["error: RuntimeError: renderer fault"] * 2
+    assert len(loads) == 1  # run_many loaded them in the parent, once

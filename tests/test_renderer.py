@@ -74,13 +74,12 @@ def test_writes_png_and_jpeg(cfg, tmp_path):
 def test_a_renderer_loads_its_raster_kernels_when_made():
     """Not when the marker first comes into view mid-run, where a Ctrl-C landing inside numba's
     loading crashed `vdock sim` (SIGSEGV) once; in a fresh process, where nothing loaded them."""
-    import subprocess
-    import sys
+    from clitools import fresh_python
     code = ("from vdock.sim import raster\n"
             "from vdock.sim.renderer import Renderer\n"
             "from vdock.config import Config\n"
             "assert not raster.coverage.signatures and not raster.composite.signatures\n"
             "Renderer(Config())\n"
             "assert raster.coverage.signatures and raster.composite.signatures\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    r = fresh_python(code, timeout=120)
     assert r.returncode == 0, r.stderr

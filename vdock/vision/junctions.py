@@ -185,7 +185,6 @@ class JunctionRefiner:
         band edges: up to six columns on each side with a known colour, each a vertical window
         centred on the coarse band row there.  (:func:`vdock.vision.junction_kernels.plan_profiles`)
         """
-        H, W = img.shape[:2]
         J = len(jobs)
         segs = np.zeros((J, 2, 7))
         for j, job in enumerate(jobs):
@@ -194,26 +193,32 @@ class JunctionRefiner:
                     segs[j, side] = (1.0, s.x - 0.5, s.w, s.top_l, s.top_r, s.bot_l, s.bot_r)
         code = np.array([PAIRS.index(job.pair) for job in jobs], np.int64)
         need_bottom = np.array([job.need_bottom for job in jobs], np.bool_)
-        if self.vertical_slope is None:  # (in one compiled call: refine_jobs)
-            res = refine_jobs(np.ascontiguousarray(img), segs, code, need_bottom, self.r_cfg, self.RAMP_MAX_PX,
-                              _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG, self.ridge, self.strip_max_px,
-                              self.max_rms_px, self.tone).tolist()
-            return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res]
+        img = np.ascontiguousarray(img)
+        if self.vertical_slope is None:  # (in one compiled call)
+            res = refine_jobs(img, segs, code, need_bottom, self.r_cfg, self.RAMP_MAX_PX, _BORDER_W, _BORDER_SIGN,
+                              _SIDE_W, _SIDE_BG, self.ridge, self.strip_max_px, self.max_rms_px, self.tone)
+        else:
+            res = self._refine_with_slopes(img, segs, code, need_bottom)
+        return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res.tolist()]
+
+    def _refine_with_slopes(self, img: np.ndarray, segs: np.ndarray, code: np.ndarray,
+                            need_bottom: np.ndarray) -> np.ndarray:
+        """:func:`vdock.vision.junction_kernels.refine_jobs` with the border's slope prior from
+        the lens model (``vertical_slope``, in Python) between the plan and the profiles."""
+        H, W = img.shape[:2]
         (start, ti, g, role, vertical, kn, half, pooled, sg, wts, min_contrast, gjob, gkind, gvb, gsw, is_border, mid,
          rad, rmax, peer, ridge, ok, ju, jmid, jh, toward) = plan_profiles(
             segs, code, need_bottom, H, W, self.r_cfg, self.RAMP_MAX_PX, _BORDER_W, _BORDER_SIGN, _SIDE_W, _SIDE_BG,
             self.ridge, self.strip_max_px)
         if not len(gjob):
-            return [None] * J
+            return np.zeros((segs.shape[0], 9))
+        # the border's slope: a MAP estimate around the lens model's slope of a vertical line
         mean = np.zeros(len(gjob))
-        if self.vertical_slope is not None:
-            # the border's slope: a MAP estimate around the lens model's slope of a vertical line
-            bk = np.flatnonzero(is_border)
-            mean[bk] = self.vertical_slope(ju[gjob[bk]], mid[bk])
+        bk = np.flatnonzero(is_border)
+        mean[bk] = self.vertical_slope(ju[gjob[bk]], mid[bk])
         # borders need contrast too: a window on one colour (a seed that missed) has no edge
         fa, fb, cnt, rms, nrows = refine_profiles(
-            np.ascontiguousarray(img), start, ti, g, len(gjob), vertical, kn, half, pooled, sg, wts, min_contrast,
+            img, start, ti, g, len(gjob), vertical, kn, half, pooled, sg, wts, min_contrast,
             role, is_border, mid, rad, rmax, peer, mean, ridge, 3.0, self.max_rms_px, self.tone, toward)
-        res = assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_bottom, jmid, jh,
-                            self.max_rms_px).tolist()
-        return [VertexFit(*r[1:6], int(r[6]), int(r[7]), int(r[8])) if r[0] else None for r in res]
+        return assemble_fits(gjob, gkind, gvb, gsw, fa, fb, cnt, rms, nrows, ok, need_bottom, jmid, jh,
+                             self.max_rms_px)
