@@ -273,6 +273,21 @@ def test_background_under_a_dark_blob_is_not_an_edge_on_silhouette(cfg, name, of
     assert not MarkerDetector(cfg).detect(_crop_in_frame(name, offset)).features.B_f
 
 
+@pytest.mark.parametrize("name, offset, u_b", [
+    ("s1_whose_blue_and_yellow_blend_to_a_red_strip_past_r.png", (60, 170), 97.00),
+    ("s1_read_inside_its_blue_where_it_runs_on_past_an_edge_on_strip.png", (80, 170), 111.80)])
+def test_an_edge_on_strip_is_judged_in_the_full_resolution_columns(cfg, name, offset, u_b):
+    """Rendered real-light S1 views (crops put back), each taken for a panel seen edge-on, a
+    strip one coarse column wide with no other colour beside it in the coarse classes.  Seed 12
+    view 150 (dl 14.9 px): the blue and yellow blend to a red strip just past R, with the blue
+    banded left of it in the full-resolution columns; it gave an S2 with B 12.4 px off.  Seed
+    28 view 252 (dl 17.7 px): a highlight over the blue's black band leaves the coarse banding
+    only at its right end, next to R, and the blue runs on banded left of that strip; it gave
+    an S1 with B 17.2 px off.  Neither is an edge-on strip: no B there."""
+    d = MarkerDetector(cfg).detect(_crop_in_frame(name, offset))
+    assert not (d.features.B_f and abs(d.features.u_B - u_b) > 3.0)
+
+
 def test_a_bright_blue_blob_beside_the_spine_is_not_taken_into_the_segment(cfg):
     """Rendered close S1 view (40 cm, run 146 of the rendered evaluation): a light-blue clutter
     box touches the spine.  Its columns have a mid-grey wall above and below, which passed the

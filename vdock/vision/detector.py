@@ -472,6 +472,31 @@ class MarkerDetector:
                     or self._neighbour(lab, seg, "right", 2, origin, columns=slice(0, 2)))
         return self._neighbour(lab, seg, "left", 3, origin, columns=slice(0, 2))
 
+    def _strip_columns_out_of_order(self, img: np.ndarray, fb: VertexFit, kind: str, seg: Segment) -> bool:
+        """:meth:`_out_of_order` judged in the full-resolution columns with B's banding
+        (:meth:`_band_class_at`), where the coarse classes lose a sliver of one or two columns,
+        and the strip's own columns, which must be of its colour (red for an S2, blue for an
+        S1) as often as of any other: a red strip with blue banded in the 3 columns left of it
+        or yellow in the 3 right of it, or a blue strip with green left of it, is a blend at a
+        border of two other colours; and one whose colour runs on over all 3 columns past B
+        (right of an S2's red, left of an S1's blue; from the second column past B's, a blur's
+        ramp) has B inside its panel.  Real light: it rejected 7 of the 43 edge-on detections
+        of seeds 6-17, each with B 3.6-534 px off (one an L/R swap), and 1 of the 34 of seeds
+        18-29 (17 px off); on seeds 0-5 (11) and under ideal colours (3), none."""
+        own, n = (1, 3) if kind == "S2" else (4, 3)
+        x0, x1 = int(math.floor(seg.x)), int(math.ceil(seg.x + seg.w))
+        cls = [self._band_class_at(img, fb, c, 0.0, 0.0) for c in range(x0 - n, x1 + n)]
+        left, mid, right = cls[:n], cls[n:len(cls) - n], cls[len(cls) - n:]
+        if mid.count(own) == 0 or any(mid.count(k) > mid.count(own) for k in (1, 2, 3, 4) if k != own):
+            return True
+        if (4 in left or 2 in right) if kind == "S2" else 3 in left:
+            return True
+        # past B: the columns beyond the one B lies in and the next (a blur's ramp)
+        u = 0.5 * (fb.u + fb.u_bottom)
+        past = range(int(math.floor(u + 0.5)) + 2, int(math.floor(u + 0.5)) + 2 + n) if kind == "S2" else \
+            range(int(math.floor(u + 0.5)) - 1 - n, int(math.floor(u + 0.5)) - 1)
+        return all(self._band_class_at(img, fb, c, 0.0, 0.0) == own for c in past)
+
     def _columns_class(self, img: np.ndarray, seg: Segment, rows: tuple[int, int], c0: int, c1: int) -> np.ndarray:
         """The class (0-4) of each column c0..c1-1's median colour over ``rows`` of the colour
         band, against ``seg``'s black and white references (the same bands run on)."""
@@ -609,6 +634,10 @@ class MarkerDetector:
             return None
         if edge_on and not self._band_heights_ok(img, fb, kind, b, b if kind == "S1" else r):
             self._reject(kind, r, b, "edge-on strip whose black and white bands are not the marker's heights")
+            return None
+        if edge_on and self._strip_columns_out_of_order(img, fb, kind, r if kind == "S2" else b):
+            self._reject(kind, r, b, "edge-on strip not of its colour at full resolution, or with the other panel's "
+                                     "colours on the wrong side of it there (a blend at their border)")
             return None
         if kind != "pair" and self._border_inside_a_panel(img, fb, kind, edge_on):
             self._reject(kind, r, b, "silhouette whose black band, colour and white band all go on across B "
@@ -1037,6 +1066,11 @@ class MarkerDetector:
     def _bands_ok_at(self, img: np.ndarray, f: VertexFit, c: int, dt: float, db: float, margin: int = 0) -> bool:
         """:meth:`_bands_ok` in column ``c``, whose band top lies ``dt`` and bottom ``db`` rows
         below B's, its rows ``margin`` rows further from the band edges."""
+        return self._band_class_at(img, f, c, dt, db, margin) > 0
+
+    def _band_class_at(self, img: np.ndarray, f: VertexFit, c: int, dt: float, db: float, margin: int = 0) -> int:
+        """The colour class (1-4) of column ``c`` with B's banding (as :meth:`_bands_ok_at`), or 0
+        where it has none or the bands leave the frame."""
         H, W = img.shape[:2]
         v, v_bottom = f.v + dt, f.v_bottom + db
         dl = f.v_bottom - f.v
@@ -1047,12 +1081,12 @@ class MarkerDetector:
         # near the dock the black band leaves the top of the frame: check what is left of it
         t0, b1 = max(0, t0), min(H, b1)
         if not (0 <= c < W) or t1 - t0 < min(3, m) or b1 - b0 < min(3, m):
-            return False
+            return 0
         v0, v1 = math.ceil(v) + 1 + margin, math.floor(v_bottom) - margin
         if v1 <= v0:
             v0, v1 = int(round(0.5 * (v + v_bottom))), int(round(0.5 * (v + v_bottom))) + 1
         # (no grey test of the black: see the kernel)
-        return column_band_class(img, c, t0, t1, v0, v1, b0, b1, self._lut, *self._model[2:]) > 0
+        return int(column_band_class(img, c, t0, t1, v0, v1, b0, b1, self._lut, *self._model[2:]))
 
     # ------------------------------------------------------------------ output
     def _features(self, fits: dict[str, VertexFit]) -> Features:
