@@ -288,6 +288,18 @@ def test_an_edge_on_strip_is_judged_in_the_full_resolution_columns(cfg, name, of
     assert not (d.features.B_f and abs(d.features.u_B - u_b) > 3.0)
 
 
+def test_an_edge_on_strip_must_end_at_b_in_two_bands_or_in_its_colour_alone(cfg):
+    """Rendered real-light S1 view (seed 18 view 30, dl 15.6 px; crop put back): the yellow's
+    outer end blends with the wall into a red strip, taken for an S2 panel seen edge-on, with
+    B 15.3 px off.  Across that "B" only the white band changes: beyond a panel lies
+    background, one surface that looks like one band at most, or the other panel, which
+    changes the colour alone.  No B there.  (A strip against a wall of its own colour,
+    changing in its black and white bands, still is one:
+    test_a_panel_seen_edge_on_is_a_silhouette.)"""
+    d = MarkerDetector(cfg).detect(_crop_in_frame("s1_whose_yellow_end_blends_to_a_red_strip.png", (120, 170)))
+    assert not (d.features.B_f and abs(d.features.u_B - 163.06) > 3.0)
+
+
 def test_a_bright_blue_blob_beside_the_spine_is_not_taken_into_the_segment(cfg):
     """Rendered close S1 view (40 cm, run 146 of the rendered evaluation): a light-blue clutter
     box touches the spine.  Its columns have a mid-grey wall above and below, which passed the

@@ -639,6 +639,10 @@ class MarkerDetector:
             self._reject(kind, r, b, "edge-on strip not of its colour at full resolution, or with the other panel's "
                                      "colours on the wrong side of it there (a blend at their border)")
             return None
+        if edge_on and not self._strip_ends_at_b(img, fb, kind):
+            self._reject(kind, r, b, "edge-on strip that does not end at B: it changes there in one band only, not "
+                                     "in the colour alone as beside the other panel")
+            return None
         if kind != "pair" and self._border_inside_a_panel(img, fb, kind, edge_on):
             self._reject(kind, r, b, "silhouette whose black band, colour and white band all go on across B "
                                      "(a line inside a panel)")
@@ -984,9 +988,28 @@ class MarkerDetector:
         or the other panel's strip or a wall of the panel's colour lies beyond it, and then its
         colour or its bands change.  Inside is B's first pixel in a ``strip`` (a panel seen
         edge-on, 2-3 px: past it lies background again), else 2-4 px in."""
-        first = int(math.floor(f.u + 1.0)) if kind == "S1" else int(math.floor(f.u))
-        steps = self._band_steps(img, f, kind, ins=[first] if strip else None)
+        steps = self._band_steps(img, f, kind, ins=[self._first_inside(f, kind)] if strip else None)
         return steps is not None and steps != () and max(steps) < 0.1
+
+    @staticmethod
+    def _first_inside(f: VertexFit, kind: str) -> int:
+        """B's first pixel inside its segment: where a strip 2-3 px wide is judged."""
+        return int(math.floor(f.u + 1.0)) if kind == "S1" else int(math.floor(f.u))
+
+    def _strip_ends_at_b(self, img: np.ndarray, f: VertexFit, kind: str) -> bool:
+        """Does a panel seen edge-on end at B?  Beyond B lies background or the other panel.
+        Background is one surface down the three bands, so it looks like one of them at most:
+        at least two of the black band, the colour and the white band change across B (by a
+        quarter of a channel's span, as in :meth:`_bands_end_at_border`; against a wall of the
+        strip's own colour only the black and white do).  The other panel, facing the camera
+        beside it, goes on in the black and white bands and changes the colour only.  Where the
+        frame or a band ends it is not judged.  Real light, seeds 0-29: of the 78 edge-on
+        detections it rejected 4, each with B 1.5-15.3 px off; seeds 30-41, 1 (3.2 px off)."""
+        steps = self._band_steps(img, f, kind, ins=[self._first_inside(f, kind)])
+        if not steps:
+            return True
+        k, c, w = (x > 0.25 for x in steps)
+        return k + c + w >= 2 or (c and not k and not w)
 
     def _band_steps(self, img: np.ndarray, f: VertexFit, kind: str, ins: Optional[list] = None) -> Optional[tuple]:
         """How much the black band, the colour and the white band change across a silhouette's
