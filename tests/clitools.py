@@ -24,6 +24,23 @@ def cli(*args, cwd=None) -> subprocess.CompletedProcess:
                           cwd=cwd, env=env)
 
 
+def marker_clip(path: Path) -> Path:
+    """Eight rendered frames of the marker 40 cm in front of the entrance, written to ``path``."""
+    import math
+
+    from vdock.config import Config
+    from vdock.sim.nuisance import Nuisance
+    from vdock.sim.rendered_source import VideoOut
+    from vdock.sim.renderer import Renderer
+
+    r = Renderer(Config(), seed=3)
+    v = VideoOut(path, (640, 480), 30)
+    for k in range(8):
+        v.write(r.render(0, -40, math.pi / 2 + math.radians(k - 4) / 4, 0, Nuisance(noise_sigma=2, seed=k)))
+    v.close()
+    return path
+
+
 def fresh_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
     """``code`` run by a fresh interpreter (nothing compiled or loaded yet) on the vdock under test."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

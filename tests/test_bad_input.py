@@ -41,6 +41,11 @@ def _refused(capsys, *argv, needle=""):
     (["run", "--backend", "sim", "--max-time", "-5"], "--max-time"),
     (["run", "--backend", "sim", "--max-time", "nan"], "--max-time"),
     (["replay", "somewhere", "--tolerance", "nan"], "--tolerance"),
+    (["sim", "--no-plots", "--live", "127.0.0.1:0", "--live-speed", "nan"], "--live-speed"),
+    (["video", "v.mp4", "--live", "127.0.0.1:0", "--live-speed", "nan"], "--live-speed"),
+    (["sim", "--no-plots", "--live", "127.0.0.1:0", "--live-speed", "1e308"], "--live-speed"),
+    (["serve", "--backend", "sim", "--speed", "nan"], "--speed"),
+    (["calibrate", "lset", "--distance-cm", "1e308", "--images", "."], "--distance-cm"),
 ])
 def test_bad_numbers_are_refused_by_argparse(capsys, tmp_path, argv, needle):
     _refused(capsys, *argv, needle=needle)
@@ -89,7 +94,9 @@ def test_bad_configs_are_refused_naming_the_key(capsys, tmp_path, monkeypatch, t
 
 
 @pytest.mark.parametrize("w,h,fx,needle", [(-5, 480, 600, "image_width"), (640, 0, 600, "image_height"),
-                                           (640, 480, 0, "camera_matrix fx"), (640, 480, ".nan", "fx")])
+                                           (640, 480, 0, "camera_matrix fx"), (640, 480, ".nan", "fx"),
+                                           (640.7, 480, 600, "image_width: expected an integer, got 640.7"),
+                                           (640, 480, 0.01, "camera_matrix fx: must be at least 28.0 px")])
 def test_calibration_file_values_are_checked(capsys, tmp_path, w, h, fx, needle):
     (tmp_path / "ci.yaml").write_text(CAMERA_INFO.format(w=w, h=h, fx=fx))
     (tmp_path / "c.yaml").write_text("camera: {calibration_file: ci.yaml}\n")
@@ -172,6 +179,10 @@ def test_starts_inside_the_mother_robot_are_refused(capsys, tmp_path, start, nee
 
 def test_undock_needs_a_docked_pose_not_one_inside_the_mother(capsys, tmp_path):
     _refused(capsys, "undock", "--start=0,200,90", "--out", str(tmp_path), needle="not docked")
+    # in the station but facing away (it backed 81 cm through the station's back) or sideways
+    for start in ("--start=0,0.5,-90", "--start=15,5,0", "--start=0,0.5,101"):
+        line = _refused(capsys, "undock", start, "--out", str(tmp_path), needle="not docked")
+        assert "within 10 deg of 90" in line
     rc, out, _ = _run(capsys, "undock", "--start=0,0.5,90", "--out", str(tmp_path))
     assert rc == 0 and "undocked" in out
 
@@ -400,3 +411,179 @@ def test_run_gives_the_signal_handlers_back(capsys, tmp_path):
                         "--max-time", "0.3", "--out", str(tmp_path / "o"))
     assert rc == 12, err
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+# ------------------------------------------------------------------ a hostile tester's second round
+def test_the_widest_lens_allowed_renders(capsys, tmp_path):
+    """The least focal length a 640 px camera can have (a 170 deg view) renders: the background
+    strip (2 pi k_x wide, narrower than the frame) is seen round more than once, not cut short."""
+    import warnings
+    (tmp_path / "c.yaml").write_text("camera: {kx_px: 28, ky_px: 28}\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # numpy's overflow or division by zero: a failure
+        rc, out, err = _run(capsys, "view", "--pose=0,-100,90", "--render", str(tmp_path / "v.png"),
+                            "--config", str(tmp_path / "c.yaml"))
+    assert rc == 0 and "Traceback" not in err, err
+    import cv2
+    assert cv2.imread(str(tmp_path / "v.png")).shape == (480, 640, 3)
+    _refused(capsys, "sweep", "--set", "camera.kx_px=0.001", "--camera", "rendered", "--runs", "1",
+             "--out", str(tmp_path / "s"), needle="camera.kx_px: must be at least 28.0 px")
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("argv", [["calibrate", "lset", "--distance-cm", "60"], ["calibrate", "intrinsics",
+                                                                                  "--out", "c.yaml"]])
+def test_a_camera_index_too_big_for_opencv(capsys, tmp_path, monkeypatch, argv):
+    monkeypatch.chdir(tmp_path)
+    _refused(capsys, *argv, "--camera", "99999999999999999999",
+             needle="camera 99999999999999999999: cannot open: a device index is 0-10000")
+    _refused(capsys, *argv, "--camera", "\u00b2", needle="camera \u00b2: cannot open")  # a digit to str.isdigit
+
+
+def test_hw_check_of_a_camera_index_too_big(capsys, tmp_path):
+    (tmp_path / "hw.yaml").write_text('camera: {source: "99999999999999999999"}\n')
+    rc, out, err = _run(capsys, "hw", "check", "--config", str(tmp_path / "hw.yaml"))
+    assert rc == 3 and "Traceback" not in err, err
+    assert "camera FAIL camera 99999999999999999999: cannot open" in out, out
+
+
+def test_detect_refuses_what_is_no_image_file_before_reading_it(tmp_path):
+    """/dev/zero, a 20 GB sparse file and a FIFO: refused at once (they were read until memory ran out)."""
+    import os
+    import subprocess
+    import sys
+    import time
+    sparse = tmp_path / "sparse.png"
+    with open(sparse, "wb") as fh:
+        fh.truncate(20 << 30)
+    os.mkfifo(tmp_path / "fifo.png")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "vdock.cli", "detect", "/dev/zero", str(sparse),
+                        str(tmp_path / "fifo.png")], capture_output=True, text=True, timeout=60, preexec_fn=_limited_memory)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and r.stdout == "", r.stderr[-2000:]
+    assert r.stderr.splitlines() == ["vdock detect: /dev/zero: not a regular file",
+                                     f"vdock detect: {sparse}: 20480 MB, larger than an image can be (128 MB)",
+                                     f"vdock detect: {tmp_path / 'fifo.png'}: not a regular file"], r.stderr
+    assert time.monotonic() - t0 < 30
+
+
+def _limited_memory():
+    import resource
+    resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))  # a runaway read fails here, not the machine
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["view", "--pose=0,-100,90", "--render", ""], "--render: empty path"),
+    (["detect", ""], "argument PATH: empty path"),
+    (["detect", "x.png", "--annotate", ""], "argument --annotate: empty path"),
+    (["detect", "x.png", "--masks", ""], "argument --masks: empty path"),
+    (["sim", "--camera", "analytic", "--no-plots", "--out", ""], "--out: empty path"),
+    (["sim", "--no-plots", "--out", "s", "--record", ""], "argument --record: empty path"),
+    (["sim", "--no-plots", "--out", "s", "--video", ""], "--video: empty path"),
+    (["sim", "--no-plots", "--out", "s", "--live", ""], "argument --live: empty address"),
+    (["sim", "--no-plots", "--out", "s", "--scenario", ""], "scenario: empty name"),
+    (["video", "x.mp4", "--csv", ""], "argument --csv: empty path"),
+    (["video", "x.mp4", "--out", ""], "argument --out: empty path"),
+    (["video", ""], "argument IN: empty path"),
+    (["serve", "--backend", "sim", "--bind", ""], "argument --bind: empty address"),
+    (["eval", "--runs", "1", "--out", ""], "argument --out: empty path"),
+    (["sweep", "--set", "decision.l_set_px=80", "--runs", "1", "--out", ""], "argument --out: empty path"),
+    (["undock", "--out", ""], "argument --out: empty path"),
+    (["run", "--backend", "sim", "--out", ""], "argument --out: empty path"),
+    (["marker", "--out", ""], "argument --out: empty path"),
+    (["replay", ""], "empty path"),
+    (["calibrate", "lset", "--distance-cm", "40", "--images", ""], "argument --images: empty path"),
+    (["config", "show", "--config", ""], "(file): empty path"),
+])
+def test_an_empty_path_is_refused_not_taken_as_the_current_folder(capsys, tmp_path, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x.png").write_bytes(b"")
+    (tmp_path / "x.mp4").write_bytes(b"")
+    _refused(capsys, *argv, needle=needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mp4", "x.png"]  # nothing written here
+
+
+CAMERA_INFO_8 = ("image_width: 640\nimage_height: 480\ncamera_matrix: {{rows: 3, cols: 3, data: [600, 0, 320, 0, 600, "
+                 "240, 0, 0, 1]}}\ndistortion_model: {model}\ndistortion_coefficients: {{rows: 1, cols: {n}, "
+                 "data: {data}}}\n")
+
+
+@pytest.mark.parametrize("model,data,needle", [
+    ("rational_polynomial", [0.1, 0.01, 0, 0, 0.001, 0.5, 0.2, 0.1], "distortion_coefficients: 8 given, 3 beyond"),
+    ("plumb_bob", [0.1, 0.01, 0, 0, 0.001, 0.0, 0.0, 1e-3], "distortion_coefficients: 8 given"),
+    ("equidistant", [0.1, 0.01, 0, 0], "distortion_model: 'equidistant' is not supported"),
+    ("[1, 2]", [0.1, 0.01, 0, 0, 0], "distortion_model: expected a string, got list"),
+])
+def test_a_lens_model_vdock_has_not_is_refused(capsys, tmp_path, model, data, needle):
+    """Coefficients beyond plumb-bob's five were cut off without a word: another lens than the file's."""
+    (tmp_path / "ci.yaml").write_text(CAMERA_INFO_8.format(model=model, n=len(data), data=data))
+    (tmp_path / "c.yaml").write_text("camera: {calibration_file: ci.yaml}\n")
+    line = _refused(capsys, "config", "show", "--config", str(tmp_path / "c.yaml"), needle=needle)
+    assert "camera.calibration_file" in line and "ci.yaml" in line and str(tmp_path / "c.yaml") in line
+
+
+def test_a_rational_polynomial_lens_with_k4_to_k6_zero_is_plumb_bob(capsys, tmp_path):
+    (tmp_path / "ci.yaml").write_text(CAMERA_INFO_8.format(model="rational_polynomial", n=8,
+                                                           data=[0.1, 0.01, 0, 0, 0.001, 0, 0, 0]))
+    (tmp_path / "c.yaml").write_text("camera: {calibration_file: ci.yaml}\n")
+    rc, out, err = _run(capsys, "config", "show", "--config", str(tmp_path / "c.yaml"))
+    assert rc == 0 and "distortion: [0.1, 0.01, 0.0, 0.0, 0.001]" in out and "kx_px: 600.0" in out, err
+
+
+@pytest.mark.parametrize("value,needle", [("/nonexist", "/nonexist: no such file"), ("../v.png", "no such file"),
+                                          ("v.png", "v.png: cannot read"), ("ci.yaml", "distortion_coefficients")])
+def test_sweep_reads_a_calibration_file_as_a_config_does(capsys, tmp_path, monkeypatch, value, needle):
+    """--set camera.calibration_file=F was taken without reading F: ranked as the default intrinsics."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "v.png").write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00")
+    (tmp_path / "ci.yaml").write_text(CAMERA_INFO_8.format(model="rational_polynomial", n=8,
+                                                           data=[0, 0, 0, 0, 0, 0.5, 0, 0]))
+    line = _refused(capsys, "sweep", "--set", f"camera.calibration_file={value}", "--runs", "1", "--out", "sz",
+                    needle=needle)
+    assert "camera.calibration_file" in line and "--set" in line
+    assert not (tmp_path / "sz").exists()
+
+
+def test_sweep_applies_a_calibration_file_relative_to_the_current_folder(tmp_path, monkeypatch):
+    from vdock.config import Config
+    from vdock.sweep import build_points
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ci.yaml").write_text(CAMERA_INFO.format(w=640, h=480, fx=600))
+    keys, points = build_points(Config(), ["camera.calibration_file=ci.yaml,null", "base.dbc_file=robot.dbc"])
+    assert [(p.cfg.camera.kx_px, p.cfg.camera.calibration_file) for p in points] == [(600.0, "ci.yaml"),
+                                                                                     (692.8, None)]
+    assert points[0].cfg.base.dbc_file == "robot.dbc"
+
+
+ALIAS_BOMB = "".join(f"  {c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefg", "bcdefgh"))
+ALIAS_BOMB = '  a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n' + ALIAS_BOMB  # 9^8 leaves
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("start: [300, -230, -90]\nname:\n" + ALIAS_BOMB, "name: expected a string, got a mapping"),
+    ("start: [300, -230, -90]\nname: [a, b]\n", "name: expected a string, got a list"),
+    ("start: [300, -230, -90]\nevents:\n  - {t_s: 3, fault: {a: 1}}\n", "events[0].fault: expected a string"),
+    ("start:\n" + ALIAS_BOMB, "start: expected [x_cm, y_cm, heading_deg], got {'a': ['lol'"),
+    ("start: [300, -230, -90]\nservo_deg:\n" + ALIAS_BOMB, "servo_deg: expected a number"),
+])
+def test_a_scenario_field_of_the_wrong_type_is_refused_in_a_short_line(capsys, tmp_path, text, needle):
+    """A 1 kB scenario whose name was an alias bomb: 840 MB, and a 254 MB summary.json."""
+    (tmp_path / "s.yaml").write_text(text)
+    line = _refused(capsys, "sim", "--camera", "analytic", "--no-plots", "--scenario", str(tmp_path / "s.yaml"),
+                    "--out", str(tmp_path / "o"), needle=needle)
+    assert len(line) < 500 and not (tmp_path / "o").exists()
+
+
+def test_a_config_value_of_the_wrong_type_is_shown_short(capsys, tmp_path):
+    (tmp_path / "c.yaml").write_text("decision:\n  l_set_px:\n" + ALIAS_BOMB.replace("  ", "    "))
+    line = _refused(capsys, "config", "show", "--config", str(tmp_path / "c.yaml"),
+                    needle="decision.l_set_px: expected a number, got {'a': ['lol'")
+    assert len(line) < 500
+
+
+def test_a_scenario_name_that_is_a_number_is_its_text(capsys, tmp_path):
+    (tmp_path / "s.yaml").write_text("start: [0, -60, 90]\nname: 42\n")
+    rc, out, err = _run(capsys, "sim", "--camera", "analytic", "--no-plots", "--scenario", str(tmp_path / "s.yaml"),
+                        "--out", str(tmp_path / "o"))
+    assert rc == 0, err
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["scenario"] == "42"

@@ -9,6 +9,7 @@ import stat
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from clitools import ROOT, as_from_a_terminal, cli, cli_here, earlier_run, snapshot
@@ -272,3 +273,131 @@ def test_ctrl_c_any_number_of_compiled_calls_deep_is_an_interrupt():
     a, b = SystemError("a"), SystemError("b")
     a.__cause__, b.__cause__ = b, a
     assert not is_ctrl_c(a)
+
+
+# --- Ctrl-C at the edges of a command, and what an interrupted recording keeps ----------------------
+
+def test_ctrl_c_while_vdock_loads_is_one_line(tmp_path):
+    """Ctrl-C while the parser loads the commands (numpy just mapped: the imports under way) was a
+    KeyboardInterrupt traceback through cli.py and telemetry/__init__.py: now one line, exit 130."""
+    p = _start("view", "--pose=0,-100,90", "--render", tmp_path / "v.png")
+    maps = Path(f"/proc/{p.pid}/maps")
+    if not maps.exists():
+        p.kill()
+        pytest.skip("no /proc here")
+    deadline = time.monotonic() + 60
+    while "_multiarray_umath" not in maps.read_text():
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.002)
+    _, err = _ctrl_c(p, group=True)
+    assert p.returncode == 130 and "Traceback" not in err and err.count("\n") == 1, (p.returncode, err)
+    assert "vdock: interrupted before it started; nothing was written" in err or "vdock view: interrupted" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_as_the_process_exits_is_one_line_too():
+    """A Ctrl-C after the command is done (the interpreter exiting) printed "Exception ignored in:
+    <function WeakValueDictionary...> KeyboardInterrupt" and exited 0; a Ctrl-C a library swallows
+    (raised in a destructor) was lost.  Both: one line, exit 130, the outputs whole."""
+    from clitools import fresh_python
+
+    after = fresh_python("import os, signal, sys, time\n"
+                         "sys.argv = ['vdock', 'config', 'show']\n"
+                         "from vdock.cli import main\n"
+                         "rc = main()\n"
+                         "os.kill(os.getpid(), signal.SIGINT)\n"
+                         "time.sleep(5)\n"
+                         "sys.exit(rc)\n")
+    assert after.returncode == 130 and "camera:" in after.stdout, after
+    assert after.stderr == "vdock config: interrupted as it exited; it had finished, its outputs are whole\n", after
+    swallowed = fresh_python("import os, signal, sys\n"
+                             "sys.argv = ['vdock', 'config', 'show']\n"
+                             "import vdock.commands.config_cmd as c\n"
+                             "real = c.run\n"
+                             "class Late:\n"
+                             "    def __del__(self):\n"
+                             "        os.kill(os.getpid(), signal.SIGINT)\n"
+                             "        for _ in range(100000): pass\n"
+                             "def run(args):\n"
+                             "    Late()\n"
+                             "    return real(args)\n"
+                             "c.run = run\n"
+                             "from vdock.cli import main\n"
+                             "sys.exit(main())\n")
+    assert swallowed.returncode == 130, swallowed
+    assert swallowed.stderr == "vdock config: interrupted as it finished; its outputs are whole\n", swallowed
+
+
+@pytest.mark.parametrize("presses", [1, 2], ids=["Ctrl-C", "double Ctrl-C"])
+def test_interrupted_recording_with_force_keeps_the_earlier_one(tmp_path, presses):
+    """`--record r.mcap --force` interrupted: the earlier recording stays whole (it became the
+    interrupted run's partial one), what was recorded is finished in r.mcap.partial (a readable
+    MCAP), and the line says so; a double Ctrl-C (0.02 s apart) left a hidden unfinished file
+    and named neither the recording nor the log."""
+    from vdock.telemetry.mcap_read import McapRecording
+
+    rec = tmp_path / "r.mcap"
+    rec.write_bytes(b"the earlier field recording")
+    out = tmp_path / "o"
+    p = _start("sim", "--camera", "rendered", "--start=10,-300,95", "--out", out, "--no-plots",
+               "--record", rec, "--force")
+    _wait_for_rows(out / "log.csv.partial", 3, p)
+    os.killpg(p.pid, signal.SIGINT)
+    if presses == 2:
+        time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    partial = tmp_path / "r.mcap.partial"
+    _one_line(p, err, 130, f"vdock sim: interrupted; the log so far is in {out / 'log.csv.partial'}; "
+                           f"the recording so far is in {partial}")
+    assert rec.read_bytes() == b"the earlier field recording"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["o", "r.mcap", "r.mcap.partial"]  # nothing hidden
+    recording = McapRecording(partial)
+    try:
+        assert sum(1 for _ in recording.frames()) >= 3
+    finally:
+        recording.close()
+
+
+def test_record_refuses_an_interrupted_recording_unless_forced(tmp_path):
+    rec = tmp_path / "r.mcap"
+    (tmp_path / "r.mcap.partial").write_bytes(b"what an interrupted run recorded")
+    r = cli_here("sim", "--out", tmp_path / "o", "--record", rec)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{tmp_path / 'r.mcap.partial'} exists (an interrupted recording); add --force" in r.stderr
+    assert (tmp_path / "r.mcap.partial").read_bytes() == b"what an interrupted run recorded"
+
+
+def _ctrl_c_in(monkeypatch, module, name):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(module, name, interrupted)
+
+
+def test_sim_interrupted_while_writing_its_outputs_names_the_log(tmp_path, monkeypatch):
+    """Ctrl-C once the run is done, while its plots are written (past the run's own note): the line
+    said only "vdock: interrupted" though the whole log was kept in log.csv.partial."""
+    import vdock.plots
+
+    _ctrl_c_in(monkeypatch, vdock.plots, "run_plots")
+    out = tmp_path / "o"
+    r = cli_here("sim", "--camera", "analytic", "--start=10,-110,95", "--out", out)
+    assert r.returncode == 130, r.stderr
+    assert r.stderr == f"vdock sim: interrupted; what it logged is kept in {out / 'log.csv.partial'}\n"
+    assert sorted(q.name for q in out.iterdir()) == ["log.csv.partial"]
+
+
+def test_eval_interrupted_after_its_runs_speaks_of_an_earlier_run_only_if_there_was_one(tmp_path, monkeypatch):
+    """Ctrl-C after the last run, in a new folder, said "the earlier run in ek is unchanged"."""
+    import vdock.plots
+
+    _ctrl_c_in(monkeypatch, vdock.plots, "eval_plots")
+    fresh = tmp_path / "ek"
+    r = cli_here("eval", "--runs", "2", "--camera", "analytic", "--out", fresh)
+    assert r.returncode == 130, r.stderr
+    assert r.stderr == f"vdock eval: interrupted; the finished runs are in {fresh / 'runs.csv.partial'}\n"
+    again = tmp_path / "again"
+    before = earlier_run(again, EVAL_FILES)
+    r = cli_here("eval", "--runs", "2", "--camera", "analytic", "--out", again, "--force")
+    assert r.returncode == 130 and f"the earlier run in {again} is unchanged; the finished runs are in" in r.stderr
+    assert {k: v for k, v in snapshot(again).items() if not k.endswith(".partial")} == before

@@ -106,6 +106,8 @@ def test_out_in_a_read_only_folder(chessboard, tmp_path):
 
 @pytest.mark.parametrize("extra,needle", [
     (["--rows", "3"], "at least 4 squares"),
+    (["--size", "1000x1000"], "the board has at most 101 squares (100 inner corners) each way"),
+    (["--board", "circles", "--size", "4x1000"], "the board has at most 100 circles each way"),
     (["--square-mm", "nan"], "--square-mm"),
     (["--square-mm", "inf"], "--square-mm"),
     (["--size", "9x6", "--rows", "7"], "either as --size"),

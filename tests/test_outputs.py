@@ -11,11 +11,10 @@ import stat
 
 import cv2
 import pytest
-from clitools import cli, cli_here, digest, make_read_only, refused, snapshot, undo_read_only
+from clitools import cli, cli_here, digest, make_read_only, marker_clip, refused, snapshot, undo_read_only
 
 from vdock.config import Config
 from vdock.sim.nuisance import Nuisance
-from vdock.sim.rendered_source import VideoOut
 from vdock.sim.renderer import Renderer
 
 
@@ -34,13 +33,7 @@ def read_only(tmp_path):
 @pytest.fixture(scope="module")
 def marker_video(tmp_path_factory):
     """Eight frames of the marker 40 cm in front of the entrance."""
-    path = tmp_path_factory.mktemp("video") / "at40.avi"
-    r = Renderer(Config(), seed=3)
-    v = VideoOut(path, (640, 480), 30)
-    for k in range(8):
-        v.write(r.render(0, -40, math.pi / 2 + math.radians(k - 4) / 4, 0, Nuisance(noise_sigma=2, seed=k)))
-    v.close()
-    return path
+    return marker_clip(tmp_path_factory.mktemp("video") / "at40.avi")
 
 
 # --- vdock video ----------------------------------------------------------------------------------

@@ -391,7 +391,12 @@ def _serve(*args, env=None):
                             stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
 
 
-def test_cli_serves_and_stops_on_sigterm(tmp_path):
+@pytest.mark.parametrize("sig, code, said", [(signal.SIGTERM, 0, "vdock serve: stopped, base at zero"),
+                                             (signal.SIGINT, 130, "vdock serve: interrupted; stopped, base at zero")],
+                         ids=["SIGTERM", "Ctrl-C"])
+def test_cli_serves_and_stops_on_sigterm(tmp_path, sig, code, said):
+    """SIGTERM (a service manager stopping it) exits 0; Ctrl-C exits 130 as every command (it
+    exited 0); both stop the base first."""
     conf = tmp_path / "serve.yaml"
     conf.write_text(f"serve: {{token: {TOKEN}}}\n")
     p = _serve("--backend", "sim", "--bind", "127.0.0.1:0", "--config", str(conf))
@@ -409,11 +414,11 @@ def test_cli_serves_and_stops_on_sigterm(tmp_path):
                 break
             time.sleep(0.1)
         assert st["state"] == "Idle" and st["loop"]["alive"]
-        p.send_signal(signal.SIGTERM)
+        p.send_signal(sig)
         out, err = p.communicate(timeout=20)
     finally:
         p.kill()
-    assert p.returncode == 0 and "base at zero" in err and "Traceback" not in err
+    assert p.returncode == code and err.splitlines()[-1] == said and "Traceback" not in err, (p.returncode, err)
 
 
 @pytest.mark.parametrize("args, env, why", [

@@ -83,6 +83,20 @@ def test_another_sweep_needs_force_and_keeps_shared_points_and_other_files(tmp_p
     refused(cli_here("sweep", "--set", "decision.pid_w.kp=0.008,0.005", "--runs", "4", "--out", out), "another sweep")
 
 
+def test_a_damaged_sweep_json_is_said_as_damaged(tmp_path):
+    """A sweep folder whose sweep.json is cut short was refused as holding "no sweep.json"."""
+    out = tmp_path / "si"
+    args = ["--set", "decision.pid_w.kp=0.003,0.008", "--runs", "1", "--camera", "analytic", "--out", out]
+    assert cli_here("sweep", *args).returncode == 0
+    (out / "sweep.json").write_text('{"sweep": ')
+    before = snapshot(out)
+    refused(cli_here("sweep", *args), f"--out {out}: {out / 'sweep.json'} is unreadable or corrupt")
+    assert snapshot(out) == before
+    r = cli_here("sweep", *args, "--force")  # replaced as the damaged sweep of vdock's that it is (its
+    assert r.returncode == 0 and "2 points x 1 run" in r.stdout, r.stderr  # whole points are reused)
+    assert json.loads((out / "sweep.json").read_text())["points"]
+
+
 @pytest.mark.parametrize("sets, needle", [
     (["decision.pid_w.kp=abc"], "decision.pid_w.kp: expected a number, got 'abc'"),
     (["decision.pid_w.kq=1"], "decision.pid_w.kq: unknown key"),

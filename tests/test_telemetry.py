@@ -198,11 +198,11 @@ def test_record_output_is_refused_unless_forced(tmp_path):
     link.symlink_to(rec)
     assert main([*args, "--record", str(link), "--force"]) == 0
     assert link.is_symlink() and rec.read_bytes()[:8] == b"\x89MCAP0\r\n" and (rec.stat().st_mode & 0o777) == 0o640
-    assert not list(tmp_path.glob(".*.partial"))
+    assert not list(tmp_path.glob("*.partial")) and not list(tmp_path.glob(".*.partial"))
     args2 = [a if a != str(tmp_path / "o") else str(tmp_path / "o2") for a in args]
     r = cli_here(*args2, "--record", str(tmp_path / "never.mcap"), "--video", str(tmp_path / "v.xyz"))
     assert r.returncode == 2 and "--video" in r.stderr  # failed before the first cycle: no recording left
-    assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob(".*.partial"))
+    assert not (tmp_path / "never.mcap").exists() and not list(tmp_path.glob("*.partial"))
 
 
 def test_folder_recordings_still_replay(recording, near_folder, tmp_path):
@@ -342,7 +342,7 @@ def test_live_port_in_use_is_one_line_exit_2(tmp_path):
         r = _vdock("sim", "--camera", "rendered", "--out", str(tmp_path / "o"), "--live", f"127.0.0.1:{port}",
                    "--record", str(rec))
     assert r.returncode == 2 and "in use" in r.stderr and r.stderr.count("\n") == 1, r.stderr
-    assert not rec.exists() and not list(tmp_path.glob(".*.partial"))
+    assert not rec.exists() and not list(tmp_path.glob("*.partial")) and not list(tmp_path.glob(".*.partial"))
     r = cli_here("sim", "--out", tmp_path / "o", "--live", "nohost:")  # refused as it is read: in-process
     assert r.returncode == 2 and "[HOST:]PORT" in r.stderr and r.stderr.count("\n") == 1
 

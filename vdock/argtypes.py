@@ -3,6 +3,8 @@
 ``float("nan")`` and ``float("1e308")`` are floats to Python; to a docking they are
 nonsense that ends in a traceback or a NaN in the output.  Every numeric flag
 takes one of these, so a bad value is refused by argparse in one line (exit 2).
+Likewise every file, folder or address flag takes :data:`path` or :data:`address`:
+an empty one (``--out ""``) is refused, not taken as the current folder or ignored.
 """
 
 from __future__ import annotations
@@ -76,3 +78,20 @@ def triple(text: str) -> tuple[float, float, float]:
     if not all(math.isfinite(v) and abs(v) <= POSITION_LIMIT_CM for v in vals):
         raise argparse.ArgumentTypeError(f"values must be finite and within +-{POSITION_LIMIT_CM:g}, got {text!r}")
     return vals  # type: ignore[return-value]
+
+
+def _nonempty(what: str) -> Callable[[str], str]:
+    """A name that must not be empty (or blank): ``--out ""`` is no folder, ``Path("")`` the current one."""
+
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"empty {what}")
+        return text
+
+    parse.__name__ = what
+    return parse
+
+
+path = _nonempty("path")  # a file or folder given on the command line
+address = _nonempty("address")  # HOST:PORT
+MAX_SPEED_FACTOR = 100.0  # times real time (--speed, --live-speed): faster is as fast as it can

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import time
 
 # FFmpeg and OpenCV write their own complaints to stderr; vdock reports one line itself
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
@@ -16,9 +18,9 @@ os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
 from typing import Optional, Sequence
 
 from vdock import __version__
-from vdock.argtypes import number, triple
-from vdock.errors import VdockError, is_ctrl_c
-from vdock.fileio import add_force
+
+# (nothing else of vdock at module level: what the parser needs loads in main, where Ctrl-C is
+# one line too; a Ctrl-C during `import vdock.cli` would be a traceback)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,6 +30,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def add_light(p: argparse.ArgumentParser) -> None:
+    from vdock.argtypes import number
+
     p.add_argument("--light", type=number(0, 1), metavar="S",
                    help="real light of the rendered camera, 0 (ideal colours) to 1 (faded print, warm lamp, "
                         "shade, glare, blur, noise, JPEG); default sim.real_light")
@@ -38,6 +42,9 @@ def _add_config(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from vdock.argtypes import number, triple
+    from vdock.fileio import add_force
+
     ap = _Parser(prog="vdock", description="Visual-servoing docking of a child robot (V marker, pan camera).")
     ap.add_argument("--version", action="version", version=f"vdock {__version__}")
     # also before the subcommand (`vdock --config F sim`); the subcommand's own --config wins
@@ -92,23 +99,172 @@ def _merge_config(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None
     args.config = given
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    _merge_config(ap, args)
-    from vdock import commands
+class _Stdout:
+    """The process's stdout, whose failed write (``> /dev/full``) is a one-line error, not a traceback."""
 
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _say(self, exc: OSError):
+        from vdock.errors import InputError
+
+        _drop_stdout()
+        return InputError(f"standard output: cannot write ({exc.strerror or exc})")
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise self._say(exc) from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise self._say(exc) from None
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def _drop_stdout() -> None:
+    """Send what stdout still holds to /dev/null: the interpreter's last flush must not fail again."""
     try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.__stdout__.fileno())
+        os.close(fd)
+    except (OSError, AttributeError, ValueError):
+        pass
+
+
+class _Signals:
+    """Ctrl-C in the vdock process: the first one stops the command (KeyboardInterrupt, said in
+    one line with what was kept); another within 2 s (a double press) is ignored, so what the first
+    one keeps is finished (a recording, a log); one that a library swallowed (a KeyboardInterrupt
+    raised inside a destructor or weakref callback is only "ignored") is still said, exit 130."""
+
+    def __init__(self):
+        self.first: Optional[float] = None
+        self.command, self.said = "", False
+
+    def take(self) -> None:
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # a background job: not ours to catch
+            return
+        signal.signal(signal.SIGINT, self._on_sigint)
+        default_hook = sys.unraisablehook
+
+        def hook(u) -> None:
+            if u.exc_type is not None and issubclass(u.exc_type, KeyboardInterrupt):
+                return  # (seen by _on_sigint; said when the command ends)
+            default_hook(u)
+
+        sys.unraisablehook = hook
+
+    def _on_sigint(self, signum, frame) -> None:
+        now = time.monotonic()
+        if self.first is not None and now - self.first < 2.0:
+            return
+        self.first = now
+        raise KeyboardInterrupt
+
+    def after(self, rc: int) -> None:
+        """From the end of ``main`` to the process's exit: a Ctrl-C then is said, not a traceback."""
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            return
+
+        def late(signum, frame) -> None:
+            try:
+                sys.stdout.flush()
+            except Exception:
+                pass
+            if rc == 0:
+                sys.stderr.write(f"vdock{' ' + self.command if self.command else ''}: interrupted as it "
+                                 f"exited; it had finished, its outputs are whole\n")
+            sys.stderr.flush()
+            os._exit(130 if rc == 0 else rc)
+
+        signal.signal(signal.SIGINT, late)
+
+
+_signals = _Signals()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``vdock ARGS``; with ``argv`` None it is the process (its stdout and Ctrl-C are handled here too)."""
+    process = argv is None
+    stdout = sys.stdout
+    if process:
+        _signals.take()
+        sys.stdout = _Stdout(stdout)
+    rc = 130
+    try:
+        rc = _main(argv)
+    except SystemExit as exc:  # argparse (--help, --version, a usage error)
+        if not process:
+            raise
+        rc = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    finally:
+        if process:
+            if _signals.first is not None and not _signals.said:  # a Ctrl-C that a library swallowed
+                sys.stderr.write(f"vdock {_signals.command}: interrupted as it finished; its outputs are whole\n")
+                rc = 130
+            _signals.after(rc)  # (from here to the exit)
+    if process:
+        rc = _flush(stdout, rc)
+        sys.stdout = stdout
+    return rc
+
+
+def _flush(stdout, rc: int) -> int:
+    """What the command printed, written out here, where a failure is one line."""
+    try:
+        stdout.flush()
+    except BrokenPipeError:  # (`vdock ... | head`): quietly
+        _drop_stdout()
+    except OSError as exc:
+        _drop_stdout()
+        sys.stderr.write(f"vdock {_signals.command}: standard output: cannot write ({exc.strerror or exc})\n")
+        return rc or 2
+    return rc
+
+
+def _main(argv: Optional[Sequence[str]]) -> int:
+    _signals.command, _signals.said = "", True  # (said: the command's last line is written)
+    try:  # (the parser imports every command: a second of imports)
+        from vdock.errors import VdockError, forget_kept, is_ctrl_c, with_kept
+
+        ap = build_parser()
+    except KeyboardInterrupt:
+        sys.stderr.write("vdock: interrupted before it started; nothing was written\n")
+        return 130
+    try:
+        args = ap.parse_args(argv)
+        _merge_config(ap, args)
+        _signals.command = args.command
+        forget_kept()
+        from vdock import commands
+
+        _signals.said = False
         return int(commands.dispatch(args) or 0)
     except VdockError as exc:
-        sys.stderr.write(f"vdock {args.command}: {exc}\n")
+        _signals.said = True
+        sys.stderr.write(f"vdock{' ' + _signals.command if _signals.command else ''}: {with_kept(str(exc))}\n")
         return exc.exit_code
     except (KeyboardInterrupt, SystemError) as exc:
         if not is_ctrl_c(exc):
             raise
-        sys.stderr.write("vdock: interrupted\n")
+        _signals.said = True
+        if not _signals.command:
+            sys.stderr.write("vdock: interrupted before it started; nothing was written\n")
+        else:
+            sys.stderr.write(f"vdock {_signals.command}: {with_kept('interrupted')}\n")
         return 130
-    except BrokenPipeError:
+    except BrokenPipeError:  # (`vdock ... | head`): quietly
+        _drop_stdout()
         return 0
 
 

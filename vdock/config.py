@@ -51,6 +51,8 @@ MAX_SPEED_CM_S = 1000.0  # 10 m/s
 MAX_RATE_RAD_S = 20.0  # about 3 turns a second
 MAX_RATE_DEG_S = 10000.0
 MAX_DISTORTION = 1000.0  # |coefficient| of OpenCV's plumb-bob model
+MAX_FOV_DEG = 170.0  # a pinhole camera's field of view across the image: a focal length giving more is a slip
+MAX_PIXEL_ASPECT = 2.0  # k_x / k_y (or k_y / k_x) at most: real pixels are about square (as calibrate intrinsics)
 MAX_BACKEND_UNITS = 1e6  # exposure and gain in the capture backend's own units
 PIXEL_FORMATS = ("YUYV", "UYVY", "NV12", "YU12", "BGR3", "RGB3", "MJPG")  # colour FOURCCs a capture may ask
 
@@ -111,6 +113,16 @@ class CameraConfig:
         for key, value, size in (("u0_px", self.u0_px, self.width_px), ("v0_px", self.v0_px, self.height_px)):
             if not 0.0 <= value <= size:
                 raise ConfigError(f"{prefix}.{key}", f"must lie in the image (0-{size}), got {value:g}", src)
+        # the focal length a camera of this size can have: a field of view under MAX_FOV_DEG
+        for key, value, size in (("kx_px", self.kx_px, self.width_px), ("ky_px", self.ky_px, self.height_px)):
+            least = size / 2.0 / math.tan(math.radians(MAX_FOV_DEG / 2.0))
+            if value < least:
+                raise ConfigError(f"{prefix}.{key}", f"must be at least {least:.1f} px for an image {size} px "
+                                                     f"across (a field of view under {MAX_FOV_DEG:g} deg), "
+                                                     f"got {value:g}", src)
+        if not 1.0 / MAX_PIXEL_ASPECT <= self.ky_px / self.kx_px <= MAX_PIXEL_ASPECT:
+            raise ConfigError(f"{prefix}.ky_px", f"must be within a factor {MAX_PIXEL_ASPECT:g} of kx_px "
+                                                 f"({self.kx_px:g}; pixels are about square), got {self.ky_px:g}", src)
 
     def size_mismatch(self, width: int, height: int) -> str:
         """'' when a frame of ``width`` x ``height`` is the configured size, else why it matters."""
@@ -478,16 +490,16 @@ def _coerce(key: str, tp: Any, value: Any, meta: dict, src: str | None) -> Any:
         return _build(tp, value, key, src, None)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(key, f"expected true or false, got {value!r}", src)
+            raise ConfigError(key, f"expected true or false, got {yamlfile.brief(value)}", src)
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(key, f"expected an integer, got {value!r}", src)
+            raise ConfigError(key, f"expected an integer, got {yamlfile.brief(value)}", src)
         _check_range(key, value, meta, src)
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(key, f"expected a number, got {value!r}", src)
+            raise ConfigError(key, f"expected a number, got {yamlfile.brief(value)}", src)
         value = float(value)
         _check_range(key, value, meta, src)
         return value
@@ -495,27 +507,27 @@ def _coerce(key: str, tp: Any, value: Any, meta: dict, src: str | None) -> Any:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = str(value)
         if not isinstance(value, str):
-            raise ConfigError(key, f"expected a string, got {value!r}", src)
+            raise ConfigError(key, f"expected a string, got {yamlfile.brief(value)}", src)
         choices = meta.get("choices")
         if choices and value not in choices:
-            raise ConfigError(key, f"must be one of {', '.join(choices)}, got {value!r}", src)
+            raise ConfigError(key, f"must be one of {', '.join(choices)}, got {yamlfile.brief(value)}", src)
         return value
     if tp is list:
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(key, f"expected a list, got {value!r}", src)
+            raise ConfigError(key, f"expected a list, got {yamlfile.brief(value)}", src)
         n = meta.get("length")
         if n is not None and len(value) != n:
             raise ConfigError(key, f"expected {n} numbers, got {len(value)}", src)
         out = []
         for i, item in enumerate(value):
             if isinstance(item, bool) or not isinstance(item, (int, float)):
-                raise ConfigError(f"{key}[{i}]", f"expected a number, got {item!r}", src)
+                raise ConfigError(f"{key}[{i}]", f"expected a number, got {yamlfile.brief(item)}", src)
             _check_range(f"{key}[{i}]", float(item), meta, src)
             out.append(float(item))
         return out
     if tp is dict:
         if not isinstance(value, dict):
-            raise ConfigError(key, f"expected a mapping, got {value!r}", src)
+            raise ConfigError(key, f"expected a mapping, got {yamlfile.brief(value)}", src)
         return dict(value)
     raise ConfigError(key, f"unsupported type {tp}", src)  # pragma: no cover - schema bug
 
@@ -562,6 +574,8 @@ def load(path: str | Path | None = None) -> Config:
     cfg = Config()
     if path is None:
         return cfg
+    if not str(path).strip():  # Path("") is the current folder
+        raise ConfigError("(file)", "empty path")
     p = Path(path)
     try:
         text = yamlfile.read_text(p)
@@ -575,10 +589,24 @@ def load(path: str | Path | None = None) -> Config:
         data = yamlfile.parse(text)
     except yamlfile.YamlProblem as exc:
         raise ConfigError("(yaml)", str(exc), str(p)) from None
-    cfg = from_dict(data, cfg, str(p))
-    _apply_calibration_file(cfg, p.parent, str(p))
-    if cfg.base.dbc_file:  # like camera.calibration_file: relative to the config's folder
-        cfg.base.dbc_file = str(_beside(p.parent, cfg.base.dbc_file))
+    return overlay(data, cfg, str(p), p.parent)
+
+
+def overlay(data: dict | None, base: Config, source: str, base_dir: Path) -> Config:
+    """:func:`from_dict`, and the files ``data`` names read as a config file's are: a
+    ``camera.calibration_file`` it sets is checked and applied, a ``base.dbc_file`` it sets is
+    taken relative to ``base_dir`` (a config file's folder; the current one for ``--set``)."""
+    cfg = from_dict(data, base, source)
+    if not isinstance(data, dict):
+        return cfg
+    for section, key in (("camera", "calibration_file"), ("base", "dbc_file")):
+        given = data.get(section)
+        if isinstance(given, dict) and given.get(key) is not None and not str(given[key]).strip():
+            raise ConfigError(f"{section}.{key}", "empty path (null for none)", source)
+    if isinstance(data.get("camera"), dict) and "calibration_file" in data["camera"]:
+        _apply_calibration_file(cfg, base_dir, source)
+    if isinstance(data.get("base"), dict) and data["base"].get("dbc_file"):  # like camera.calibration_file
+        cfg.base.dbc_file = str(_beside(base_dir, cfg.base.dbc_file))
     return cfg
 
 
@@ -600,7 +628,10 @@ def _apply_calibration_file(cfg: Config, base_dir: Path, src: str | None = None)
     from vdock.calibration.camera_info import read_camera_info
 
     path = _beside(base_dir, cfg.camera.calibration_file)
-    info = read_camera_info(path)
+    try:
+        info = read_camera_info(path)
+    except ConfigError as exc:  # said with the config (or --set) that named the file
+        raise ConfigError(exc.key, exc.reason, src) from None
     K = info.K
     values = {"width_px": info.width, "height_px": info.height, "kx_px": float(K[0, 0]), "ky_px": float(K[1, 1]),
               "u0_px": float(K[0, 2]), "v0_px": float(K[1, 2]),

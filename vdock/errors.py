@@ -62,6 +62,31 @@ def is_ctrl_c(exc: Optional[BaseException]) -> bool:
     return False
 
 
+_KEPT: list[tuple[str, str]] = []  # (a file kept by a command that did not finish, what to say of it)
+
+
+def keep_note(path: object, text: str) -> None:
+    """``text`` (naming ``path``, a file kept when a command fails or is interrupted: a ``.partial``
+    log, an interrupted recording) goes into the one line that ends the command, unless a note
+    of that line names ``path`` already (see :func:`with_kept`)."""
+    _KEPT.append((str(path), text))
+
+
+def with_kept(message: str) -> str:
+    """``message`` with the notes of :func:`keep_note` it does not name yet (then forgotten): a path
+    in the message's notes (after its first "; ") is said; in its head it may be the file that
+    failed (``--out o/log.csv.partial: cannot write``), which does not say that it is kept."""
+    for path, text in _KEPT:
+        if path not in message.partition("; ")[2]:
+            message += f"; {text}"
+    _KEPT.clear()
+    return message
+
+
+def forget_kept() -> None:
+    _KEPT.clear()
+
+
 @contextmanager
 def noted(note: Callable[[], str]) -> Iterator[None]:
     """A vdock error or Ctrl-C raised inside says ``note()`` too, in its one line (where the work

@@ -8,7 +8,9 @@ folder, a path under a file) is refused in one line.  Files are then written
 atomically (:func:`atomic_write_bytes`, :func:`atomic_path`): into a temporary
 file beside the target, then ``os.replace``, through a symlink to its target and
 keeping the target's mode, so a failure leaves the old file whole.  A run's folder
-(:class:`RunFolder`) keeps the earlier run until the new one is done.
+(:class:`RunFolder`) keeps the earlier run until the new one is done.  A write that fails (a
+full disk) is one line naming the user's file, never a temporary one (:func:`cannot_write`,
+:func:`shown`), and leaves no temporary or empty file.
 """
 
 from __future__ import annotations
@@ -23,9 +25,71 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Iterator, Optional
 
-from vdock.errors import InputError
+from vdock.errors import InputError, VdockError, keep_note
 
 PathLike = str | os.PathLike
+
+# what a write that failed says in its errno: the disk is full, over quota, the file too large, ...
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO})
+
+_SHOWN: dict[str, str] = {}  # a temporary or .partial file being written -> how an error names it
+_STAGED: dict[str, tuple[str, Path]] = {}  # a RunFolder's staging folder -> (its flag, the run folder)
+
+
+def write_failure(exc: Optional[BaseException]) -> Optional[OSError]:
+    """The OSError of a write that failed (:data:`WRITE_ERRNOS`) in ``exc`` or in what it was raised
+    while handling: a writer that fails again as it cleans up (matplotlib's PDF and PNG writers on a
+    full disk end in an AttributeError) hides the real cause in its chain."""
+    seen: set = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _user_path(path: PathLike) -> tuple[Optional[str], str]:
+    """(the flag, the path the user will see) of a file vdock writes: one in a RunFolder's staging
+    folder is named by its place in the run folder."""
+    p = os.fspath(path)
+    staged = _STAGED.get(os.path.dirname(p))
+    if staged is not None:
+        return staged[0], os.fspath(staged[1] / os.path.basename(p))
+    return None, p
+
+
+def shown(path: PathLike) -> str:
+    """How a one-line error names a file vdock writes: a temporary file by the user's flag and
+    path (``--out r.mp4``, not ``.r.mp4.1a2b3c4d.tmp.mp4``), a ``.partial`` file by its flag."""
+    p = os.fspath(path)
+    if p in _SHOWN:
+        return _SHOWN[p]
+    flag, user = _user_path(p)
+    return f"{flag} {user}" if flag else user
+
+
+def why_unwritable(folder: PathLike) -> Optional[str]:
+    """Why a block cannot be written in ``folder`` now (``No space left on device``...), or None:
+    for a writer that does not say why it failed (OpenCV's video writer)."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".vdock-probe-")
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    try:
+        os.write(fd, b"\0" * 4096)
+        os.fsync(fd)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    finally:
+        os.close(fd)
+        os.unlink(probe)
+    return None
+
+
+def cannot_write(path: PathLike, exc: OSError) -> InputError:
+    """The one line for a write to ``path`` that failed (a full disk...), naming the user's file."""
+    return InputError(f"{shown(path)}: cannot write ({exc.strerror or exc})")
 
 
 def add_force(p: argparse.ArgumentParser) -> None:
@@ -68,12 +132,20 @@ def check_writable_dir(folder: PathLike, flag: str, shown: PathLike) -> None:
     os.unlink(probe)
 
 
+def check_given(path: PathLike, flag: str) -> Path:
+    """``path`` as a Path, refused when empty: ``Path("")`` would be the current folder (the
+    flags take :data:`vdock.argtypes.path`, which refuses it first)."""
+    if not os.fspath(path).strip():
+        raise InputError(f"{flag}: empty path")
+    return Path(path)
+
+
 def check_output(path: PathLike, flag: str, force: bool, inputs: Iterable[PathLike] = (),
                  may_exist: bool = False) -> Path:
-    """Refuse ``path`` as an output file (one line naming ``flag``) when it is an input, a folder,
-    under a file or in a place that cannot be written, or when it exists and neither ``force``
-    nor ``may_exist`` (an editing flag) allows replacing it.  Returns the path."""
-    p = Path(path)
+    """Refuse ``path`` as an output file (one line naming ``flag``) when it is empty, an input, a
+    folder, under a file or in a place that cannot be written, or when it exists and neither
+    ``force`` nor ``may_exist`` (an editing flag) allows replacing it.  Returns the path."""
+    p = check_given(path, flag)
     for i in inputs:
         if i is not None and same_file(p, i):
             raise InputError(f"{flag} {p}: is an input of this command; write elsewhere")
@@ -124,8 +196,20 @@ def atomic_path(path: PathLike, flag: str = "output") -> Iterator[Path]:
     except OSError as exc:
         raise InputError(f"{flag} {path}: cannot create {target.parent} ({exc.strerror})") from None
     tmp = _tmp_beside(target)
+    staged_flag, user = _user_path(path)
+    if flag == "output" and staged_flag:
+        flag = staged_flag
+    _SHOWN[os.fspath(tmp)] = user if flag == "output" else f"{flag} {user}"  # (no flag: the path alone)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except VdockError:
+            raise
+        except Exception as exc:  # the writer's own error for a full disk: said naming the user's file
+            err = write_failure(exc)
+            if err is None or err.filename not in (None, os.fspath(tmp)):
+                raise
+            raise cannot_write(tmp, err) from None
         if not tmp.exists():
             raise InputError(f"{flag} {path}: nothing was written")
         try:
@@ -133,6 +217,7 @@ def atomic_path(path: PathLike, flag: str = "output") -> Iterator[Path]:
         except OSError as exc:  # an immutable target, a place that turned read-only meanwhile
             raise InputError(f"{flag} {path}: cannot replace it ({exc.strerror}); it is unchanged") from None
     finally:
+        _SHOWN.pop(os.fspath(tmp), None)
         if tmp.exists():
             tmp.unlink()
 
@@ -147,7 +232,7 @@ def atomic_write_bytes(path: PathLike, data: bytes, flag: str = "output") -> Non
                 fh.flush()
                 os.fsync(fh.fileno())
         except OSError as exc:
-            raise InputError(f"{flag} {path}: cannot write ({exc.strerror})") from None
+            raise cannot_write(tmp, exc) from None
 
 
 def atomic_write_text(path: PathLike, text: str, flag: str = "output") -> None:
@@ -160,7 +245,7 @@ def check_run_dir(path: PathLike, flag: str, force: bool, own_files: Iterable[st
     holds files (an earlier run) and ``force`` is not given; with ``force``, when one of the files
     it would replace (``own_files``, vdock's own, or their ``.partial`` files) is an input.
     Nothing is changed here (see :class:`RunFolder`)."""
-    p = Path(path)
+    p = check_given(path, flag)
     if p.exists() and not p.is_dir():
         raise InputError(f"{flag} {p}: exists and is not a folder")
     if p.is_symlink() and not p.exists():
@@ -206,6 +291,10 @@ class RunFolder:
     def __init__(self, path: PathLike, flag: str, own_files: Iterable[str]):
         self.path, self.flag, self.own = Path(path), flag, tuple(own_files)
         self._new: Optional[Path] = None
+        self._partials: list[Path] = []
+        #: whether the folder holds an earlier run (vdock's own files) that this one will replace
+        self.earlier = any((self.path / n).is_file() or (self.path / n).is_symlink() for n in self.own)
+        self._made = not self.path.exists()  # (then removed again if the run leaves nothing in it)
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             for old in self.path.glob(STAGING_PREFIX + "*"):  # left by a run that was killed
@@ -216,10 +305,37 @@ class RunFolder:
     def __enter__(self) -> "RunFolder":
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if self._new is not None:
+            _STAGED.pop(os.fspath(self._new), None)
             shutil.rmtree(self._new, ignore_errors=True)
             self._new = None
+        for p in self._partials:
+            _SHOWN.pop(os.fspath(p), None)
+            if exc_type is not None:  # the run failed or was interrupted: what it streamed is kept
+                self._keep(p)
+        self._partials.clear()
+        if exc_type is not None and self._made:
+            try:
+                self.path.rmdir()  # (only when empty)
+            except OSError:
+                pass
+
+    @staticmethod
+    def _keep(p: Path) -> None:
+        """A ``.partial`` file of a run that did not finish: removed when nothing was logged in it
+        (empty, or only a CSV header), else kept and named in the line that ends the command."""
+        try:
+            if not p.is_file():
+                return
+            with open(p, "rb") as fh:
+                head = fh.read(1 << 16)
+            if head.count(b"\n") <= 1 and len(head) < (1 << 16):
+                p.unlink()
+                return
+        except OSError:
+            return
+        keep_note(p, f"what it logged is kept in {p}")
 
     def __truediv__(self, name: str) -> Path:
         return self.path / name
@@ -238,6 +354,7 @@ class RunFolder:
                 self._new = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.path))
             except OSError as exc:
                 raise InputError(f"{self.flag} {self.path}: cannot write in it ({exc.strerror})") from None
+            _STAGED[os.fspath(self._new)] = (self.flag, self.path)
         return self._new
 
     def partial(self, name: str) -> Path:
@@ -249,6 +366,8 @@ class RunFolder:
                 p.unlink()
         except OSError as exc:
             raise InputError(f"{self.flag} {self.path}: cannot remove {p.name} ({exc.strerror})") from None
+        self._partials.append(p)
+        _SHOWN[os.fspath(p)] = f"{self.flag} {p}"
         return p
 
     def commit(self, names: Iterable[str]) -> list[Path]:

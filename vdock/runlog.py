@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
-from vdock.fileio import atomic_path, atomic_write_text
+from vdock.fileio import atomic_path, atomic_write_text, cannot_write
 
 # the files each kind of run writes in its --out folder (replaced by --force, see vdock.fileio.RunFolder)
 RUN_PLOTS = ("trajectory.png", "states.png", "features.png")
@@ -23,30 +23,61 @@ EVAL_FILES = ("report.json", "runs.csv", *EVAL_PLOTS)
 
 
 class CsvLog:
-    """Append-only CSV with a fixed header, flushed per row."""
+    """Append-only CSV with a fixed header, flushed per row.  A write that fails (a full disk) is
+    one line naming the user's file (:func:`vdock.fileio.cannot_write`); one that fails before
+    anything is logged leaves no file."""
 
     def __init__(self, path: str | Path, fields: Sequence[str], digits: int = 6):
         self.path = Path(path)
         self.digits = digits
         self.fields = list(fields)
-        self._fh = open(self.path, "w", newline="")
+        self.rows = 0
+        self._failed = False
+        try:
+            self._fh = open(self.path, "w", newline="")
+        except OSError as exc:
+            raise cannot_write(self.path, exc) from None
         self._w = csv.DictWriter(self._fh, fieldnames=self.fields, extrasaction="ignore")
-        self._w.writeheader()
-        self._fh.flush()
+        try:
+            self._w.writeheader()
+            self._fh.flush()
+        except OSError as exc:
+            self._close_quietly()
+            self.path.unlink(missing_ok=True)
+            raise cannot_write(self.path, exc) from None
 
     def write(self, row: dict) -> None:
-        self._w.writerow({k: _fmt(row.get(k), self.digits) for k in self.fields})
-        self._fh.flush()
+        try:
+            self._w.writerow({k: _fmt(row.get(k), self.digits) for k in self.fields})
+            self._fh.flush()
+        except OSError as exc:
+            self._failed = True
+            raise cannot_write(self.path, exc) from None
+        self.rows += 1
 
     def close(self) -> None:
-        if not self._fh.closed:
+        if self._failed:
+            self._close_quietly()
+        elif not self._fh.closed:
+            try:
+                self._fh.close()
+            except OSError as exc:
+                raise cannot_write(self.path, exc) from None
+
+    def _close_quietly(self) -> None:
+        try:
             self._fh.close()
+        except OSError:
+            pass  # (what could not be flushed was said already)
 
     def __enter__(self) -> "CsvLog":
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self._close_quietly()
 
 
 def _fmt(v: object, digits: int = 6) -> object:

@@ -19,7 +19,7 @@ from typing import Any, Callable, Optional
 
 from vdock import __version__, yamlfile
 from vdock.calibration.config_edit import nested
-from vdock.config import Config, from_dict, to_dict
+from vdock.config import Config, overlay, to_dict
 from vdock.errors import InputError
 
 SWEEP_FILE = "sweep.json"
@@ -85,8 +85,9 @@ def _get(d: dict, key: str) -> Any:
 
 
 def _apply(base: Config, overrides: dict[str, Any]) -> Config:
-    """``base`` with ``overrides`` (dotted keys), checked by the schema; an error names the key."""
-    return from_dict(nested(overrides), copy.deepcopy(base), "--set")
+    """``base`` with ``overrides`` (dotted keys), checked by the schema, the files they name read
+    as ``--config``'s are (relative to the current folder); an error names the key."""
+    return overlay(nested(overrides), copy.deepcopy(base), "--set", Path("."))
 
 
 MAX_POINTS = 10_000  # above this a sweep needs --max-points (each point is a whole evaluation)

@@ -28,6 +28,16 @@ def read_text(path: str | Path) -> str:
     return data.decode("utf-8")
 
 
+def brief(value: Any) -> str:
+    """A value read from YAML as an error shows it: its repr, cut short. A few lines of aliases
+    (``&a [...]``, ``[*a, *a, ...]`` nested) make a list whose whole repr is hundreds of MB."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxdict, r.maxstring, r.maxother = 2, 4, 4, 60, 60
+    return r.repr(value)
+
+
 def _line(mark: Any) -> str:
     return f"line {mark.line + 1}" if mark is not None else "somewhere"
 

@@ -54,9 +54,44 @@ def read_camera_info(path: str | Path) -> CameraInfo:
         raise ConfigError(key, f"{p}: {exc}") from None
     except (UnicodeDecodeError, OSError) as exc:
         raise ConfigError(key, f"{p}: cannot read ({exc.__class__.__name__})") from None
+    if not isinstance(d, dict):
+        raise ConfigError(key, f"{p}: not a camera_info file (expected a mapping)")
+    for field_, kinds in (("camera_name", (str, int, float)), ("distortion_model", (str,))):
+        if field_ in d and not isinstance(d[field_], kinds):  # (never str() of what an alias bomb built)
+            raise ConfigError(key, f"{p}: {field_}: expected a string, got {type(d[field_]).__name__}")
+    for field_ in ("image_width", "image_height"):  # (int() would make 640.7 640)
+        if field_ in d and (isinstance(d[field_], bool) or not isinstance(d[field_], int)):
+            raise ConfigError(key, f"{p}: {field_}: expected an integer, got {yamlfile.brief(d[field_])}")
+    model = d.get("distortion_model", "plumb_bob")
+    if model not in DISTORTION_MODELS:
+        raise ConfigError(key, f"{p}: distortion_model: {model[:40]!r} is not supported (vdock's lens model is "
+                               f"{' or '.join(DISTORTION_MODELS)})")
     try:
-        K = np.array(d["camera_matrix"]["data"], float).reshape(3, 3)
-        dist = np.array(d["distortion_coefficients"]["data"], float)
-        return CameraInfo(int(d["image_width"]), int(d["image_height"]), K, dist, str(d.get("camera_name", "")))
+        K = np.array(_numbers(d, "camera_matrix", 9, 9), float).reshape(3, 3)
+        dist = np.array(_numbers(d, "distortion_coefficients", 0, MAX_COEFFICIENTS), float)
+        info = CameraInfo(int(d["image_width"]), int(d["image_height"]), K, dist, str(d.get("camera_name", "")))
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(key, f"{p}: not a camera_info file ({exc.__class__.__name__}: {exc})") from None
+    if np.any(dist[PLUMB_BOB:] != 0):  # k4-k6 and beyond: without them vdock would model the lens wrongly
+        raise ConfigError(key, f"{p}: distortion_coefficients: {len(dist)} given, {len(dist) - PLUMB_BOB} beyond "
+                               f"vdock's lens model (plumb_bob: k1 k2 p1 p2 k3) and not 0: "
+                               f"{[float(x) for x in dist[PLUMB_BOB:]]}")
+    info.dist = dist[:PLUMB_BOB]
+    return info
+
+
+PLUMB_BOB = 5  # k1 k2 p1 p2 k3: the coefficients of the lens model vdock has (camera.distortion)
+# rational_polynomial (k1 k2 p1 p2 k3 k4 k5 k6) is taken when k4-k6 are 0; equidistant (fisheye) is another model
+DISTORTION_MODELS = ("plumb_bob", "rational_polynomial")
+MAX_COEFFICIENTS = 14  # OpenCV's most (k1-k6, s1-s4, tau_x, tau_y with p1 p2)
+
+
+def _numbers(d: dict, name: str, least: int, most: int) -> list:
+    """The ``data`` of the camera_info matrix ``name``: a list of ``least`` to ``most`` numbers
+    (checked before numpy walks it: a YAML alias bomb is a short list of lists nested deep)."""
+    data = d[name].get("data") if isinstance(d[name], dict) else None
+    count = f"{most}" if least == most else f"{least}-{most}"
+    if not (isinstance(data, list) and least <= len(data) <= most
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in data)):
+        raise ValueError(f"{name}: expected data: a list of {count} numbers")
+    return data

@@ -12,6 +12,8 @@ import cv2
 import numpy as np
 
 from vdock import config
+from vdock.argtypes import number, path
+from vdock.config import COORD_LIMIT_CM
 from vdock.errors import InputError
 from vdock.fileio import add_force, check_output
 
@@ -37,13 +39,14 @@ def add_parser(sub, add_config, triple) -> None:
                         "the distance between two circles of a row) (default 25)")
     a.add_argument("--max-rms-px", type=float, default=1.5,
                    help="refuse a calibration whose RMS reprojection error is above this (default 1.5 px)")
-    a.add_argument("--out", required=True, metavar="F.yaml")
+    a.add_argument("--out", type=path, required=True, metavar="F.yaml")
     add_force(a)
     add_config(a)
     b = cs.add_parser("lset", help="l_set from dl samples with the robot D in front of the entrance")
-    b.add_argument("--distance-cm", type=float, required=True, metavar="D")
+    b.add_argument("--distance-cm", type=number(gt=0, hi=COORD_LIMIT_CM), required=True, metavar="D",
+                   help=f"the robot's distance from the marker (cm, up to {COORD_LIMIT_CM:g})")
     _sources(b)
-    b.add_argument("--write", metavar="CONFIG", help="set decision.l_set_px in this config file")
+    b.add_argument("--write", type=path, metavar="CONFIG", help="set decision.l_set_px in this config file")
     add_config(b)
     c = cs.add_parser("colours", help="the detector's hue ranges (and saturation floors) from views of the "
                                       "marker in this light; finds the marker by its bands when the classes do not")
@@ -54,7 +57,7 @@ def add_parser(sub, add_config, triple) -> None:
                    help="where the marker is in the views (pixels), for finding it by its bands")
     c.add_argument("--hues-only", action="store_true",
                    help="leave detector.norm_sat_min and white_cast_sat_max as they are")
-    c.add_argument("--write", metavar="CONFIG", help="set the detector's colour keys in this config file")
+    c.add_argument("--write", type=path, metavar="CONFIG", help="set the detector's colour keys in this config file")
     add_config(c)
 
 
@@ -71,15 +74,15 @@ def _region(text: str) -> tuple[int, int, int, int]:
 
 def _sources(p) -> None:
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--images", metavar="DIR")
-    g.add_argument("--video", metavar="F")
+    g.add_argument("--images", type=path, metavar="DIR")
+    g.add_argument("--video", type=path, metavar="F")
     g.add_argument("--camera", metavar="N", help="a camera device index")
     p.add_argument("--frames", type=int, default=60, help="frames to take from a video or camera (default 60)")
 
 
 def frames(args, cfg) -> Iterator[tuple[str, np.ndarray]]:
     if args.images:
-        from vdock.commands.detect_cmd import expand
+        from vdock.commands.detect_cmd import expand, read_image
         d = Path(args.images)
         if not d.is_dir():
             raise InputError(f"--images {d}: not a folder")
@@ -87,9 +90,10 @@ def frames(args, cfg) -> Iterator[tuple[str, np.ndarray]]:
         if not files:
             raise InputError(f"--images {d}: no images in it")
         for f in files:
-            img = cv2.imread(str(f), cv2.IMREAD_COLOR)
-            if img is None:
-                sys.stderr.write(f"vdock calibrate: {f}: not a readable image, skipped\n")
+            try:
+                img = read_image(f)
+            except InputError as exc:
+                sys.stderr.write(f"vdock calibrate: {exc}, skipped\n")
                 continue
             yield f.name, img
         return
@@ -180,9 +184,12 @@ def board_of(args):
         board = Board(args.board, 7 if args.rows is None else args.rows, 10 if args.cols is None else args.cols,
                       args.square_mm)
     c, r = board.inner
-    if not (3 <= c <= MAX_PATTERN and 3 <= r <= MAX_PATTERN):
+    if not (3 <= c and 3 <= r):
         need = "3 circles each way" if grid else "4 squares (3 inner corners) each way"
         raise InputError(f"the board needs at least {need}, got {board.describe()}")
+    if not (c <= MAX_PATTERN and r <= MAX_PATTERN):
+        most = f"{MAX_PATTERN} circles" if grid else f"{MAX_PATTERN + 1} squares ({MAX_PATTERN} inner corners)"
+        raise InputError(f"the board has at most {most} each way, got {board.describe()}")
     return board
 
 
@@ -221,8 +228,6 @@ def _lset(args, cfg) -> int:
     from vdock.calibration.lset import estimate, write_lset
     from vdock.vision.detector import MarkerDetector
 
-    if not (math.isfinite(args.distance_cm) and args.distance_cm > 0):
-        raise InputError(f"--distance-cm must be a positive distance in cm, got {args.distance_cm}")
     if args.write:
         from vdock.calibration.config_edit import check_editable
         check_editable(args.write, ["decision.l_set_px"], source_files(args))

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import os
+import stat
 import sys
 from pathlib import Path
-from typing import Optional
 
 import cv2
 import numpy as np
 
 from vdock import config
+from vdock.argtypes import path
+from vdock.config import MAX_SIZE_PX
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output, check_writable_dir
 from vdock.runlog import json_text
@@ -20,14 +22,14 @@ IMAGE_EXT = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", 
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("detect", help="detect the marker in images (one JSON object per line)")
-    p.add_argument("paths", nargs="+", metavar="PATH", help="image files or folders of images")
-    p.add_argument("--annotate", metavar="DIR", help="write each image with the detection drawn "
-                                                     "(NAME_det.png; inputs that share a name get their folder "
-                                                     "and extension in it)")
+    p.add_argument("paths", nargs="+", type=path, metavar="PATH", help="image files or folders of images")
+    p.add_argument("--annotate", type=path, metavar="DIR",
+                   help="write each image with the detection drawn (NAME_det.png; inputs that share a name get "
+                        "their folder and extension in it)")
     p.add_argument("--explain", action="store_true",
                    help="name the stage that rejected each candidate (JSON key \"explain\", and on the annotation)")
-    p.add_argument("--masks", metavar="DIR", help="write each image's coarse colour classes (with the banding) as "
-                                                  "NAME_classes.png")
+    p.add_argument("--masks", type=path, metavar="DIR",
+                   help="write each image's coarse colour classes (with the banding) as NAME_classes.png")
     add_force(p)
     add_config(p)
 
@@ -86,19 +88,47 @@ def _write_image(path: Path, flag: str, img: np.ndarray) -> None:
     with atomic_path(path, flag) as tmp:
         if not cv2.imwrite(str(tmp), img):
             raise InputError(f"{flag} {path}: cannot write")
-def read_image(path: Path) -> Optional[np.ndarray]:
-    """The image at ``path`` in BGR, or None when it is not a whole image. A JPEG or PNG cut
-    short still decodes (grey or garbage at the bottom), so its end marker is checked first."""
+# the largest frame (config.MAX_SIZE_PX) uncompressed at 16 bits RGBA, 128 MB: a bigger file is no image of vdock's
+MAX_IMAGE_BYTES = MAX_SIZE_PX[0] * MAX_SIZE_PX[1] * 4 * 2
+
+
+def _image_bytes(path: Path) -> bytes:
+    """The bytes of the image file ``path``, refused before any is read when it is not a regular
+    file (a folder, a device such as /dev/zero, a FIFO) or larger than :data:`MAX_IMAGE_BYTES`."""
     try:
-        data = path.read_bytes()
-    except OSError:
-        return None
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # (a FIFO with no writer would block the open)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"{path}: not a regular file")
+        if st.st_size > MAX_IMAGE_BYTES:
+            raise InputError(f"{path}: {st.st_size / 2**20:.0f} MB, larger than an image can be "
+                             f"({MAX_IMAGE_BYTES >> 20} MB)")
+        try:
+            data = fh.read(MAX_IMAGE_BYTES + 1)  # (a file that grows meanwhile is cut here)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_IMAGE_BYTES:
+        raise InputError(f"{path}: larger than an image can be ({MAX_IMAGE_BYTES >> 20} MB)")
+    return data
+
+
+def read_image(path: Path) -> np.ndarray:
+    """The image at ``path`` in BGR; :class:`InputError` naming it when it is no file, too big,
+    or not a whole image. A JPEG or PNG cut short still decodes (grey or garbage at the bottom),
+    so its end marker is checked first."""
+    data = _image_bytes(path)
     tail = data.rstrip(b"\0\r\n ")
-    if data[:2] == b"\xff\xd8" and not tail.endswith(b"\xff\xd9"):
-        return None  # JPEG without its end-of-image marker
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
-        return None  # PNG without its end chunk
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    whole = not (data[:2] == b"\xff\xd8" and not tail.endswith(b"\xff\xd9")  # JPEG without its end marker
+                 or data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:])  # PNG without its end chunk
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data and whole else None
+    if img is None:
+        raise InputError(f"{path}: not a readable image (or cut short)")
+    return img
 
 
 def run(args) -> int:
@@ -117,13 +147,10 @@ def run(args) -> int:
     bad = 0
     warned = False  # about a frame size that differs from the config: once
     for i, p in enumerate(files):
-        if not p.exists():
-            sys.stderr.write(f"vdock detect: {p}: no such file\n")
-            bad += 1
-            continue
-        img = read_image(p)
-        if img is None:
-            sys.stderr.write(f"vdock detect: {p}: not a readable image (or cut short)\n")
+        try:
+            img = read_image(p)
+        except InputError as exc:
+            sys.stderr.write(f"vdock detect: {exc}\n")
             bad += 1
             continue
         mismatch = cfg.camera.size_mismatch(img.shape[1], img.shape[0])

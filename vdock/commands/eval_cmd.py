@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from vdock import config
-from vdock.argtypes import integer, number
+from vdock.argtypes import address, integer, number, path
 from vdock.errors import InputError, noted
 from vdock.fileio import RunFolder, add_force, check_run_dir, partial_name
 from vdock.runlog import EVAL_FILES, CsvLog, json_text, write_json, write_rows
@@ -19,7 +19,7 @@ from vdock.runlog import EVAL_FILES, CsvLog, json_text, write_json, write_rows
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("eval", help="success rate and errors over many random dockings")
     add_eval_arguments(p, default_runs=200)
-    p.add_argument("--out", default="runs/eval", metavar="DIR")
+    p.add_argument("--out", type=path, default="runs/eval", metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     add_force(p)
     add_config(p)
@@ -30,7 +30,7 @@ def add_eval_arguments(p, default_runs: int) -> None:
     p.add_argument("--runs", type=integer(1, 1_000_000), default=default_runs,
                    help=f"number of dockings (default {default_runs})")
     p.add_argument("--jobs", type=integer(1, 256), default=None, help="worker processes (default 1)")
-    p.add_argument("--cluster", metavar="ADDRESS",
+    p.add_argument("--cluster", type=address, metavar="ADDRESS",
                    help="run on the Dask scheduler at ADDRESS (tcp://host:8786) instead of local processes")
     p.add_argument("--retries", type=integer(0, 100), default=None,
                    help="with --cluster: times a run that raises is tried again (default 2)")
@@ -209,7 +209,8 @@ def run(args) -> int:
         from vdock.plots import eval_plots
 
         kept = f"the finished runs are in {out / partial_name('runs.csv')}"
-        with noted(lambda: f"the earlier run in {out} is unchanged; {kept}"):
+        earlier = f"the earlier run in {out} is unchanged; " if out.earlier else ""
+        with noted(lambda: f"{earlier}{kept}"):
             plots = eval_plots(results, cfg, out.new)
             write_runs(out.new / "runs.csv", results)
             write_json(out.new / "report.json", {**rep, "seed": args.seed, "settings": asdict(s),

@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from vdock import config
+from vdock.argtypes import path
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output
 
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("marker", help="print the V marker 1:1 (PDF or SVG) with a fold/mount guide")
-    p.add_argument("--out", required=True, metavar="F", help="output file, .pdf or .svg")
+    p.add_argument("--out", type=path, required=True, metavar="F", help="output file, .pdf or .svg")
     add_force(p)
     add_config(p)
 

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from vdock import config
-from vdock.argtypes import number
+from vdock.argtypes import number, path
 
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("replay", help="re-run a recording (vdock run/sim --record) and report differences")
-    p.add_argument("folder", metavar="FILE.mcap", help="a recording (or an older recording folder)")
+    p.add_argument("folder", type=path, metavar="FILE.mcap", help="a recording (or an older recording folder)")
     p.add_argument("--tolerance", type=number(0, 1e6), default=1e-4, help="largest difference that counts as equal")
-    p.add_argument("--config", metavar="F", help="replay with this config instead of the recorded one")
+    p.add_argument("--config", type=path, metavar="F", help="replay with this config instead of the recorded one")
 
 
 def run(args) -> int:

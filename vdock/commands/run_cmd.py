@@ -6,7 +6,7 @@ import statistics
 import sys
 
 from vdock import config
-from vdock.argtypes import number
+from vdock.argtypes import number, path
 from vdock.drivers.interfaces import DeviceError
 from vdock.errors import HardwareError
 from vdock.fileio import RunFolder, add_force, check_run_dir
@@ -18,8 +18,9 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--backend", choices=["hardware", "sim", "hil"], default="hardware",
                    help="hardware; sim (the simulated robot); hil (the real drivers talking to emulated "
                         "devices that move the simulated robot)")
-    p.add_argument("--scenario", default="sim1", help="with --backend sim/hil: sim1, sim2 or a scenario file")
-    p.add_argument("--out", default="runs/run", metavar="DIR")
+    p.add_argument("--scenario", type=path, default="sim1",
+                   help="with --backend sim/hil: sim1, sim2 or a scenario file")
+    p.add_argument("--out", type=path, default="runs/run", metavar="DIR")
     p.add_argument("--fast", action="store_true", help="with --backend sim: a stepped clock, as fast as it can")
     p.add_argument("--max-time", type=number(gt=0, hi=86400), default=600.0, metavar="S", help="give up after S seconds")
     from vdock.telemetry import add_arguments
@@ -166,7 +167,8 @@ def run(args) -> int:
     print(f"vdock run: {args.backend}; servo {servo.describe()}; base {base.describe()}; "
           f"camera {camera.describe()}", file=sys.stderr)
     try:
-        rep = loop.run(args.max_time)
+        with out:  # (a run that fails keeps what it logged, said in its line; an empty log is not kept)
+            rep = loop.run(args.max_time)
     finally:
         for d in (camera, servo, base, *emulators):
             d.close()

@@ -7,6 +7,7 @@ import sys
 import threading
 
 from vdock import config
+from vdock.argtypes import MAX_SPEED_FACTOR, address, number, path
 from vdock.errors import InputError
 
 SWITCH_INTERVAL_S = 0.0005
@@ -16,10 +17,12 @@ def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("serve", help="a docking service: HTTP JSON API and browser console, idle until asked")
     p.add_argument("--backend", choices=["hardware", "sim", "hil"], default="hardware",
                    help="as for `vdock run`: hardware, sim (the simulated robot) or hil")
-    p.add_argument("--scenario", default="sim1", help="with --backend sim/hil: where the simulated robot starts")
-    p.add_argument("--bind", metavar="HOST:PORT", help="listen here (default serve.bind, 127.0.0.1:8080); "
+    p.add_argument("--scenario", type=path, default="sim1",
+                   help="with --backend sim/hil: where the simulated robot starts")
+    p.add_argument("--bind", type=address, metavar="HOST:PORT",
+                   help="listen here (default serve.bind, 127.0.0.1:8080); "
                    "any address but loopback needs serve.token or VDOCK_SERVE_TOKEN")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+    p.add_argument("--speed", type=number(gt=0, hi=MAX_SPEED_FACTOR), default=1.0, metavar="X",
                    help="with --backend sim/hil: simulated time runs X times real time")
     add_config(p)
 
@@ -32,10 +35,8 @@ def run(args) -> int:
     from vdock.serve.service import DockingService
 
     cfg = config.load(args.config)
-    bind = parse_bind(args.bind, "--bind") if args.bind else parse_bind(cfg.serve.bind, "serve.bind")
+    bind = parse_bind(args.bind, "--bind") if args.bind is not None else parse_bind(cfg.serve.bind, "serve.bind")
     token = resolve_token(cfg.serve.token, bind)
-    if not 0 < args.speed <= 100:
-        raise InputError(f"--speed {args.speed:g}: expected a factor in (0, 100]")
     if args.speed != 1.0 and args.backend == "hardware":
         raise InputError("--speed is for --backend sim or hil: a real robot lives in real time")
     world, emulators, (camera, servo, base) = open_backend(cfg, args.backend, args.scenario)
@@ -53,9 +54,11 @@ def run(args) -> int:
     settle_heap()
     service.start()
     done = threading.Event()
+    got: list[int] = []
 
     def on_signal(signum, frame):
         service.stop("signal")  # the base first
+        got.append(signum)
         done.set()
 
     signal.signal(signal.SIGINT, on_signal)
@@ -68,5 +71,8 @@ def run(args) -> int:
     finally:
         server.stop()
         service.close()
+    if got and got[0] == signal.SIGINT:  # Ctrl-C: exit 130 as every command; SIGTERM (a service manager
+        print("vdock serve: interrupted; stopped, base at zero", file=sys.stderr)  # asking it to stop): 0
+        return 130
     print("vdock serve: stopped, base at zero", file=sys.stderr)
     return 0

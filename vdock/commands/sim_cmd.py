@@ -51,7 +51,7 @@ def run(args) -> int:
         raise InputError("--record needs --camera rendered")
     inputs = (args.config, args.scenario)
     check_run_dir(args.out, "--out", args.force, SIM_FILES, inputs)
-    if args.video:
+    if args.video is not None:  # (an empty name is refused there)
         from vdock.sim.rendered_source import check_video_name
         check_video_name(args.video, "--video")
         check_output(args.video, "--video", args.force, inputs)
@@ -78,7 +78,7 @@ def run(args) -> int:
             stack.callback(source.close)
         partial = out.partial("log.csv")
         log = stack.enter_context(CsvLog(partial, LOG_FIELDS))  # flushed per cycle: a run that dies keeps it
-        with noted(lambda: f"the log so far is in {partial}"):
+        with noted(lambda: f"the log so far is in {partial}" if log.rows else "nothing was logged yet"):
             res = simulate(cfg, sc, source, camera, on_cycle=lambda row, _f: log.write(row), sink=sink)
         log.close()
         summary = res.summary()

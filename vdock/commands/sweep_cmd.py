@@ -18,7 +18,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from vdock import config
-from vdock.argtypes import integer
+from vdock.argtypes import integer, path
 from vdock.commands.eval_cmd import (add_eval_arguments, count_of, eval_settings, open_runner, progress_bar,
                                      report_errors, say, streamed_runs, terminate_as_interrupt, write_runs)
 from vdock.errors import InputError, noted
@@ -40,7 +40,7 @@ def add_parser(sub, add_config, triple) -> None:
     add_eval_arguments(p, default_runs=100)
     p.add_argument("--max-points", type=integer(1, 10**9), default=MAX_POINTS, metavar="N",
                    help=f"refuse a grid of more points than this (default {MAX_POINTS})")
-    p.add_argument("--out", default="runs/sweep", metavar="DIR", help="sweep folder (default runs/sweep)")
+    p.add_argument("--out", type=path, default="runs/sweep", metavar="DIR", help="sweep folder (default runs/sweep)")
     add_force(p)
     add_config(p)
 
@@ -48,6 +48,13 @@ def add_parser(sub, add_config, triple) -> None:
 def _check_out(out: Path, sweep_id: str, args, plots: list[str]) -> dict | None:
     """Refuse or accept ``--out`` before any work; returns the earlier sweep found there, if any."""
     prev = read_sweep(out) if out.is_dir() else None
+    record_file = out / SWEEP_FILE
+    if prev is None and (record_file.exists() or record_file.is_symlink()):  # there, but not a sweep's record
+        if not args.force:
+            raise InputError(f"--out {out}: {record_file} is unreadable or corrupt (not a sweep's record); add "
+                             f"--force to replace the sweep in it, or choose another folder")
+        check_run_dir(out, "--out", True, (SWEEP_FILE, *RESULT_FILES), (args.config,))
+        return None  # (with --force: a damaged sweep of vdock's, replaced)
     same = prev is not None and prev["sweep"] == sweep_id
     if prev is not None and not same and not args.force:
         raise InputError(f"--out {out}: holds another sweep ({len(prev.get('points', []))} points over "

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from vdock import config
+from vdock.argtypes import path
 from vdock.errors import InputError
 from vdock.fileio import RunFolder, add_force, check_run_dir
 from vdock.runlog import RUN_FILES, write_json, write_rows
-from vdock.sim.runner import LOG_FIELDS, is_docked_pose, simulate
+from vdock.sim.runner import DOCKED_HEADING_DEG, LOG_FIELDS, is_docked_pose, simulate
 from vdock.sim.scenario import Scenario
 
 
@@ -15,7 +16,7 @@ def add_parser(sub, add_config, triple) -> None:
     p.add_argument("--start", type=triple, default=(0.0, 0.5, 90.0), metavar="X,Y,HEADING_DEG",
                    help="the docked pose (default 0,0.5,90)")
     p.add_argument("--camera", choices=["analytic", "rendered"], default="analytic")
-    p.add_argument("--out", default="runs/undock", metavar="DIR")
+    p.add_argument("--out", type=path, default="runs/undock", metavar="DIR")
     add_force(p)
     add_config(p)
 
@@ -23,10 +24,12 @@ def add_parser(sub, add_config, triple) -> None:
 def run(args) -> int:
     cfg = config.load(args.config)
     x, y, h = args.start
-    if not is_docked_pose(cfg, x, y):
+    if not is_docked_pose(cfg, x, y, h):
         s = cfg.sim
-        raise InputError(f"refused: not docked at ({x:g}, {y:g}) (docked means y from {s.park_line_y_cm:g} to "
-                         f"{s.park_line_y_cm + s.dock_depth_cm:g} cm and |x| <= {s.entrance_half_width_cm:g} cm)")
+        raise InputError(f"refused: not docked at ({x:g}, {y:g}, {h:g} deg) (docked means y from "
+                         f"{s.park_line_y_cm:g} to {s.park_line_y_cm + s.dock_depth_cm:g} cm, |x| <= "
+                         f"{s.entrance_half_width_cm:g} cm and a heading within {s.contact_heading_deg:g} deg of "
+                         f"{DOCKED_HEADING_DEG:g}, sim.contact_heading_deg)")
     check_run_dir(args.out, "--out", args.force, RUN_FILES, (args.config,))
     source = None
     if args.camera == "rendered":

@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 
 from vdock import config
+from vdock.argtypes import path
 from vdock.control.decision import DecisionMaker
 from vdock.errors import InputError
 from vdock.fileio import add_force, atomic_path, check_output, check_outputs_differ
@@ -22,9 +23,9 @@ VIDEO_FIELDS = ("frame", "t_s", "B_f", "L_found", "R_found", "u_L", "u_B", "u_R"
 
 def add_parser(sub, add_config, triple) -> None:
     p = sub.add_parser("video", help="run detection, tracking and the open-loop state machine over a video")
-    p.add_argument("input", metavar="IN")
-    p.add_argument("--out", metavar="F", help="annotated video (.mp4 or .avi)")
-    p.add_argument("--csv", metavar="F", help="per-frame features, found flags, state and commands")
+    p.add_argument("input", type=path, metavar="IN")
+    p.add_argument("--out", type=path, metavar="F", help="annotated video (.mp4 or .avi)")
+    p.add_argument("--csv", type=path, metavar="F", help="per-frame features, found flags, state and commands")
     from vdock.telemetry import add_arguments
 
     add_arguments(p, pace=True)
@@ -136,12 +137,13 @@ def _run(args, cfg, path: Path, video_tmp, csv_tmp) -> int:
     finally:
         bar.close()
         cap.release()
-        if writer:
-            writer.close()
-        if log:
-            log.close()
-        if sink is not None:
-            sink.close()
+        with ExitStack() as closing:  # each one closed, also when another fails (a full disk)
+            if sink is not None:
+                closing.callback(sink.close)
+            if log:
+                closing.callback(log.close)
+            if writer:
+                closing.callback(writer.close)
     if decoded == 0:
         raise InputError(f"{path}: no frame could be decoded")
     rate_txt = f"{100.0 * found / decoded:.1f} %"

@@ -12,7 +12,7 @@ from vdock.runlog import json_text
 
 def run(args) -> int:
     cfg = config.load(args.config)
-    if args.render:
+    if args.render is not None:  # (an empty name is refused there)
         from vdock.commands.render_view import check_render
 
         check_render(args.render, args.force, (args.config,))

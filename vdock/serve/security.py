@@ -52,7 +52,7 @@ def parse_bind(text: str, what: str = "bind") -> Bind:
     ``what`` names where it came from in the error (``--bind``, ``serve.bind``)."""
     host, sep, port = text.rpartition(":")
     host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
-    if not sep or not host or not port.isdigit() or int(port) > 65535:
+    if not sep or not host or not (port.isascii() and port.isdigit()) or int(port) > 65535:  # (not "²")
         raise InputError(f"{what} {text!r}: expected HOST:PORT, e.g. 127.0.0.1:8080")
     if host != "localhost":
         try:

@@ -3,6 +3,7 @@ detector -> tracker.  Optionally writes the annotated view as a video."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from vdock.config import Config
 from vdock.errors import InputError
+from vdock.fileio import check_given, shown, why_unwritable
 from vdock.features import Features
 from vdock.sim.nuisance import Nuisance
 from vdock.sim.pose_refresher import RobotState
@@ -27,7 +29,7 @@ VIDEO_SUFFIXES = (*MP4_SUFFIXES, ".avi")
 
 def check_video_name(path: str | Path, flag: str) -> None:
     """Refuse, before any work, a video output whose name no writer here takes."""
-    if Path(path).suffix.lower() not in VIDEO_SUFFIXES:
+    if check_given(path, flag).suffix.lower() not in VIDEO_SUFFIXES:
         raise InputError(f"{flag} {path}: name it .mp4 or .avi")
 
 
@@ -40,15 +42,31 @@ class VideoOut:
             p.parent.mkdir(parents=True, exist_ok=True)
         fourcc = cv2.VideoWriter_fourcc(*("mp4v" if p.suffix.lower() in MP4_SUFFIXES else "MJPG"))
         self.w = cv2.VideoWriter(str(p), fourcc, fps, size)
-        if not self.w.isOpened():
-            raise InputError(f"--video {p}: cannot open for writing (use .mp4 or .avi)")
-        self.path = p
+        self.path, self.frames = p, 0
+        if not self.w.isOpened():  # (the name was checked first: check_video_name)
+            why = why_unwritable(p.parent) or "OpenCV cannot write this video"
+            p.unlink(missing_ok=True)
+            raise InputError(f"{shown(p)}: cannot write ({why})")
 
     def write(self, img: np.ndarray) -> None:
         self.w.write(img)
+        self.frames += 1
 
     def close(self) -> None:
+        """Finish the file and read it back: OpenCV says nothing when a write fails (a full disk
+        leaves an mp4 without its index, an avi with fewer frames), so it is checked here."""
+        if self.w is None:
+            return
         self.w.release()
+        self.w = None
+        if self.frames == 0 or sys.exc_info()[0] is not None:  # (a run that failed: not kept anyway)
+            return
+        cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)  # (FFmpeg's reader is quiet on a damaged file)
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) if cap.isOpened() else 0
+        cap.release()
+        if n < self.frames:
+            why = why_unwritable(self.path.parent) or f"only {n} of its {self.frames} frames could be read back"
+            raise InputError(f"{shown(self.path)}: cannot write ({why})")
 
 
 class RenderedSource:

@@ -255,7 +255,8 @@ class Renderer:
         start = int(round((-bearing_rad * self.cam.kx_px) - self.cam.u0_px)) % W
         if start + w <= W:
             return bg[:, start:start + w].copy()
-        return np.concatenate([bg[:, start:], bg[:, :start + w - W]], axis=1)  # the strip's seam
+        # the strip's seam; a wide lens (w > 2 pi k_x, a field of view over 145 deg) sees it round more than once
+        return bg[:, (start + np.arange(w)) % W]
 
     def render(self, x_cm: float, y_cm: float, heading_rad: float, servo_deg: float,
                nuisance: Optional[Nuisance] = None, marker: bool = True, light: Optional[Light] = None,

@@ -90,11 +90,16 @@ def _r(x: Optional[float], nd: int = 3) -> Optional[float]:
     return None if x is None else round(float(x), nd)
 
 
-def is_docked_pose(cfg: Config, x_cm: float, y_cm: float) -> bool:
-    """In the station: past the park line (by at most the dock's depth), within the entrance."""
+DOCKED_HEADING_DEG = 90.0  # facing the marker (+y_g): the heading the charging contact closes at (_contact)
+
+
+def is_docked_pose(cfg: Config, x_cm: float, y_cm: float, heading_deg: Optional[float] = None) -> bool:
+    """In the station: past the park line (by at most the dock's depth), within the entrance;
+    with ``heading_deg``, also facing the marker within the contact's heading tolerance."""
     bx, s = cfg.benchmark.vertex_b_cm[0], cfg.sim
     return (s.park_line_y_cm <= y_cm <= s.park_line_y_cm + s.dock_depth_cm
-            and abs(x_cm - bx) <= s.entrance_half_width_cm)
+            and abs(x_cm - bx) <= s.entrance_half_width_cm
+            and (heading_deg is None or abs(wrap_deg(heading_deg - DOCKED_HEADING_DEG)) <= s.contact_heading_deg))
 
 
 def inside_mother(cfg: Config, x_cm: float, y_cm: float) -> str:
@@ -134,7 +139,7 @@ def _contact(cfg: Config, r: RobotState) -> bool:
     """The charging contact: past the park line, in the entrance and well aligned."""
     s = cfg.sim
     return (r.y_cm >= s.park_line_y_cm and abs(r.x_cm - cfg.benchmark.vertex_b_cm[0]) <= s.contact_lateral_cm
-            and abs(wrap_deg(math.degrees(r.heading_rad) - 90.0)) <= s.contact_heading_deg)
+            and abs(wrap_deg(math.degrees(r.heading_rad) - DOCKED_HEADING_DEG)) <= s.contact_heading_deg)
 
 
 def _cycle(k: int, t: float, dt: float, sup: DockingSupervisor, cmd, f: Features, source, servo: float,

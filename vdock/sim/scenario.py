@@ -66,20 +66,34 @@ def builtin(name: str) -> Scenario:
 
 BUILTINS = ("sim1", "sim2")
 VALUE_LIMIT = POSITION_LIMIT_CM  # cm, deg and s alike: beyond it a value is a typo
+MAX_TEXT = 200  # characters of a name or a fault: it is shown on a line of the report
 
 
 def _num(v: object, key: str, src: str, lo: float = -VALUE_LIMIT) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"scenario {src}: {key}: expected a number, got {v!r}")
+        raise InputError(f"scenario {src}: {key}: expected a number, got {yamlfile.brief(v)}")
     if not (math.isfinite(v) and lo <= v <= VALUE_LIMIT):
         raise InputError(f"scenario {src}: {key}: must be a finite number from {lo:g} to {VALUE_LIMIT:g}, "
-                         f"got {v!r}")
+                         f"got {yamlfile.brief(v)}")
     return float(v)
+
+
+def _text(v: object, key: str, src: str) -> str:
+    """A free-form text (a name, a fault's words): a string, or a number written as one (as config
+    strings); never ``str()`` of a list or mapping (an alias bomb's would be hundreds of MB)."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return str(v)
+    if not isinstance(v, str):
+        got = {type(None): "null", list: "a list", dict: "a mapping"}.get(type(v), type(v).__name__)
+        raise InputError(f"scenario {src}: {key}: expected a string, got {got}")
+    if len(v) > MAX_TEXT:
+        raise InputError(f"scenario {src}: {key}: {len(v)} characters, more than {MAX_TEXT}")
+    return v
 
 
 def _triple(v: object, key: str, src: str) -> tuple[float, float, float]:
     if not isinstance(v, (list, tuple)) or len(v) != 3:
-        raise InputError(f"scenario {src}: {key}: expected [x_cm, y_cm, heading_deg], got {v!r}")
+        raise InputError(f"scenario {src}: {key}: expected [x_cm, y_cm, heading_deg], got {yamlfile.brief(v)}")
     return tuple(_num(x, f"{key}[{i}]", src) for i, x in enumerate(v))  # type: ignore[return-value]
 
 
@@ -92,7 +106,7 @@ def from_dict(data: object, src: str) -> Scenario:
             raise InputError(f"scenario {src}: {k}: unknown key (known: {', '.join(sorted(known))})")
     if "start" not in data:
         raise InputError(f"scenario {src}: start: missing")
-    sc = Scenario(str(data.get("name", Path(src).stem)), _triple(data["start"], "start", src),
+    sc = Scenario(_text(data.get("name", Path(src).stem), "name", src), _triple(data["start"], "start", src),
                   _num(data.get("servo_deg", 0.0), "servo_deg", src))
     events = data.get("events") or []
     if not isinstance(events, list):
@@ -110,7 +124,7 @@ def from_dict(data: object, src: str) -> Scenario:
         if k == "drag_to":
             ev.drag_to = _triple(e[k], f"{key}.drag_to", src)
         elif k == "fault":
-            ev.fault = str(e[k])
+            ev.fault = _text(e[k], f"{key}.fault", src)
         else:
             setattr(ev, k, _num(e[k], f"{key}.{k}", src, lo=0.0 if k == "freeze_camera_s" else -VALUE_LIMIT))
         sc.events.append(ev)
@@ -121,6 +135,8 @@ def from_dict(data: object, src: str) -> Scenario:
 def load(name_or_path: str) -> Scenario:
     if name_or_path in BUILTINS:
         return builtin(name_or_path)
+    if not name_or_path.strip():  # Path("") is the current folder
+        raise InputError("scenario: empty name (sim1, sim2 or a scenario YAML file)")
     p = Path(name_or_path)
     if not p.exists():
         raise InputError(f"scenario {name_or_path!r}: not a built-in (sim1, sim2) and no such file")

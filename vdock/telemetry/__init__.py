@@ -20,14 +20,17 @@ __all__ = ["Cycle", "Sink", "Sinks", "WithTruePose", "decision_fields", "add_arg
 
 def add_arguments(p, pace: bool = False) -> None:
     """``--record``, ``--ros2``, ``--live`` (and, for producers without a clock, ``--live-speed``)."""
-    p.add_argument("--record", metavar="F.mcap", help="record every cycle (frames, detections, state, commands) "
+    from vdock.argtypes import MAX_SPEED_FACTOR, address, number, path
+
+    p.add_argument("--record", type=path, metavar="F.mcap",
+                   help="record every cycle (frames, detections, state, commands) "
                    "as MCAP, for `vdock replay` and Foxglove")
     p.add_argument("--ros2", action="store_true", help="with --record: the camera and the body command with ROS 2 "
                    "schemas (sensor_msgs/Image, CameraInfo, geometry_msgs/Twist)")
-    p.add_argument("--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
+    p.add_argument("--live", nargs="?", type=address, const="127.0.0.1:8765", metavar="[HOST:]PORT",
                    help="serve the same channels to Foxglove over WebSocket (default 127.0.0.1:8765)")
     if pace:
-        p.add_argument("--live-speed", type=float, default=1.0, metavar="X",
+        p.add_argument("--live-speed", type=number(0, MAX_SPEED_FACTOR), default=1.0, metavar="X",
                        help="with --live: run at X times real time so it can be watched (0: as fast as it can)")
 
 
@@ -66,8 +69,6 @@ def sinks_from_args(cfg: Config, args, source: str, control: str = "supervisor",
     """:func:`open_sinks` from the command line of ``add_arguments``."""
     if args.ros2 and not args.record:
         raise InputError("--ros2 needs --record F.mcap")
-    speed = getattr(args, "live_speed", None)
-    if speed is not None and speed < 0:
-        raise InputError(f"--live-speed {speed:g}: must be >= 0")
+    speed = getattr(args, "live_speed", None)  # (bounded by add_arguments)
     return open_sinks(cfg, args.record, args.live, args.ros2, args.force, pace=speed or None, source=source,
                       control=control, realtime=realtime)

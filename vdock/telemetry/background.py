@@ -24,6 +24,7 @@ class Background:
         self.dropped = 0
         self._q: queue.Queue = queue.Queue(maxsize=max_queued)
         self._error: BaseException | None = None
+        self._stop_sent = False
         self._thread = threading.Thread(target=self._work, name="vdock-telemetry", daemon=True)
         self._thread.start()
 
@@ -38,6 +39,17 @@ class Background:
                 except BaseException as exc:  # reported on close, in the caller's thread
                     self._error = exc
 
+    def _stop(self) -> None:
+        """Let the worker write what is queued, then end it."""
+        while self._thread.is_alive():
+            if not self._stop_sent:
+                try:
+                    self._q.put(_STOP, timeout=0.1)
+                except queue.Full:
+                    continue
+                self._stop_sent = True
+            self._thread.join(0.1)
+
     def cycle(self, c: Cycle) -> None:
         if self.drop_when_full:
             try:
@@ -48,10 +60,11 @@ class Background:
             self._q.put(c)
 
     def close(self) -> None:
-        if self._thread.is_alive():
-            self._q.put(_STOP)
-            self._thread.join()
-        self.sink.close()
+        try:
+            self._stop()
+        finally:  # also after a Ctrl-C while the last cycles were written: the worker is done first
+            self._stop()
+            self.sink.close()  # (during an exception: the sink keeps what it has, see McapRecorder.close)
         if self.dropped:
             sys.stderr.write(f"vdock: telemetry fell behind: {self.dropped} cycles were not recorded or served\n")
         if isinstance(self._error, OSError):  # a full disk, a vanished folder: one line, exit 2

@@ -20,10 +20,21 @@ from vdock.drivers.camera.controls import apply_controls, apply_format, report
 from vdock.drivers.interfaces import CameraSource, DeviceError, StampedFrame
 
 
+MAX_DEVICE_INDEX = 10_000  # Linux has /dev/video0-255; OpenCV's older index + 100 x backend codes stay below
+
+
+def device_index(source: str) -> Optional[int]:
+    """The device index ``source`` names (``"0"``), None for a video file or a pipeline."""
+    return int(source) if source.isascii() and source.isdigit() else None
+
+
 def _open(source: str, cfg: CameraConfig) -> tuple[cv2.VideoCapture, list]:
     """The capture, its pixel format asked for first (controls.apply_format), then its size and rate."""
-    if source.isdigit():
-        cap = cv2.VideoCapture(int(source))
+    index = device_index(source)
+    if index is not None:
+        if index > MAX_DEVICE_INDEX:  # (OpenCV takes a C int: a bigger one is its error, not "cannot open")
+            raise DeviceError(f"camera {source}", f"cannot open: a device index is 0-{MAX_DEVICE_INDEX}")
+        cap = cv2.VideoCapture(index)
     elif "!" in source:  # a GStreamer pipeline
         cap = cv2.VideoCapture(source, cv2.CAP_GSTREAMER)
     else:
@@ -61,7 +72,7 @@ class OpenCVCamera(CameraSource):
         self.name = f"camera {self.source}"
         self.cap, fmt = _open(self.source, cfg)
         self.controls = fmt + apply_controls(self.cap, cfg, self.cap.getBackendName())
-        self.is_file = not self.source.isdigit() and "!" not in self.source
+        self.is_file = device_index(self.source) is None and "!" not in self.source
         self._pace = 1.0 / (self.cap.get(cv2.CAP_PROP_FPS) or cfg.fps) if (self.is_file and realtime_file) else 0.0
         self._lock = threading.Lock()
         self._frame: Optional[StampedFrame] = None
