@@ -301,7 +301,9 @@ def test_ctrl_c_as_the_process_exits_is_one_line_too():
     (raised in a destructor) was lost.  Both: one line, exit 130, the outputs whole."""
     from clitools import fresh_python
 
+    # (SIGINT as from a terminal: a suite run as a background job inherits it ignored)
     after = fresh_python("import os, signal, sys, time\n"
+                         "signal.signal(signal.SIGINT, signal.SIG_DFL)\n"
                          "sys.argv = ['vdock', 'config', 'show']\n"
                          "from vdock.cli import main\n"
                          "rc = main()\n"
@@ -311,6 +313,7 @@ def test_ctrl_c_as_the_process_exits_is_one_line_too():
     assert after.returncode == 130 and "camera:" in after.stdout, after
     assert after.stderr == "vdock config: interrupted as it exited; it had finished, its outputs are whole\n", after
     swallowed = fresh_python("import os, signal, sys\n"
+                             "signal.signal(signal.SIGINT, signal.SIG_DFL)\n"
                              "sys.argv = ['vdock', 'config', 'show']\n"
                              "import vdock.commands.config_cmd as c\n"
                              "real = c.run\n"
