@@ -305,6 +305,43 @@ def test_sigint_stops_the_base_and_keeps_the_log(tmp_path):
     assert len(rows) >= 10 and "Traceback" not in err and not log.exists()
 
 
+def test_a_signal_while_the_loop_holds_the_bases_lock_still_stops_it(tmp_path):
+    """SIGTERM landing while the loop's CAN send holds the command sender's lock (widened here
+    to 20 ms a send): the handler stopped the base itself, on the main thread, and waited on that
+    lock forever; the process ended only by kill -9.  Now the stop goes out from its own thread:
+    exit 130 within seconds, the log whole."""
+    from clitools import ROOT
+
+    code = ("import sys, time\n"
+            "from vdock.drivers.base import command_sender as cs\n"
+            "def update(self, msg):\n"
+            "    with self._lock:\n"
+            "        self._msg, self._last_update, self.expired_at = msg, time.monotonic(), None\n"
+            "        time.sleep(0.02)\n"
+            "        self.bus.send(msg)\n"
+            "cs.CommandSender.update = update\n"
+            "from vdock.cli import main\n"
+            f"sys.argv = ['vdock', 'run', '--backend', 'hil', '--fast', '--config', {str(_hil_yaml(tmp_path))!r}, "
+            f"'--out', {str(tmp_path / 'o')!r}]\n"
+            "sys.exit(main())\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    log = tmp_path / "o" / "log.csv.partial"
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and not (log.exists() and log.read_text().count("\n") >= 12):
+        time.sleep(0.1)
+    for _ in range(3):  # (a few, at random points of the cycle: one of them lands in a send)
+        p.send_signal(signal.SIGTERM)
+        time.sleep(0.013)
+    try:
+        out, err = p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        pytest.fail("still running 30 s after SIGTERM (the handler waits on the base's lock)")
+    assert p.returncode == 130 and "Traceback" not in err, err
+    assert read_rows(tmp_path / "o" / "log.csv")
+
+
 def test_hardware_backend_with_missing_devices_is_one_line(tmp_path):
     conf = tmp_path / "c.yaml"
     conf.write_text("servo: {protocol: dynamixel2, port: /dev/nonexistent}\n")

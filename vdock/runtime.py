@@ -219,8 +219,8 @@ class RuntimeLoop:
         ran; ``sent`` says what went.  (The cycle's row and telemetry keep the planned command,
         which a replay compares with its own plan.)"""
         with self._cmd_lock:
-            if any(k in ("stop", "cancel") for k, _ in self._requests):
-                v_cm_s = w_rad_s = 0.0  # an end was asked while this cycle ran
+            if self.stop_event.is_set() or any(k in ("stop", "cancel") for k, _ in self._requests):
+                v_cm_s = w_rad_s = 0.0  # an end was asked (or a signal came) while this cycle ran
             self.base.send(v_cm_s, w_rad_s)
             self.sent = (v_cm_s, w_rad_s)
 
@@ -429,11 +429,23 @@ class RuntimeLoop:
 
     def install_signal_handlers(self) -> None:
         """SIGINT and SIGTERM stop the base before the process exits; the previous handlers come
-        back when :meth:`run` ends (a process that goes on, or forks workers, must not keep them)."""
+        back when :meth:`run` ends (a process that goes on, or forks workers, must not keep them).
+
+        The stop goes out from a thread of its own (:meth:`_signal_stop`): the handler runs on the
+        main thread between two of its bytecodes, perhaps while the loop holds a driver's lock in
+        the middle of a CAN send, and stopping the base from there waited on that lock forever (the
+        base stopped only by its own command timeout, the process only by kill -9).  The loop's
+        own end stops the base and holds the servo again."""
         def handler(signum, frame):
             self.stop_event.set()
-            self._safe_stop()
+            threading.Thread(target=self._signal_stop, name="vdock-signal-stop", daemon=True).start()
         self._old_handlers = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _signal_stop(self) -> None:
+        """The base's stop that a signal asks for, ordered against the cycle's command
+        (:meth:`_send`, which sends zero once the signal is seen): no motion command follows it."""
+        with self._cmd_lock:
+            self._stop_base()
 
     def _restore_signal_handlers(self) -> None:
         for s, h in self._old_handlers.items():
