@@ -461,10 +461,23 @@ def test_detect_refuses_what_is_no_image_file_before_reading_it(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdock.cli", "detect", "/dev/zero", str(sparse),
                         str(tmp_path / "fifo.png")], capture_output=True, text=True, timeout=60, preexec_fn=_limited_memory)
     assert r.returncode == 2 and "Traceback" not in r.stderr and r.stdout == "", r.stderr[-2000:]
-    assert r.stderr.splitlines() == ["vdock detect: /dev/zero: not a regular file",
+    assert r.stderr.splitlines() == ["vdock detect: /dev/zero: not a regular file or a pipe",
                                      f"vdock detect: {sparse}: 20480 MB, larger than an image can be (128 MB)",
-                                     f"vdock detect: {tmp_path / 'fifo.png'}: not a regular file"], r.stderr
+                                     f"vdock detect: {tmp_path / 'fifo.png'}: not a readable image (or cut short)"], \
+        r.stderr  # (a FIFO with no writer: nothing came through it)
     assert time.monotonic() - t0 < 30
+
+
+def test_detect_reads_an_image_through_a_pipe(tmp_path):
+    """`cat img.png | vdock detect /dev/stdin`: a pipe is read (up to the size cap), as before the cap."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    img = Path(__file__).parent / "data" / "s1_beside_blue_clutter.png"
+    with open(img, "rb") as fh:
+        r = subprocess.run([sys.executable, "-m", "vdock.cli", "detect", "/dev/stdin"], stdin=fh,
+                           capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and '"B_f": true' in r.stdout, r.stderr[-2000:]
 
 
 def _limited_memory():

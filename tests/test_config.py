@@ -46,7 +46,6 @@ def test_user_file_overrides_a_subset(tmp_path):
     ("camera: {kx_px: 27.9, ky_px: 27.9}\n", "camera.kx_px"),  # 640 px across: 28 px at least
     ("camera: {ky_px: 0.01}\n", "camera.ky_px"),
     ("camera: {width_px: 4096, u0_px: 2048, kx_px: 170, ky_px: 170}\n", "camera.kx_px"),  # 179 px at 4096
-    ("camera: {ky_px: 1500}\n", "camera.ky_px"),  # pixels more than twice as tall as wide
     ("[1, 2]\n", "(top level)"),
     ("a: [\n", "(yaml)"),
 ])

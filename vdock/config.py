@@ -52,7 +52,6 @@ MAX_RATE_RAD_S = 20.0  # about 3 turns a second
 MAX_RATE_DEG_S = 10000.0
 MAX_DISTORTION = 1000.0  # |coefficient| of OpenCV's plumb-bob model
 MAX_FOV_DEG = 170.0  # a pinhole camera's field of view across the image: a focal length giving more is a slip
-MAX_PIXEL_ASPECT = 2.0  # k_x / k_y (or k_y / k_x) at most: real pixels are about square (as calibrate intrinsics)
 MAX_BACKEND_UNITS = 1e6  # exposure and gain in the capture backend's own units
 PIXEL_FORMATS = ("YUYV", "UYVY", "NV12", "YU12", "BGR3", "RGB3", "MJPG")  # colour FOURCCs a capture may ask
 
@@ -120,9 +119,6 @@ class CameraConfig:
                 raise ConfigError(f"{prefix}.{key}", f"must be at least {least:.1f} px for an image {size} px "
                                                      f"across (a field of view under {MAX_FOV_DEG:g} deg), "
                                                      f"got {value:g}", src)
-        if not 1.0 / MAX_PIXEL_ASPECT <= self.ky_px / self.kx_px <= MAX_PIXEL_ASPECT:
-            raise ConfigError(f"{prefix}.ky_px", f"must be within a factor {MAX_PIXEL_ASPECT:g} of kx_px "
-                                                 f"({self.kx_px:g}; pixels are about square), got {self.ky_px:g}", src)
 
     def size_mismatch(self, width: int, height: int) -> str:
         """'' when a frame of ``width`` x ``height`` is the configured size, else why it matters."""

@@ -93,8 +93,9 @@ MAX_IMAGE_BYTES = MAX_SIZE_PX[0] * MAX_SIZE_PX[1] * 4 * 2
 
 
 def _image_bytes(path: Path) -> bytes:
-    """The bytes of the image file ``path``, refused before any is read when it is not a regular
-    file (a folder, a device such as /dev/zero, a FIFO) or larger than :data:`MAX_IMAGE_BYTES`."""
+    """The bytes of the image file ``path``, refused before any is read when it is neither a
+    regular file nor a pipe (a folder, a device such as /dev/zero) or larger than
+    :data:`MAX_IMAGE_BYTES` (a pipe: when more than that comes through it)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # (a FIFO with no writer would block the open)
     except FileNotFoundError:
@@ -103,8 +104,10 @@ def _image_bytes(path: Path) -> bytes:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     with os.fdopen(fd, "rb") as fh:
         st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise InputError(f"{path}: not a regular file")
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISFIFO(st.st_mode)):  # (a pipe: /dev/stdin, <(cmd))
+            raise InputError(f"{path}: not a regular file or a pipe")
+        if stat.S_ISFIFO(st.st_mode):
+            os.set_blocking(fd, True)
         if st.st_size > MAX_IMAGE_BYTES:
             raise InputError(f"{path}: {st.st_size / 2**20:.0f} MB, larger than an image can be "
                              f"({MAX_IMAGE_BYTES >> 20} MB)")
