@@ -362,6 +362,31 @@ def test_interrupted_recording_with_force_keeps_the_earlier_one(tmp_path, presse
         recording.close()
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["Ctrl-C", "SIGTERM"])
+def test_vdock_run_interrupted_keeps_the_earlier_recording(tmp_path, sig):
+    """`vdock run --record r.mcap --force` stopped by a signal: the loop's own handler ends the run
+    as a run, so its recording was closed as a finished one and replaced the earlier field
+    recording.  Now it is kept finished in r.mcap.partial, and the earlier one stays whole."""
+    from vdock.telemetry.mcap_read import McapRecording
+
+    rec = tmp_path / "r.mcap"
+    rec.write_bytes(b"the earlier field recording")
+    out = tmp_path / "o"
+    p = _start("run", "--backend", "sim", "--out", out, "--record", rec, "--force")
+    _wait_for_rows(out / "log.csv.partial", 5, p)
+    os.killpg(p.pid, sig)
+    said, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err, err
+    partial = tmp_path / "r.mcap.partial"
+    assert rec.read_bytes() == b"the earlier field recording"
+    assert f"interrupted (SIGINT/SIGTERM): base stopped, not docked; the recording so far is in {partial}" in said
+    recording = McapRecording(partial)
+    try:
+        assert sum(1 for _ in recording.frames()) >= 3
+    finally:
+        recording.close()
+
+
 def test_record_refuses_an_interrupted_recording_unless_forced(tmp_path):
     rec = tmp_path / "r.mcap"
     (tmp_path / "r.mcap.partial").write_bytes(b"what an interrupted run recorded")

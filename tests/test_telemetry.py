@@ -106,7 +106,7 @@ class FrameKeeper:
     def cycle(self, c):
         self.frames.append(c.frame.copy())
 
-    def close(self):
+    def close(self, complete=None):
         pass
 
 
@@ -425,7 +425,7 @@ class SlowSink:
         time.sleep(0.02)
         self.seen.append(c.index)
 
-    def close(self):
+    def close(self, complete=None):
         pass
 
 
@@ -480,7 +480,7 @@ class FailingSink:
     def cycle(self, c):
         raise OSError(28, "No space left on device")
 
-    def close(self):
+    def close(self, complete=None):
         pass
 
 

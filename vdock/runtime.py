@@ -401,8 +401,8 @@ class RuntimeLoop:
             rep.cycles = k
             if self.log:
                 self.log.close()
-            if self.sink is not None:
-                self.sink.close()
+            if self.sink is not None:  # (a run a signal ended keeps an earlier recording: see McapRecorder)
+                self.sink.close(False if rep.interrupted else None)
         return rep
 
     def _fault_cycle(self, k: int, t_s: float, period: float, cause: str, servo_deg, fb) -> None:

@@ -8,7 +8,7 @@ import sys
 from vdock import config
 from vdock.argtypes import number, path
 from vdock.drivers.interfaces import DeviceError
-from vdock.errors import HardwareError
+from vdock.errors import HardwareError, with_kept
 from vdock.fileio import RunFolder, add_force, check_run_dir
 from vdock.runlog import RUN_FILES, write_json
 
@@ -188,8 +188,8 @@ def run(args) -> int:
         print(f"warning at {t:.2f} s: {w}", file=sys.stderr)
     if rep.docked:
         verdict = "docked"
-    elif rep.interrupted:
-        verdict = "interrupted (SIGINT/SIGTERM): base stopped, not docked"
+    elif rep.interrupted:  # (with where an interrupted recording is kept: keep_note)
+        verdict = with_kept("interrupted (SIGINT/SIGTERM): base stopped, not docked")
     else:
         verdict = f"NOT docked: {rep.reason} ({rep.detail})"
     print(f"{verdict}; {rep.cycles} cycles, latency p50 {summ['latency_ms']['p50']} ms, "

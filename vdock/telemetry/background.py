@@ -7,6 +7,7 @@ from __future__ import annotations
 import queue
 import sys
 import threading
+from typing import Optional
 
 from vdock.errors import InputError
 from vdock.telemetry.cycle import Cycle, Sink
@@ -59,12 +60,12 @@ class Background:
         else:
             self._q.put(c)
 
-    def close(self) -> None:
+    def close(self, complete: Optional[bool] = None) -> None:
         try:
             self._stop()
         finally:  # also after a Ctrl-C while the last cycles were written: the worker is done first
             self._stop()
-            self.sink.close()  # (during an exception: the sink keeps what it has, see McapRecorder.close)
+            self.sink.close(complete)  # (during an exception: the sink keeps what it has, see McapRecorder.close)
         if self.dropped:
             sys.stderr.write(f"vdock: telemetry fell behind: {self.dropped} cycles were not recorded or served\n")
         if isinstance(self._error, OSError):  # a full disk, a vanished folder: one line, exit 2

@@ -49,11 +49,12 @@ class Cycle:
 
 
 class Sink(Protocol):
-    """Receives every cycle; ``close`` finishes whatever it writes or serves."""
+    """Receives every cycle; ``close`` finishes whatever it writes or serves (``complete``: the
+    run ended and was not interrupted; None: judged by whether an exception is on its way)."""
 
     def cycle(self, c: Cycle) -> None: ...
 
-    def close(self) -> None: ...
+    def close(self, complete: Optional[bool] = None) -> None: ...
 
 
 class Sinks:
@@ -66,9 +67,9 @@ class Sinks:
         for s in self.sinks:
             s.cycle(c)
 
-    def close(self) -> None:
+    def close(self, complete: Optional[bool] = None) -> None:
         for s in self.sinks:
-            s.close()
+            s.close(complete)
 
 
 def decision_fields(sup, idle_label: str = "Idle") -> dict:
@@ -92,5 +93,5 @@ class WithTruePose:
         c.true_pose = self.pose()
         self.sink.cycle(c)
 
-    def close(self) -> None:
-        self.sink.close()
+    def close(self, complete: Optional[bool] = None) -> None:
+        self.sink.close(complete)

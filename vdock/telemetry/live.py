@@ -88,5 +88,5 @@ class LiveServer:
         for spec, data in self.encoder.messages(c):
             self.server.publish(self._channel(spec), t, data)
 
-    def close(self) -> None:
+    def close(self, complete: Optional[bool] = None) -> None:
         self.server.close()
