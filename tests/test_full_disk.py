@@ -121,6 +121,30 @@ def test_stdout_closed_early_is_quiet():
     assert p.returncode == 0 and err == "", (p.returncode, err)
 
 
+@pytest.mark.parametrize("stdout", ["closed", "/dev/full"])
+def test_a_stdout_that_fails_does_not_lose_the_files(tmp_path, clip, stdout):
+    """`vdock video F --csv f.csv | true` (or `> /dev/full`): the summary line is printed inside the
+    CSV's atomic write, and its failure discarded the finished f.csv (exit 0 for the gone reader).
+    Now the command finishes its files; a full stdout is said in one line at the end, exit 2."""
+    if stdout == "/dev/full" and not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full here")
+    csv = tmp_path / "f.csv"
+    args = [sys.executable, "-m", "vdock.cli", "video", str(clip), "--csv", str(csv)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    if stdout == "closed":
+        p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        p.stdout.close()  # the reader gone before vdock prints
+        err = p.stderr.read()
+        p.wait(timeout=300)
+        assert p.returncode == 0 and "Traceback" not in err, err
+    else:
+        with open("/dev/full", "w") as full:
+            r = subprocess.run(args, stdout=full, stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert r.stderr.splitlines()[-1] == "vdock video: standard output: cannot write (No space left on device)"
+    assert csv.is_file() and len(csv.read_text().splitlines()) == 9  # the header and the 8 frames
+
+
 def test_run_log_that_cannot_be_written(tmp_path):
     """`vdock run`'s log on a full disk mid-run: one line (was an OSError traceback out of the
     real-time loop), the base stopped as for any failure, and the rows logged kept and said."""

@@ -100,32 +100,33 @@ def _merge_config(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None
 
 
 class _Stdout:
-    """The process's stdout, whose failed write (``> /dev/full``) is a one-line error, not a traceback."""
+    """The process's stdout.  A write that fails (``> /dev/full``, or a reader gone: ``| head``)
+    does not stop the command: what it writes to files is finished (a print inside an atomic
+    write discarded the file: ``vdock video F --csv f.csv | true`` left no f.csv), stdout goes to
+    /dev/null from there on, and the failure is said at the end in one line (a gone reader
+    quietly) by :func:`main`."""
 
     def __init__(self, stream):
         self._stream = stream
+        self.failed: Optional[OSError] = None
 
-    def _say(self, exc: OSError):
-        from vdock.errors import InputError
-
+    def _lost(self, exc: OSError) -> None:
+        if self.failed is None:
+            self.failed = exc
         _drop_stdout()
-        return InputError(f"standard output: cannot write ({exc.strerror or exc})")
 
     def write(self, text: str) -> int:
         try:
             return self._stream.write(text)
-        except BrokenPipeError:
-            raise
         except OSError as exc:
-            raise self._say(exc) from None
+            self._lost(exc)
+            return len(text)
 
     def flush(self) -> None:
         try:
             self._stream.flush()
-        except BrokenPipeError:
-            raise
         except OSError as exc:
-            raise self._say(exc) from None
+            self._lost(exc)
 
     def __getattr__(self, name: str):
         return getattr(self._stream, name)
@@ -214,8 +215,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 rc = 130
             _signals.after(rc)  # (from here to the exit)
     if process:
+        wrapped, sys.stdout = sys.stdout, stdout
         rc = _flush(stdout, rc)
-        sys.stdout = stdout
+        lost = getattr(wrapped, "failed", None)
+        if lost is not None and not isinstance(lost, BrokenPipeError):  # (a reader gone: quietly)
+            sys.stderr.write(f"vdock {_signals.command}: standard output: cannot write ({lost.strerror or lost})\n")
+            rc = rc or 2
     return rc
 
 
