@@ -172,7 +172,8 @@ def test_bad_scenarios_are_refused(capsys, tmp_path, text, needle):
 
 @pytest.mark.parametrize("start,needle", [("--start=0,200,-90", "--start (0, 200, -90) is inside the mother robot,"),
                                           ("--start=100,5,90", "inside the mother robot's hull"),
-                                          ("--start=0,0.5,90", "already docked")])
+                                          ("--start=0,0.5,90", "already docked"),
+                                          ("--start=0,0.5,-90", "is in the station but not docked")])
 def test_starts_inside_the_mother_robot_are_refused(capsys, tmp_path, start, needle):
     _refused(capsys, "sim", "--camera", "analytic", "--no-plots", start, "--out", str(tmp_path), needle=needle)
 

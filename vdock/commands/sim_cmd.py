@@ -42,8 +42,12 @@ def run(args) -> int:
         sc.start = tuple(args.start)
     from vdock.sim.runner import check_scenario, is_docked_pose
     check_scenario(cfg, sc, "--start" if args.start is not None else f"the start of scenario {args.scenario}")
-    if is_docked_pose(cfg, sc.start[0], sc.start[1]):
-        raise InputError(f"refused: already docked at ({sc.start[0]:g}, {sc.start[1]:g}); run `vdock undock` first")
+    x, y, h = sc.start
+    if is_docked_pose(cfg, x, y, h):
+        raise InputError(f"refused: already docked at ({x:g}, {y:g}); run `vdock undock` first")
+    if is_docked_pose(cfg, x, y):  # in the station, not facing the marker: no docking starts there
+        raise InputError(f"refused: ({x:g}, {y:g}, {h:g} deg) is in the station but not docked (a heading within "
+                         f"{cfg.sim.contact_heading_deg:g} deg of 90, sim.contact_heading_deg); start outside it")
     camera = args.camera or "rendered"
     if args.video and camera != "rendered":
         raise InputError("--video needs --camera rendered")
