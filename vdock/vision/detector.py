@@ -483,18 +483,17 @@ class MarkerDetector:
         ramp) has B inside its panel.  Real light: it rejected 7 of the 43 edge-on detections
         of seeds 6-17, each with B 3.6-534 px off (one an L/R swap), and 1 of the 34 of seeds
         18-29 (17 px off); on seeds 0-5 (11) and under ideal colours (3), none."""
-        own, n = (1, 3) if kind == "S2" else (4, 3)
+        own, n = (1 if kind == "S2" else 4), 3
         x0, x1 = int(math.floor(seg.x)), int(math.ceil(seg.x + seg.w))
         cls = [self._band_class_at(img, fb, c, 0.0, 0.0) for c in range(x0 - n, x1 + n)]
-        left, mid, right = cls[:n], cls[n:len(cls) - n], cls[len(cls) - n:]
-        if mid.count(own) == 0 or any(mid.count(k) > mid.count(own) for k in (1, 2, 3, 4) if k != own):
+        left, mid, right = cls[:n], cls[n:-n], cls[-n:]
+        if own not in mid or max(mid.count(k) for k in (1, 2, 3, 4)) > mid.count(own):
             return True
         if (4 in left or 2 in right) if kind == "S2" else 3 in left:
             return True
         # past B: the columns beyond the one B lies in and the next (a blur's ramp)
-        u = 0.5 * (fb.u + fb.u_bottom)
-        past = range(int(math.floor(u + 0.5)) + 2, int(math.floor(u + 0.5)) + 2 + n) if kind == "S2" else \
-            range(int(math.floor(u + 0.5)) - 1 - n, int(math.floor(u + 0.5)) - 1)
+        cb = int(math.floor(0.5 * (fb.u + fb.u_bottom) + 0.5))
+        past = range(cb + 2, cb + 2 + n) if kind == "S2" else range(cb - 1 - n, cb - 1)
         return all(self._band_class_at(img, fb, c, 0.0, 0.0) == own for c in past)
 
     def _columns_class(self, img: np.ndarray, seg: Segment, rows: tuple[int, int], c0: int, c1: int) -> np.ndarray:
